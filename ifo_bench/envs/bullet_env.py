@@ -1,0 +1,253 @@
+"""The base class every ifo-bench task derives from.
+
+A task subclass says which robot to load, how to reset it, how torques follow from an
+action and how its low-dimensional state, reward and termination follow from the
+simulator. This class owns everything else: the physics client, seeding, input checks,
+the pixel observation (a stack of grayscale frames), rendering and saving or restoring
+the simulator state.
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+import pybullet
+from pybullet_utils import bullet_client
+
+from ifo_bench.envs.camera import SideCamera, render_rgb, to_grayscale
+from ifo_bench.envs.robot import MJCFRobot, load_mjcf_robot
+
+OBS_TYPES = ("state", "pixels")
+
+
+class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
+    """A PyBullet task with a low-dimensional (``obs_type="state"``) or pixel observation.
+
+    The pixel observation is what the GAIfO paper's visual agents see: the last
+    ``frame_stack`` grayscale ``frame_size``×``frame_size`` images, ``uint8``, shape
+    ``(frame_stack, frame_size, frame_size)``, newest last; after ``reset`` every slot holds
+    the first frame. The low-dimensional state is then in ``info["state"]`` (for debugging
+    and scoring only).
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 60}
+
+    # Set by each task.
+    mjcf_file: ClassVar[str]
+    state_dim: ClassVar[int]
+    action_dim: ClassVar[int]
+    timestep: ClassVar[float]  # physics sub-step, seconds
+    frame_skip: ClassVar[int]  # physics sub-steps per env step
+    camera: ClassVar[SideCamera]
+
+    def __init__(
+        self,
+        obs_type: str = "state",
+        render_mode: str | None = None,
+        frame_size: int = 64,
+        frame_stack: int = 4,
+        render_width: int = 320,
+        render_height: int = 240,
+    ) -> None:
+        if obs_type not in OBS_TYPES:
+            raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
+            )
+        self.obs_type = obs_type
+        self.render_mode = render_mode
+        self.frame_size = frame_size
+        self.frame_stack = frame_stack
+        self.render_width = render_width
+        self.render_height = render_height
+
+        self.dt = self.timestep * self.frame_skip
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.action_dim,), dtype=np.float32)
+        self.state_space = gym.spaces.Box(-np.inf, np.inf, shape=(self.state_dim,), dtype=np.float32)
+        if obs_type == "pixels":
+            self.observation_space = gym.spaces.Box(
+                0, 255, shape=(frame_stack, frame_size, frame_size), dtype=np.uint8
+            )
+        else:
+            self.observation_space = self.state_space
+
+        self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self._p.resetSimulation()
+        self._p.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
+        self._robot: MJCFRobot | None = None
+        self._saved_state: int | None = None
+        self._frames: np.ndarray | None = None
+        # Hot-path PyBullet calls, bound once (BulletClient builds a partial on every lookup).
+        cid = {"physicsClientId": self._p._client}
+        self._step_simulation = lambda: pybullet.stepSimulation(**cid)
+        self._get_joint_states = lambda body, joints: pybullet.getJointStates(body, joints, **cid)
+        self._get_link_states = lambda body, links, vel=0: pybullet.getLinkStates(
+            body, links, computeLinkVelocity=vel, **cid
+        )
+        self._set_torques = lambda body, joints, forces: pybullet.setJointMotorControlArray(
+            body, joints, pybullet.TORQUE_CONTROL, forces=forces, **cid
+        )
+
+    # ------------------------------------------------------------------ task interface
+    def _load_scene(self) -> None:
+        """Load whatever the task has besides the robot (the floor). Called once."""
+
+    @abstractmethod
+    def _reset_robot(self) -> None:
+        """Randomize the robot's initial state with ``self.np_random``."""
+
+    @abstractmethod
+    def _apply_action(self, action: np.ndarray) -> None:
+        """Set joint torques for the next simulation step from a validated action."""
+
+    @abstractmethod
+    def _compute_state(self) -> np.ndarray:
+        """Read the simulator into the float32 low-dimensional observation."""
+
+    @abstractmethod
+    def _reward(self, state: np.ndarray, action: np.ndarray) -> tuple[float, bool, dict[str, float]]:
+        """Return ``(reward, terminated, reward terms)`` after a step."""
+
+    def _after_reset(self, state: np.ndarray) -> None:
+        """Hook to cache per-episode quantities (e.g. a progress potential)."""
+
+    def _tracked_x(self) -> float:
+        """The x a following camera centres on; recomputed from joint positions."""
+        return 0.0
+
+    # ------------------------------------------------------------------ physics setup
+    def _configure_physics(self) -> None:
+        # Re-applied at every reset, as the reference does.
+        self._p.setGravity(0, 0, -9.8)
+        self._p.setDefaultContactERP(0.9)
+        self._p.setPhysicsEngineParameter(
+            fixedTimeStep=self.timestep * self.frame_skip,
+            numSolverIterations=5,
+            numSubSteps=self.frame_skip,
+        )
+
+    def _ensure_loaded(self) -> MJCFRobot:
+        if self._robot is None:
+            self._configure_physics()
+            self._load_scene()
+            self._robot = load_mjcf_robot(self._p, self.mjcf_file)
+            self._on_robot_loaded(self._robot)
+        return self._robot
+
+    def _on_robot_loaded(self, robot: MJCFRobot) -> None:
+        """Hook to look up the joints and links a task uses."""
+
+    # ------------------------------------------------------------------ Gymnasium API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        first_reset = self._robot is None
+        if self._saved_state is not None:
+            self._p.restoreState(self._saved_state)
+        self._ensure_loaded()
+        self._configure_physics()
+        self._reset_robot()
+        state = self._compute_state()
+        self._after_reset(state)
+        if first_reset:
+            self._saved_state = self._p.saveState()
+        info: dict[str, Any] = {}
+        return self._observe(state, info, new_episode=True), info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._robot is None:
+            raise gym.error.ResetNeeded("Call reset() before step().")
+        action = self._validate_action(action)
+        self._apply_action(action)
+        self._step_simulation()
+        state = self._compute_state()
+        reward, terminated, terms = self._reward(state, action)
+        if not np.isfinite(state).all():
+            terminated = True
+        info: dict[str, Any] = dict(terms)
+        return self._observe(state, info, new_episode=False), reward, terminated, False, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        self._ensure_loaded()
+        return render_rgb(self._p, self.camera, self._tracked_x(), self.render_width, self.render_height)
+
+    def close(self) -> None:
+        if getattr(self, "_p", None) is not None and self._p._client >= 0:
+            self._p.disconnect()
+        self._robot = None
+
+    # ------------------------------------------------------------------ helpers
+    def _validate_action(self, action: Any) -> np.ndarray:
+        try:
+            a = np.asarray(action, dtype=np.float32)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action must be a numeric array of shape {self.action_space.shape}: {exc}") from None
+        if a.shape != self.action_space.shape:
+            raise ValueError(
+                f"action has shape {a.shape}, expected {self.action_space.shape} for {type(self).__name__}"
+            )
+        if not np.isfinite(a).all():
+            raise ValueError(f"action contains NaN or inf: {a.tolist()}; the env was not stepped")
+        return a
+
+    def _observe(self, state: np.ndarray, info: dict[str, Any], new_episode: bool) -> np.ndarray:
+        if self.obs_type == "state":
+            return state
+        info["state"] = state
+        frame = self.render_frame()
+        if new_episode or self._frames is None:
+            self._frames = np.repeat(frame[None], self.frame_stack, axis=0)
+        else:
+            self._frames = np.concatenate([self._frames[1:], frame[None]])
+        return self._frames.copy()
+
+    def render_frame(self) -> np.ndarray:
+        """The grayscale ``(frame_size, frame_size)`` frame of the current simulator state."""
+        self._ensure_loaded()
+        rgb = render_rgb(self._p, self.camera, self._tracked_x(), self.frame_size, self.frame_size)
+        return to_grayscale(rgb)
+
+    # ------------------------------------------------------------------ simulator state
+    def get_sim_state(self) -> np.ndarray:
+        """The robot's full kinematic state as one float64 vector.
+
+        Layout: base position (3), base orientation quaternion (4), base linear and
+        angular velocity (3 + 3), then the position and velocity of every joint of the
+        robot (including unactuated ones). Together with the task this fixes every
+        rendered pixel, so pixel demonstrations are stored as these vectors.
+        """
+        robot = self._ensure_loaded()
+        body = robot.main_body
+        pos, orn = self._p.getBasePositionAndOrientation(body)
+        lin, ang = self._p.getBaseVelocity(body)
+        joints = self._get_joint_states(body, range(self._p.getNumJoints(body)))
+        q = [s[0] for s in joints]
+        qd = [s[1] for s in joints]
+        return np.array([*pos, *orn, *lin, *ang, *q, *qd], dtype=np.float64)
+
+    def set_sim_state(self, sim_state: np.ndarray) -> None:
+        """Put the robot in a state from :meth:`get_sim_state` (for re-rendering)."""
+        robot = self._ensure_loaded()
+        body = robot.main_body
+        n = self._p.getNumJoints(body)
+        sim_state = np.asarray(sim_state, dtype=np.float64)
+        if sim_state.shape != (13 + 2 * n,):
+            raise ValueError(
+                f"sim_state has shape {sim_state.shape}, expected ({13 + 2 * n},) for {type(self).__name__}"
+            )
+        self._p.resetBasePositionAndOrientation(body, sim_state[0:3].tolist(), sim_state[3:7].tolist())
+        self._p.resetBaseVelocity(body, sim_state[7:10].tolist(), sim_state[10:13].tolist())
+        for j in range(n):
+            self._p.resetJointState(body, j, float(sim_state[13 + j]), float(sim_state[13 + n + j]))
+
+    def render_sim_state(self, sim_state: np.ndarray) -> np.ndarray:
+        """The grayscale frame an env shows in ``sim_state`` (leaves the env in that state)."""
+        self.set_sim_state(sim_state)
+        return self.render_frame()

@@ -1,0 +1,199 @@
+"""Planar walkers on a flat floor: Hopper and Walker2D.
+
+Our own implementation of the PyBullet locomotion tasks the GAIfO paper used; it matches
+``pybullet-envs-gymnasium`` 0.6.0 step for step (see ``tests/test_differential.py``).
+
+Observation (``8 + 2 * n_joints + n_feet``), clipped to ±5:
+
+- torso height above its start, sin and cos of the angle to the walk target
+  (1 km ahead on +x), torso velocity ×0.3 in the torso's yaw frame (3), roll, pitch;
+- per actuated joint: position scaled to [-1, 1] between its limits, velocity ×0.1;
+- per foot: 1.0 if it touched the floor, else 0.0.
+
+Reward terms (in ``info``): ``reward_alive`` (+1, or -1 once fallen), ``reward_progress``
+(change of the potential ``-distance_to_target / dt``), ``reward_electricity``
+(``-2 mean|a · joint speed| - 0.1 mean a²``), ``reward_joints_at_limit`` (-0.1 per joint
+beyond 0.99 of its range) and ``reward_feet_collision`` (always 0, as in the reference).
+An episode terminates when the torso is lower than 0.8 m or pitched by more than 1 rad.
+
+Quirks kept from the reference, on purpose:
+
+- The body x and y used for the progress potential are the mean over the centres of mass
+  of all the robot's links *and the floor's origin*, not the torso's position. The floor
+  enters that mean only after the very first reset of a fresh env, so the first step of a
+  fresh env's first episode has a slightly different progress term.
+- Foot contact is read after the observation is built: the contact flags in an
+  observation are those of the previous step (all 0 after reset).
+- The fall test uses ``clip(z - z0, -5, 5) + z0`` (the clipped observation) for height.
+- Initial joint angles are ``U(-0.1, 0.1)`` each, drawn in joint order; the torso's pose
+  and all velocities come from the simulator state saved after the first reset.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import ClassVar
+
+import numpy as np
+import pybullet
+import pybullet_data
+
+from ifo_bench.envs.bullet_env import BulletEnv
+from ifo_bench.envs.camera import SideCamera
+from ifo_bench.envs.robot import MJCFRobot, disable_motor
+
+_WALK_TARGET_X = 1e3
+_WALK_TARGET_Y = 0.0
+
+
+class WalkerEnv(BulletEnv):
+    """Shared by Hopper and Walker2D; a subclass names its robot, feet and motor powers."""
+
+    timestep: ClassVar[float] = 0.0165 / 4
+    frame_skip: ClassVar[int] = 4
+    power: ClassVar[float]
+    foot_links: ClassVar[tuple[str, ...]]
+    joint_power: ClassVar[dict[str, float]] = {}  # per-joint power coefficient, default 100
+    camera = SideCamera(target=(0.0, 0.0, 0.7), distance=2.6, pitch=-10.0, follow_x=True)
+
+    electricity_cost: ClassVar[float] = -2.0
+    stall_torque_cost: ClassVar[float] = -0.1
+    joints_at_limit_cost: ClassVar[float] = -0.1
+
+    def _load_scene(self) -> None:
+        path = os.path.join(pybullet_data.getDataPath(), "plane_stadium.sdf")
+        self._floor = self._p.loadSDF(path)[0]
+        self._p.changeDynamics(self._floor, -1, lateralFriction=0.8, restitution=0.5)
+        self._p.changeVisualShape(self._floor, -1, rgbaColor=[1, 1, 1, 0.8])
+        self._floor_in_body_mean = False
+
+    def _on_robot_loaded(self, robot: MJCFRobot) -> None:
+        self._body = robot.main_body
+        joints = list(robot.joints.values())
+        self._joint_ids = [j.index for j in joints]
+        self._joint_lower = np.array([j.lower for j in joints])
+        self._joint_range = np.array([j.upper - j.lower for j in joints])
+        self._torques = self.power * np.array([self.joint_power.get(j.name, 100.0) for j in joints])
+        # All links of the robot, torso first (its velocity is read too).
+        self._torso = robot.links["torso"][1]
+        self._link_ids = [self._torso] + [
+            link for body, link in robot.links.values() if body == self._body and link != self._torso
+        ]
+        self._foot_ids = [robot.links[name][1] for name in self.foot_links]
+        self._floor_xyz = np.array(self._p.getBasePositionAndOrientation(self._floor)[0])
+
+    def _reset_robot(self) -> None:
+        for joint in self._joint_ids:
+            self._p.resetJointState(
+                self._body, joint, targetValue=self.np_random.uniform(low=-0.1, high=0.1), targetVelocity=0
+            )
+            disable_motor(self._p, self._body, joint)
+        self._feet_contact = np.zeros(len(self.foot_links), dtype=np.float32)
+        self._initial_z: float | None = None
+
+    def _after_reset(self, state: np.ndarray) -> None:
+        self._potential = self._calc_potential()
+        # After the first reset the reference adds the floor to the parts it averages.
+        self._floor_in_body_mean = True
+
+    def _apply_action(self, action: np.ndarray) -> None:
+        forces = self._torques * np.clip(action, -1.0, 1.0)
+        self._set_torques(self._body, self._joint_ids, forces.tolist())
+
+    def _compute_state(self) -> np.ndarray:
+        joint_states = self._get_joint_states(self._body, self._joint_ids)
+        q = np.array([s[0] for s in joint_states])
+        qd = np.array([s[1] for s in joint_states])
+        joints = np.empty(2 * len(q), dtype=np.float32)
+        joints[0::2] = 2 * (q - self._joint_lower) / self._joint_range - 1.0
+        joints[1::2] = 0.1 * qd
+        self._joint_speeds = joints[1::2]
+        self._joints_at_limit = int(np.count_nonzero(np.abs(joints[0::2]) > 0.99))
+
+        links = self._get_link_states(self._body, self._link_ids, 1)
+        torso = links[0]
+        xyz = [link[0] for link in links]
+        if self._floor_in_body_mean:
+            xyz.append(self._floor_xyz)
+        xyz = np.asarray(xyz)
+        body_x, body_y = xyz[:, 0].mean(), xyz[:, 1].mean()
+        z = torso[0][2]
+        self._torso_x = torso[0][0]
+        roll, pitch, yaw = pybullet.getEulerFromQuaternion(torso[1])
+        self._pitch = pitch
+        if self._initial_z is None:
+            self._initial_z = z
+        target_theta = math.atan2(_WALK_TARGET_Y - body_y, _WALK_TARGET_X - body_x)
+        self._walk_target_dist = float(np.linalg.norm([_WALK_TARGET_Y - body_y, _WALK_TARGET_X - body_x]))
+        angle_to_target = target_theta - yaw
+        sx, sy, sz = torso[6]
+        c, s = math.cos(-yaw), math.sin(-yaw)
+        vx, vy = c * sx - s * sy, s * sx + c * sy
+        more = np.array(
+            [
+                z - self._initial_z,
+                math.sin(angle_to_target),
+                math.cos(angle_to_target),
+                0.3 * vx,
+                0.3 * vy,
+                0.3 * sz,
+                roll,
+                pitch,
+            ],
+            dtype=np.float32,
+        )
+        return np.clip(np.concatenate([more, joints, self._feet_contact]), -5, +5)
+
+    def _calc_potential(self) -> float:
+        return -self._walk_target_dist / self.dt
+
+    def _reward(self, state, action):
+        height = float(state[0]) + self._initial_z
+        alive = 1.0 if height > 0.8 and abs(self._pitch) < 1.0 else -1.0
+        potential_old = self._potential
+        self._potential = self._calc_potential()
+        progress = float(self._potential - potential_old)
+        self._update_feet_contact()
+        electricity = self.electricity_cost * float(np.abs(action * self._joint_speeds).mean())
+        electricity += self.stall_torque_cost * float(np.square(action).mean())
+        terms = {
+            "reward_alive": alive,
+            "reward_progress": progress,
+            "reward_electricity": electricity,
+            "reward_joints_at_limit": float(self.joints_at_limit_cost * self._joints_at_limit),
+            "reward_feet_collision": 0.0,
+        }
+        return sum(terms.values()), alive < 0, terms
+
+    def _update_feet_contact(self) -> None:
+        touching = {point[3] for point in self._p.getContactPoints(bodyA=self._body, bodyB=self._floor)}
+        for i, foot in enumerate(self._foot_ids):
+            self._feet_contact[i] = 1.0 if foot in touching else 0.0
+
+    def _tracked_x(self) -> float:
+        links = pybullet.getLinkStates(
+            self._body, [self._torso], computeForwardKinematics=1, physicsClientId=self._p._client
+        )
+        return links[0][0][0]
+
+
+class HopperEnv(WalkerEnv):
+    """One-legged hopper: 3 actuated joints (thigh, leg, foot), 15-dim observation."""
+
+    mjcf_file = "hopper.xml"
+    state_dim = 15
+    action_dim = 3
+    power = 0.75
+    foot_links = ("foot",)
+
+
+class Walker2DEnv(WalkerEnv):
+    """Two-legged planar walker: 6 actuated joints, 22-dim observation; ankles are weaker."""
+
+    mjcf_file = "walker2d.xml"
+    state_dim = 22
+    action_dim = 6
+    power = 0.40
+    foot_links = ("foot", "foot_left")
+    joint_power = {"foot_joint": 30.0, "foot_left_joint": 30.0}

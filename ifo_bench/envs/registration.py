@@ -1,0 +1,39 @@
+"""The ``IfO`` namespace: eight task ids registered with Gymnasium."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+#: Task name -> entry point of its environment class.
+TASKS: dict[str, str] = {
+    "InvertedPendulumSwingup": "ifo_bench.envs.pendulum:InvertedPendulumSwingupEnv",
+    "InvertedDoublePendulum": "ifo_bench.envs.pendulum:InvertedDoublePendulumEnv",
+    "Hopper": "ifo_bench.envs.locomotion:HopperEnv",
+    "Walker2D": "ifo_bench.envs.locomotion:Walker2DEnv",
+}
+MAX_EPISODE_STEPS = 1000
+
+
+def env_id(task: str, obs_type: str = "state") -> str:
+    """The registered id of ``task`` with a ``"state"`` or ``"pixels"`` observation."""
+    return f"IfO/{task}-v0" if obs_type == "state" else f"IfO/{task}-pixels-v0"
+
+
+ENV_IDS: tuple[str, ...] = tuple(
+    env_id(task, obs_type) for obs_type in ("state", "pixels") for task in TASKS
+)
+
+
+def register_envs() -> None:
+    """Register every id in :data:`ENV_IDS`; calling it again changes nothing."""
+    for task, entry_point in TASKS.items():
+        for obs_type in ("state", "pixels"):
+            name = env_id(task, obs_type)
+            if name in gym.registry:
+                continue
+            gym.register(
+                id=name,
+                entry_point=entry_point,
+                max_episode_steps=MAX_EPISODE_STEPS,
+                kwargs={"obs_type": obs_type},
+            )
