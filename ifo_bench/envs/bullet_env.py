@@ -60,6 +60,8 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
             )
         self.obs_type = obs_type
         self.render_mode = render_mode
+        # Whether this env draws images; what only images show is loaded with the scene.
+        self.renders_images = obs_type == "pixels" or render_mode is not None
         self.frame_size = frame_size
         self.frame_stack = frame_stack
         self.render_width = render_width
@@ -115,8 +117,14 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
     def _after_reset(self, state: np.ndarray) -> None:
         """Hook to cache per-episode quantities (e.g. a progress potential)."""
 
-    def _tracked_x(self) -> float:
-        """The x a following camera centres on; recomputed from joint positions."""
+    def _load_image_props(self) -> None:
+        """Add what only images show (visual-only bodies). Called once, with the scene."""
+
+    def _prepare_render(self) -> float:
+        """Arrange the image props and return the x a following camera centres on.
+
+        Must depend on the simulator state alone, so a frame can be re-rendered from it.
+        """
         return 0.0
 
     # ------------------------------------------------------------------ physics setup
@@ -136,6 +144,8 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
             self._load_scene()
             self._robot = load_mjcf_robot(self._p, self.mjcf_file)
             self._on_robot_loaded(self._robot)
+            if self.renders_images:
+                self._load_image_props()
         return self._robot
 
     def _on_robot_loaded(self, robot: MJCFRobot) -> None:
@@ -176,7 +186,7 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode != "rgb_array":
             return None
         self._ensure_loaded()
-        return render_rgb(self._p, self.camera, self._tracked_x(), self.render_width, self.render_height)
+        return render_rgb(self._p, self.camera, self._prepare_render(), self.render_width, self.render_height)
 
     def close(self) -> None:
         if getattr(self, "_p", None) is not None and self._p._client >= 0:
@@ -210,8 +220,13 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def render_frame(self) -> np.ndarray:
         """The grayscale ``(frame_size, frame_size)`` frame of the current simulator state."""
+        if not self.renders_images:
+            raise RuntimeError(
+                f"{type(self).__name__} was made without images; make it with obs_type='pixels' "
+                "(e.g. gym.make('IfO/Hopper-pixels-v0')) or render_mode='rgb_array' to render frames"
+            )
         self._ensure_loaded()
-        rgb = render_rgb(self._p, self.camera, self._tracked_x(), self.frame_size, self.frame_size)
+        rgb = render_rgb(self._p, self.camera, self._prepare_render(), self.frame_size, self.frame_size)
         return to_grayscale(rgb)
 
     # ------------------------------------------------------------------ simulator state

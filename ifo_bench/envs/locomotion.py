@@ -45,6 +45,10 @@ from ifo_bench.envs.robot import MJCFRobot, disable_motor
 
 _WALK_TARGET_X = 1e3
 _WALK_TARGET_Y = 0.0
+# The floor as images show it: dark tiles on a light track, every 2 * _TILE_LENGTH metres.
+_TILE_LENGTH = 0.5
+_N_TILES = 8
+_TRACK_HALF_WIDTH = 0.3
 
 
 class WalkerEnv(BulletEnv):
@@ -55,7 +59,7 @@ class WalkerEnv(BulletEnv):
     power: ClassVar[float]
     foot_links: ClassVar[tuple[str, ...]]
     joint_power: ClassVar[dict[str, float]] = {}  # per-joint power coefficient, default 100
-    camera = SideCamera(target=(0.0, 0.0, 0.7), distance=2.6, pitch=-10.0, follow_x=True)
+    camera = SideCamera(target=(0.0, 0.0, 0.8), distance=2.2, pitch=-10.0, follow_x=True)
 
     electricity_cost: ClassVar[float] = -2.0
     stall_torque_cost: ClassVar[float] = -0.1
@@ -171,11 +175,33 @@ class WalkerEnv(BulletEnv):
         for i, foot in enumerate(self._foot_ids):
             self._feet_contact[i] = 1.0 if foot in touching else 0.0
 
-    def _tracked_x(self) -> float:
-        links = pybullet.getLinkStates(
-            self._body, [self._torso], computeForwardKinematics=1, physicsClientId=self._p._client
+    def _load_image_props(self) -> None:
+        # The stadium plane is slow to rasterize in software and shows no motion; images
+        # show instead a narrow track of tiles, visual only (no collision, no effect on the
+        # physics), laid out around the torso so the floor scrolls as the walker advances.
+        self._p.changeVisualShape(self._floor, -1, rgbaColor=[1, 1, 1, 0])
+        track = self._p.createVisualShape(
+            pybullet.GEOM_BOX,
+            halfExtents=[_TILE_LENGTH * _N_TILES, _TRACK_HALF_WIDTH, 0.01],
+            rgbaColor=[0.75, 0.75, 0.75, 1],
         )
-        return links[0][0][0]
+        self._track = self._p.createMultiBody(baseMass=0, baseVisualShapeIndex=track)
+        tile = self._p.createVisualShape(
+            pybullet.GEOM_BOX, halfExtents=[_TILE_LENGTH / 2, _TRACK_HALF_WIDTH, 0.01], rgbaColor=[0.3, 0.3, 0.3, 1]
+        )
+        self._tiles = [self._p.createMultiBody(baseMass=0, baseVisualShapeIndex=tile) for _ in range(_N_TILES)]
+
+    def _prepare_render(self) -> float:
+        torso_x = pybullet.getLinkStates(
+            self._body, [self._torso], computeForwardKinematics=1, physicsClientId=self._p._client
+        )[0][0][0]
+        first = math.floor(torso_x / (2 * _TILE_LENGTH)) - _N_TILES // 2
+        track_x = (first + _N_TILES / 2) * 2 * _TILE_LENGTH
+        self._p.resetBasePositionAndOrientation(self._track, [track_x, 0, -0.0105], [0, 0, 0, 1])
+        for k, tile_id in enumerate(self._tiles):
+            x = (first + k) * 2 * _TILE_LENGTH + _TILE_LENGTH / 2
+            self._p.resetBasePositionAndOrientation(tile_id, [x, 0, -0.0095], [0, 0, 0, 1])
+        return torso_x
 
 
 class HopperEnv(WalkerEnv):

@@ -31,6 +31,13 @@ class _CartPoleEnv(BulletEnv):
         self._hinges = [robot.joints[name].index for name in self.pole_joints]
         self._state_joints = [self._slider, *self._hinges]
 
+    def _load_image_props(self) -> None:
+        # The double pendulum's MJCF has a large floor plane 3 m below the rail: it is slow
+        # to rasterize and tells the policy nothing, so images leave it out.
+        floor = self._robot.links.get("floor")
+        if floor is not None:
+            self._p.changeVisualShape(floor[0], floor[1], rgbaColor=[1, 1, 1, 0])
+
     def _set_pole_angles(self, angles) -> None:
         for joint, angle in zip(self._hinges, angles):
             self._p.resetJointState(self._body, joint, targetValue=float(angle), targetVelocity=0)
@@ -64,7 +71,7 @@ class InvertedPendulumSwingupEnv(_CartPoleEnv):
     action_dim = 1
     slider_gear = 100.0
     pole_joints = ("hinge",)
-    camera = SideCamera(target=(0.0, 0.0, 0.0), distance=2.6, pitch=0.0)
+    camera = SideCamera(target=(0.0, 0.0, 0.0), distance=2.7, pitch=0.0)
 
     def _reset_robot(self) -> None:
         self._set_pole_angles([3.1415 + self.np_random.uniform(low=-0.1, high=0.1)])
@@ -99,7 +106,7 @@ class InvertedDoublePendulumEnv(_CartPoleEnv):
     action_dim = 1
     slider_gear = 200.0
     pole_joints = ("hinge", "hinge2")
-    camera = SideCamera(target=(0.0, 0.0, 0.55), distance=2.8, pitch=0.0)
+    camera = SideCamera(target=(0.0, 0.0, 0.5), distance=2.7, pitch=0.0)
 
     def _on_robot_loaded(self, robot: MJCFRobot) -> None:
         super()._on_robot_loaded(robot)

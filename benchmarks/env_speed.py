@@ -1,0 +1,79 @@
+"""Steps per second of every ifo-bench env next to the same task in pybullet-envs-gymnasium.
+
+One core, uniform random actions, resets included (an episode that ends is reset at once),
+each env driven through ``gym.make`` exactly as a user would. Every (env, repeat) is timed
+in the same process, interleaved, and the table reports medians over the repeats.
+
+    python benchmarks/env_speed.py                 # the README's table
+    python benchmarks/env_speed.py --steps 2000 --repeats 3 --tasks Hopper
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import ifo_bench
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
+from reference import REFERENCE_IDS  # noqa: E402
+
+
+def steps_per_second(env: gym.Env, steps: int, seed: int) -> float:
+    rng = np.random.default_rng(seed)
+    low, high = env.action_space.low, env.action_space.high
+    actions = rng.uniform(low, high, size=(steps, *env.action_space.shape)).astype(np.float32)
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=5000, help="steps per timing")
+    parser.add_argument("--pixel-steps", type=int, default=2000, help="steps per timing of a pixel env")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--tasks", nargs="*", default=list(ifo_bench.TASKS))
+    args = parser.parse_args(argv)
+    try:
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
+    except (AttributeError, OSError):
+        pass
+    import pybullet_envs_gymnasium  # noqa: F401
+
+    rows = []
+    for task in args.tasks:
+        envs = {
+            "reference": (gym.make(REFERENCE_IDS[task]), args.steps),
+            "ifo-bench": (gym.make(ifo_bench.env_id(task)), args.steps),
+            "ifo-bench pixels": (gym.make(ifo_bench.env_id(task, "pixels")), args.pixel_steps),
+        }
+        times: dict[str, list[float]] = {name: [] for name in envs}
+        for repeat in range(args.repeats):
+            for name, (env, steps) in envs.items():
+                times[name].append(steps_per_second(env, steps, seed=repeat))
+        med = {name: statistics.median(v) for name, v in times.items()}
+        rows.append((task, med["reference"], med["ifo-bench"], med["ifo-bench"] / med["reference"], med["ifo-bench pixels"]))
+        for env, _ in envs.values():
+            env.close()
+
+    print("| task | pybullet-envs-gymnasium (steps/s) | ifo-bench (steps/s) | ratio | ifo-bench pixels (steps/s) |")
+    print("|---|---:|---:|---:|---:|")
+    for task, ref, ours, ratio, pix in rows:
+        print(f"| {task} | {ref:,.0f} | {ours:,.0f} | {ratio:.2f}x | {pix:,.0f} |")
+    print(f"\nmedian of {args.repeats} repeats; {args.steps} steps per low-dim timing, "
+          f"{args.pixel_steps} per pixel timing; one core; random actions, resets included")
+
+
+if __name__ == "__main__":
+    main()
