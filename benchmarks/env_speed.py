@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 import ifo_bench
+from ifo_bench.envs.quiet import c_output_silenced
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 from reference import REFERENCE_IDS  # noqa: E402
@@ -53,8 +54,11 @@ def main(argv: list[str] | None = None) -> None:
 
     rows = []
     for task in args.tasks:
+        with c_output_silenced():  # the reference's connect prints to the C stdout
+            reference = gym.make(REFERENCE_IDS[task])
+            reference.reset(seed=0)
         envs = {
-            "reference": (gym.make(REFERENCE_IDS[task]), args.steps),
+            "reference": (reference, args.steps),
             "ifo-bench": (gym.make(ifo_bench.env_id(task)), args.steps),
             "ifo-bench pixels": (gym.make(ifo_bench.env_id(task, "pixels")), args.pixel_steps),
         }

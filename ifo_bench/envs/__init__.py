@@ -1,9 +1,9 @@
 """The ifo-bench tasks: PyBullet environments in Gymnasium's ``IfO`` namespace."""
 
-from ifo_bench.envs.bullet_env import BulletEnv
+from ifo_bench.envs.bullet_env import BulletEnv  # first: imports pybullet quietly
 from ifo_bench.envs.locomotion import HopperEnv, Walker2DEnv
 from ifo_bench.envs.pendulum import InvertedDoublePendulumEnv, InvertedPendulumSwingupEnv
-from ifo_bench.envs.registration import ENV_IDS, TASKS, env_id, register_envs
+from ifo_bench.envs.registration import ENV_IDS, TASKS, env_id, make, register_envs
 
 __all__ = [
     "ENV_IDS",
@@ -14,5 +14,6 @@ __all__ = [
     "InvertedPendulumSwingupEnv",
     "Walker2DEnv",
     "env_id",
+    "make",
     "register_envs",
 ]

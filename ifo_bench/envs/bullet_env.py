@@ -9,12 +9,17 @@ the simulator state.
 
 from __future__ import annotations
 
+import math
 from abc import abstractmethod
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-import pybullet
+
+from ifo_bench.envs.quiet import c_output_silenced
+
+with c_output_silenced():
+    import pybullet
 from pybullet_utils import bullet_client
 
 from ifo_bench.envs.camera import SideCamera, render_rgb, to_grayscale
@@ -38,6 +43,7 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
     # Set by each task.
     mjcf_file: ClassVar[str]
     state_dim: ClassVar[int]
+    state_bound: ClassVar[float] = np.inf  # |state| never exceeds it
     action_dim: ClassVar[int]
     timestep: ClassVar[float]  # physics sub-step, seconds
     frame_skip: ClassVar[int]  # physics sub-steps per env step
@@ -69,7 +75,9 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
 
         self.dt = self.timestep * self.frame_skip
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.action_dim,), dtype=np.float32)
-        self.state_space = gym.spaces.Box(-np.inf, np.inf, shape=(self.state_dim,), dtype=np.float32)
+        self.state_space = gym.spaces.Box(
+            -self.state_bound, self.state_bound, shape=(self.state_dim,), dtype=np.float32
+        )
         if obs_type == "pixels":
             self.observation_space = gym.spaces.Box(
                 0, 255, shape=(frame_stack, frame_size, frame_size), dtype=np.uint8
@@ -77,7 +85,8 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             self.observation_space = self.state_space
 
-        self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        with c_output_silenced():
+            self._p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         self._p.resetSimulation()
         self._p.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
         self._robot: MJCFRobot | None = None
@@ -177,8 +186,6 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
         self._step_simulation()
         state = self._compute_state()
         reward, terminated, terms = self._reward(state, action)
-        if not np.isfinite(state).all():
-            terminated = True
         info: dict[str, Any] = dict(terms)
         return self._observe(state, info, new_episode=False), reward, terminated, False, info
 
@@ -195,17 +202,21 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # ------------------------------------------------------------------ helpers
     def _validate_action(self, action: Any) -> np.ndarray:
-        try:
-            a = np.asarray(action, dtype=np.float32)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must be a numeric array of shape {self.action_space.shape}: {exc}") from None
-        if a.shape != self.action_space.shape:
+        if not (isinstance(action, np.ndarray) and action.dtype == np.float32):
+            try:
+                action = np.asarray(action, dtype=np.float32)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(
+                    f"action must be a numeric array of shape {self.action_space.shape}: {exc}"
+                ) from None
+        if action.shape != self.action_space.shape:
             raise ValueError(
-                f"action has shape {a.shape}, expected {self.action_space.shape} for {type(self).__name__}"
+                f"action has shape {action.shape}, expected {self.action_space.shape} for {type(self).__name__}"
             )
-        if not np.isfinite(a).all():
-            raise ValueError(f"action contains NaN or inf: {a.tolist()}; the env was not stepped")
-        return a
+        # One reduction in the common case; the exact test only if the sum is not finite.
+        if not math.isfinite(action.sum()) and not np.isfinite(action).all():
+            raise ValueError(f"action contains NaN or inf: {action.tolist()}; the env was not stepped")
+        return action
 
     def _observe(self, state: np.ndarray, info: dict[str, Any], new_episode: bool) -> np.ndarray:
         if self.obs_type == "state":

@@ -14,7 +14,8 @@ Reward terms (in ``info``): ``reward_alive`` (+1, or -1 once fallen), ``reward_p
 (change of the potential ``-distance_to_target / dt``), ``reward_electricity``
 (``-2 mean|a · joint speed| - 0.1 mean a²``), ``reward_joints_at_limit`` (-0.1 per joint
 beyond 0.99 of its range) and ``reward_feet_collision`` (always 0, as in the reference).
-An episode terminates when the torso is lower than 0.8 m or pitched by more than 1 rad.
+An episode terminates when the torso is lower than 0.8 m or pitched by more than 1 rad
+(or, as in the reference, when the observation is not finite).
 
 Quirks kept from the reference, on purpose:
 
@@ -57,6 +58,7 @@ class WalkerEnv(BulletEnv):
     timestep: ClassVar[float] = 0.0165 / 4
     frame_skip: ClassVar[int] = 4
     power: ClassVar[float]
+    state_bound = 5.0  # the observation is clipped
     foot_links: ClassVar[tuple[str, ...]]
     joint_power: ClassVar[dict[str, float]] = {}  # per-joint power coefficient, default 100
     camera = SideCamera(target=(0.0, 0.0, 0.8), distance=2.2, pitch=-10.0, follow_x=True)
@@ -85,7 +87,7 @@ class WalkerEnv(BulletEnv):
             link for body, link in robot.links.values() if body == self._body and link != self._torso
         ]
         self._foot_ids = [robot.links[name][1] for name in self.foot_links]
-        self._floor_xyz = np.array(self._p.getBasePositionAndOrientation(self._floor)[0])
+        self._floor_xyz = self._p.getBasePositionAndOrientation(self._floor)[0]
 
     def _reset_robot(self) -> None:
         for joint in self._joint_ids:
@@ -120,8 +122,8 @@ class WalkerEnv(BulletEnv):
         xyz = [link[0] for link in links]
         if self._floor_in_body_mean:
             xyz.append(self._floor_xyz)
-        xyz = np.asarray(xyz)
-        body_x, body_y = xyz[:, 0].mean(), xyz[:, 1].mean()
+        body_x = sum(p[0] for p in xyz) / len(xyz)
+        body_y = sum(p[1] for p in xyz) / len(xyz)
         z = torso[0][2]
         self._torso_x = torso[0][0]
         roll, pitch, yaw = pybullet.getEulerFromQuaternion(torso[1])
@@ -129,7 +131,7 @@ class WalkerEnv(BulletEnv):
         if self._initial_z is None:
             self._initial_z = z
         target_theta = math.atan2(_WALK_TARGET_Y - body_y, _WALK_TARGET_X - body_x)
-        self._walk_target_dist = float(np.linalg.norm([_WALK_TARGET_Y - body_y, _WALK_TARGET_X - body_x]))
+        self._walk_target_dist = math.hypot(_WALK_TARGET_Y - body_y, _WALK_TARGET_X - body_x)
         angle_to_target = target_theta - yaw
         sx, sy, sz = torso[6]
         c, s = math.cos(-yaw), math.sin(-yaw)
@@ -159,8 +161,10 @@ class WalkerEnv(BulletEnv):
         self._potential = self._calc_potential()
         progress = float(self._potential - potential_old)
         self._update_feet_contact()
-        electricity = self.electricity_cost * float(np.abs(action * self._joint_speeds).mean())
-        electricity += self.stall_torque_cost * float(np.square(action).mean())
+        # float32 sums divided by the count: numpy's float32 mean, as in the reference.
+        n = len(action)
+        electricity = self.electricity_cost * float(np.add.reduce(np.abs(action * self._joint_speeds)) / n)
+        electricity += self.stall_torque_cost * float(np.add.reduce(np.square(action)) / n)
         terms = {
             "reward_alive": alive,
             "reward_progress": progress,
@@ -168,10 +172,13 @@ class WalkerEnv(BulletEnv):
             "reward_joints_at_limit": float(self.joints_at_limit_cost * self._joints_at_limit),
             "reward_feet_collision": 0.0,
         }
-        return sum(terms.values()), alive < 0, terms
+        # The reference also ends an episode whose observation is not finite.
+        terminated = alive < 0 or not np.isfinite(state).all()
+        return sum(terms.values()), terminated, terms
 
     def _update_feet_contact(self) -> None:
-        touching = {point[3] for point in self._p.getContactPoints(bodyA=self._body, bodyB=self._floor)}
+        contacts = pybullet.getContactPoints(bodyA=self._body, bodyB=self._floor, physicsClientId=self._p._client)
+        touching = {point[3] for point in contacts}
         for i, foot in enumerate(self._foot_ids):
             self._feet_contact[i] = 1.0 if foot in touching else 0.0
 

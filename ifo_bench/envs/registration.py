@@ -37,3 +37,17 @@ def register_envs() -> None:
                 max_episode_steps=MAX_EPISODE_STEPS,
                 kwargs={"obs_type": obs_type},
             )
+
+
+def make(env_id_: str, **kwargs) -> gym.Env:
+    """``gym.make`` that, for an id it cannot find, lists the ifo-bench ids in its error.
+
+    The error raised is Gymnasium's own (``NameNotFound``, ``VersionNotFound``, ...), with
+    our ids appended to its message.
+    """
+    register_envs()
+    try:
+        return gym.make(env_id_, **kwargs)
+    except (gym.error.NameNotFound, gym.error.VersionNotFound, gym.error.NamespaceNotFound,
+            gym.error.DeprecatedEnv) as exc:
+        raise type(exc)(f"{exc} ifo-bench provides: {', '.join(ENV_IDS)}") from None

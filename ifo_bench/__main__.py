@@ -1,0 +1,3 @@
+from ifo_bench.cli import main
+
+raise SystemExit(main())

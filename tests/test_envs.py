@@ -1,0 +1,228 @@
+"""Behaviour of the eight IfO envs: registration, spaces, Gymnasium conventions, input checks."""
+
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import ifo_bench
+
+
+def run_episode(env, seed, steps=40, action_seed=0):
+    rng = np.random.default_rng(action_seed)
+    obs, _ = env.reset(seed=seed)
+    trajectory = [obs]
+    for _ in range(steps):
+        obs, reward, terminated, truncated, _ = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        trajectory.append((obs, reward, terminated))
+        if terminated or truncated:
+            break
+    return trajectory
+
+
+def same_trajectory(a, b):
+    if len(a) != len(b) or not np.array_equal(a[0], b[0]):
+        return False
+    return all(np.array_equal(x[0], y[0]) and x[1:] == y[1:] for x, y in zip(a[1:], b[1:]))
+
+
+# ---------------------------------------------------------------- registration
+def test_eight_ids_registered():
+    assert len(ifo_bench.ENV_IDS) == 8
+    for task in ifo_bench.TASKS:
+        assert ifo_bench.env_id(task) in ifo_bench.ENV_IDS
+        assert ifo_bench.env_id(task, "pixels") in ifo_bench.ENV_IDS
+    for env_id in ifo_bench.ENV_IDS:
+        assert gym.spec(env_id).max_episode_steps == 1000
+
+
+def test_register_is_idempotent():
+    before = dict(gym.registry)
+    ifo_bench.register_envs()
+    ifo_bench.register_envs()
+    assert dict(gym.registry) == before
+
+
+def test_module_prefixed_id_from_fresh_process():
+    code = "import gymnasium as gym; env = gym.make('ifo_bench:IfO/Hopper-pixels-v0'); print(env.reset(seed=0)[0].shape)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip().splitlines()[-1] == "(4, 64, 64)"
+
+
+@pytest.mark.parametrize("bad_id", ["IfO/Hoper-v0", "IfO/Hopper-v1", "IfO/NoSuchTask-pixels-v0"])
+def test_unknown_id_lists_our_ids(bad_id):
+    with pytest.raises(gym.error.Error) as info:
+        ifo_bench.make(bad_id)
+    assert isinstance(info.value, (gym.error.NameNotFound, gym.error.VersionNotFound))
+    for env_id in ifo_bench.ENV_IDS:
+        assert env_id in str(info.value)
+
+
+# ---------------------------------------------------------------- spaces and conventions
+def test_check_env_passes(any_env_id):
+    env = gym.make(any_env_id, render_mode="rgb_array")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*infinity.*")  # pendulum velocities are unbounded
+        check_env(env.unwrapped)
+    env.close()
+
+
+def test_state_observation(task):
+    env = gym.make(ifo_bench.env_id(task))
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs) and obs.dtype == np.float32
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert env.observation_space.contains(obs)
+    terms = {k: v for k, v in info.items() if k.startswith("reward_")}
+    assert terms, "reward terms belong in info"
+    assert sum(terms.values()) == pytest.approx(reward)
+    env.close()
+
+
+def test_pixel_observation_is_a_stack_of_four_frames(task):
+    env = gym.make(ifo_bench.env_id(task, "pixels"))
+    assert env.observation_space.shape == (4, 64, 64) and env.observation_space.dtype == np.uint8
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (4, 64, 64) and obs.dtype == np.uint8
+    assert all(np.array_equal(obs[0], obs[k]) for k in range(4)), "after reset every slot holds the first frame"
+    assert obs.min() < obs.max(), "the frame shows something"
+    rng = np.random.default_rng(0)
+    frames = [obs[-1]]
+    for _ in range(6):
+        new, _, terminated, _, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        frames.append(new[-1])
+        np.testing.assert_array_equal(new[:-1], obs[1:])  # shifted left, newest last
+        assert info["state"].shape == env.unwrapped.state_space.shape
+        obs = new
+        if terminated:
+            break
+    assert any(not np.array_equal(frames[0], f) for f in frames[1:]), "frames change as the robot moves"
+    env.close()
+
+
+def test_pixel_env_dynamics_equal_state_env(task):
+    pixels, state = gym.make(ifo_bench.env_id(task, "pixels")), gym.make(ifo_bench.env_id(task))
+    _, info = pixels.reset(seed=4)
+    obs, _ = state.reset(seed=4)
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        a = rng.uniform(-1, 1, state.action_space.shape).astype(np.float32)
+        _, r_pix, term_pix, _, info = pixels.step(a)
+        obs, r, term, _, _ = state.step(a)
+        np.testing.assert_array_equal(info["state"], obs)
+        assert (r_pix, term_pix) == (r, term)
+        if term:
+            break
+
+
+def test_render_rgb_array(task):
+    env = gym.make(ifo_bench.env_id(task), render_mode="rgb_array")
+    env.reset(seed=0)
+    image = env.render()
+    assert image.shape == (240, 320, 3) and image.dtype == np.uint8
+    env.close()
+
+
+def test_state_env_without_render_mode_cannot_render_frames():
+    env = gym.make("IfO/Hopper-v0")
+    env.reset(seed=0)
+    assert env.render() is None
+    with pytest.raises(RuntimeError, match="pixels"):
+        env.unwrapped.render_frame()
+
+
+# ---------------------------------------------------------------- determinism and isolation
+def test_same_seed_same_episode(any_env_id):
+    a, b = gym.make(any_env_id), gym.make(any_env_id)
+    assert same_trajectory(run_episode(a, seed=11), run_episode(b, seed=11))
+    assert same_trajectory(run_episode(a, seed=11), run_episode(a, seed=11)), "reseeding an used env repeats the episode"
+    assert not same_trajectory(run_episode(a, seed=11), run_episode(a, seed=12))
+
+
+def test_two_envs_in_one_process_do_not_share_state(task):
+    solo = run_episode(gym.make(ifo_bench.env_id(task)), seed=5, action_seed=1)
+    a, b = gym.make(ifo_bench.env_id(task)), gym.make(ifo_bench.env_id(task))
+    rng_a, rng_b = np.random.default_rng(1), np.random.default_rng(99)
+    obs, _ = a.reset(seed=5)
+    b.reset(seed=6)
+    interleaved = [obs]
+    for _ in range(40):
+        b.step(rng_b.uniform(-1, 1, b.action_space.shape).astype(np.float32))  # disturb the other env
+        obs, reward, terminated, truncated, _ = a.step(rng_a.uniform(-1, 1, a.action_space.shape).astype(np.float32))
+        interleaved.append((obs, reward, terminated))
+        if terminated or truncated:
+            break
+    assert same_trajectory(solo, interleaved)
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_make_vec(mode):
+    envs = gym.make_vec("IfO/Hopper-v0", num_envs=2, vectorization_mode=mode)
+    obs, _ = envs.reset(seed=[1, 2])
+    assert obs.shape == (2, 15)
+    for _ in range(50):  # long enough for sub-envs to terminate and autoreset
+        obs, rewards, terminated, truncated, info = envs.step(envs.action_space.sample())
+    assert obs.shape == (2, 15) and rewards.shape == (2,)
+    envs.close()
+
+
+def test_make_vec_pixels():
+    envs = gym.make_vec("IfO/InvertedPendulumSwingup-pixels-v0", num_envs=2, vectorization_mode="async")
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (2, 4, 64, 64) and obs.dtype == np.uint8
+    envs.close()
+
+
+# ---------------------------------------------------------------- simulator state and re-rendering
+def test_rerender_from_stored_state_is_byte_identical(task):
+    live = gym.make(ifo_bench.env_id(task, "pixels"))
+    fresh = gym.make(ifo_bench.env_id(task, "pixels")).unwrapped  # never reset
+    obs, _ = live.reset(seed=2)
+    np.testing.assert_array_equal(fresh.render_sim_state(live.unwrapped.get_sim_state()), obs[-1])
+    rng = np.random.default_rng(3)
+    for _ in range(25):
+        obs, _, terminated, _, _ = live.step(rng.uniform(-1, 1, live.action_space.shape).astype(np.float32))
+        np.testing.assert_array_equal(fresh.render_sim_state(live.unwrapped.get_sim_state()), obs[-1])
+        if terminated:
+            break
+
+
+def test_set_sim_state_rejects_wrong_shape():
+    env = gym.make("IfO/Hopper-pixels-v0").unwrapped
+    with pytest.raises(ValueError, match="sim_state has shape"):
+        env.set_sim_state(np.zeros(3))
+
+
+# ---------------------------------------------------------------- bad input
+@pytest.mark.parametrize(
+    "bad_action, message",
+    [
+        (np.zeros(7, dtype=np.float32), "shape"),
+        (np.zeros((1, 3), dtype=np.float32), "shape"),
+        (np.array([0.0, np.nan, 0.0], dtype=np.float32), "NaN"),
+        (np.array([np.inf, 0.0, 0.0], dtype=np.float32), "inf"),
+        ("not an action", "numeric"),
+    ],
+)
+def test_bad_action_raises_and_leaves_env_usable(bad_action, message):
+    env = gym.make("IfO/Hopper-v0")
+    reference = run_episode(gym.make("IfO/Hopper-v0"), seed=0, steps=10)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=message):
+        env.step(bad_action)
+    # The failed step changed nothing: the episode continues exactly as without it.
+    rng = np.random.default_rng(0)
+    for expected in reference[1:]:
+        obs, reward, terminated, _, _ = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        np.testing.assert_array_equal(obs, expected[0])
+        if terminated:
+            break
+
+
+def test_unknown_obs_type():
+    with pytest.raises(ValueError, match="obs_type"):
+        gym.make("IfO/Hopper-v0", obs_type="depth")
