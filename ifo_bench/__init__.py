@@ -6,4 +6,31 @@ __version__ = "0.1.0"
 
 register_envs()
 
-__all__ = ["ENV_IDS", "TASKS", "__version__", "env_id", "make", "register_envs"]
+from ifo_bench.demos import DemoIntegrityError, Trajectory, load_demos  # noqa: E402
+from ifo_bench.references import normalized_score, reference_returns  # noqa: E402
+
+
+
+def __getattr__(name: str):
+    # torch is imported only when an expert is asked for, so plain env use stays light.
+    if name == "load_expert":
+        from ifo_bench.experts import load_expert
+
+        return load_expert
+    raise AttributeError(f"module 'ifo_bench' has no attribute {name!r}")
+
+
+__all__ = [
+    "ENV_IDS",
+    "TASKS",
+    "DemoIntegrityError",
+    "Trajectory",
+    "__version__",
+    "env_id",
+    "load_demos",
+    "load_expert",
+    "make",
+    "normalized_score",
+    "reference_returns",
+    "register_envs",
+]

@@ -241,37 +241,42 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
         return to_grayscale(rgb)
 
     # ------------------------------------------------------------------ simulator state
-    def get_sim_state(self) -> np.ndarray:
-        """The robot's full kinematic state as one float64 vector.
+    def get_sim_state(self, velocities: bool = True) -> np.ndarray:
+        """The robot's kinematic state as one float64 vector.
 
-        Layout: base position (3), base orientation quaternion (4), base linear and
-        angular velocity (3 + 3), then the position and velocity of every joint of the
-        robot (including unactuated ones). Together with the task this fixes every
-        rendered pixel, so pixel demonstrations are stored as these vectors.
+        Layout: base position (3) and orientation quaternion (4), the position of every
+        joint of the robot (``n``, unactuated ones included); then, with ``velocities``,
+        base linear and angular velocity (3 + 3) and every joint velocity (``n``). The
+        positions alone (the first ``7 + n`` values) fix every rendered pixel, so pixel
+        demonstrations store just those.
         """
         robot = self._ensure_loaded()
         body = robot.main_body
         pos, orn = self._p.getBasePositionAndOrientation(body)
-        lin, ang = self._p.getBaseVelocity(body)
         joints = self._get_joint_states(body, range(self._p.getNumJoints(body)))
-        q = [s[0] for s in joints]
-        qd = [s[1] for s in joints]
-        return np.array([*pos, *orn, *lin, *ang, *q, *qd], dtype=np.float64)
+        parts = [*pos, *orn, *(s[0] for s in joints)]
+        if velocities:
+            lin, ang = self._p.getBaseVelocity(body)
+            parts += [*lin, *ang, *(s[1] for s in joints)]
+        return np.array(parts, dtype=np.float64)
 
     def set_sim_state(self, sim_state: np.ndarray) -> None:
-        """Put the robot in a state from :meth:`get_sim_state` (for re-rendering)."""
+        """Put the robot in a state from :meth:`get_sim_state`, with or without velocities
+        (missing velocities are set to zero)."""
         robot = self._ensure_loaded()
         body = robot.main_body
         n = self._p.getNumJoints(body)
         sim_state = np.asarray(sim_state, dtype=np.float64)
-        if sim_state.shape != (13 + 2 * n,):
+        if sim_state.shape not in ((7 + n,), (13 + 2 * n,)):
             raise ValueError(
-                f"sim_state has shape {sim_state.shape}, expected ({13 + 2 * n},) for {type(self).__name__}"
+                f"sim_state has shape {sim_state.shape}, expected ({7 + n},) or ({13 + 2 * n},) "
+                f"for {type(self).__name__} (see get_sim_state)"
             )
+        velocities = sim_state[7 + n :] if len(sim_state) > 7 + n else np.zeros(6 + n)
         self._p.resetBasePositionAndOrientation(body, sim_state[0:3].tolist(), sim_state[3:7].tolist())
-        self._p.resetBaseVelocity(body, sim_state[7:10].tolist(), sim_state[10:13].tolist())
+        self._p.resetBaseVelocity(body, velocities[0:3].tolist(), velocities[3:6].tolist())
         for j in range(n):
-            self._p.resetJointState(body, j, float(sim_state[13 + j]), float(sim_state[13 + n + j]))
+            self._p.resetJointState(body, j, float(sim_state[7 + j]), float(velocities[6 + j]))
 
     def render_sim_state(self, sim_state: np.ndarray) -> np.ndarray:
         """The grayscale frame an env shows in ``sim_state`` (leaves the env in that state)."""

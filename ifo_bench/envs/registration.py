@@ -19,6 +19,23 @@ def env_id(task: str, obs_type: str = "state") -> str:
     return f"IfO/{task}-v0" if obs_type == "state" else f"IfO/{task}-pixels-v0"
 
 
+def task_of(env_id_: str) -> str:
+    """The task of an ifo-bench id (``"IfO/Hopper-pixels-v0"`` -> ``"Hopper"``).
+
+    Raises ``ValueError`` listing the ids for anything that is not one of them.
+    """
+    for task in TASKS:
+        if env_id_ in (env_id(task), env_id(task, "pixels")):
+            return task
+    raise ValueError(f"unknown ifo-bench id {env_id_!r}; the ids are: {', '.join(ENV_IDS)}")
+
+
+def obs_type_of(env_id_: str) -> str:
+    """``"pixels"`` or ``"state"`` for an ifo-bench id."""
+    task_of(env_id_)
+    return "pixels" if env_id_.endswith("-pixels-v0") else "state"
+
+
 ENV_IDS: tuple[str, ...] = tuple(
     env_id(task, obs_type) for obs_type in ("state", "pixels") for task in TASKS
 )

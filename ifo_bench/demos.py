@@ -1,0 +1,249 @@
+"""Frozen state-only demonstrations: loading, verifying and regenerating them.
+
+Per task, ``ifo_bench/data/demos/<task>.npz`` holds the expert's episodes concatenated
+(arrays below) and ``<task>.json`` its manifest: seeds, lengths, returns, the expert's
+hash, the command that made the file, package versions and the file's sha256.
+
+=================  ====================  ===========================================
+array              shape                 meaning
+=================  ====================  ===========================================
+``episode_lengths``  (E,)                number of steps ``T_e`` of each episode
+``observations``   (Σ(T_e+1), obs_dim)   low-dim observations, reset one included
+``sim_states``     (Σ(T_e+1), 7 + n)     simulator positions, for re-rendering pixels
+``actions``        (ΣT_e, act_dim)       expert actions (GAIL only, by opt-in)
+``rewards``        (ΣT_e,)               rewards
+``terminated``     (ΣT_e,)               Gymnasium's terminated flag
+``truncated``      (ΣT_e,)               Gymnasium's truncated flag
+=================  ====================  ===========================================
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from ifo_bench.envs.registration import TASKS, env_id, obs_type_of, task_of
+from ifo_bench.fileio import atomic_write_bytes, atomic_write_json, deterministic_npz_bytes, sha256_of
+from ifo_bench.rollout import run_episode
+
+DEMO_DIR = Path(str(resources.files("ifo_bench"))) / "data" / "demos"
+DEMO_SEED_BASE = 10_000  # episode i of every task's demos is reset with seed DEMO_SEED_BASE + i
+N_DEMOS = 50
+FORMAT_VERSION = 1
+ARRAYS = ("episode_lengths", "observations", "sim_states", "actions", "rewards", "terminated", "truncated")
+
+
+class DemoIntegrityError(RuntimeError):
+    """A demo file is missing, truncated or not the file that was shipped."""
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One demonstration: ``observations`` has one row more than ``rewards``.
+
+    ``actions`` is ``None`` unless loaded with ``with_actions=True`` (GAIL's opt-in).
+    """
+
+    seed: int
+    observations: np.ndarray
+    rewards: np.ndarray
+    terminated: bool
+    truncated: bool
+    actions: np.ndarray | None = None
+
+    @property
+    def episode_return(self) -> float:
+        return float(self.rewards.sum())
+
+    def __len__(self) -> int:
+        return len(self.rewards)
+
+
+def _restore_hint(task: str) -> str:
+    return (
+        f"restore it by reinstalling ifo-bench (pip install --force-reinstall ifo-bench, or git checkout "
+        f"ifo_bench/data/demos in a clone), or rebuild it with: ifo-bench demos regenerate --task {task} --write"
+    )
+
+
+def manifest_path(task: str, directory: Path = DEMO_DIR) -> Path:
+    return Path(directory) / f"{task}.json"
+
+
+def read_manifest(task: str, directory: Path = DEMO_DIR) -> dict:
+    path = manifest_path(task, directory)
+    if not path.exists():
+        raise DemoIntegrityError(f"demo manifest {path} is missing; {_restore_hint(task)}")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise DemoIntegrityError(f"demo manifest {path} is not valid JSON ({exc}); {_restore_hint(task)}") from None
+
+
+def verify_task(task: str, directory: Path = DEMO_DIR) -> dict[str, np.ndarray]:
+    """Check a task's demo file against its manifest and return its arrays.
+
+    Raises :class:`DemoIntegrityError` naming the file, the expected and the actual hash
+    (or what else is wrong) and how to restore it.
+    """
+    manifest = read_manifest(task, directory)
+    (name, expected), = manifest["files"].items()
+    path = Path(directory) / name
+    if not path.exists():
+        raise DemoIntegrityError(f"demo file {path} is missing (expected sha256 {expected}); {_restore_hint(task)}")
+    actual = sha256_of(path)
+    if actual != expected:
+        raise DemoIntegrityError(
+            f"demo file {path} is corrupt or was modified: expected sha256 {expected}, got {actual}; "
+            f"{_restore_hint(task)}"
+        )
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {key: data[key] for key in ARRAYS}
+    lengths = arrays["episode_lengths"]
+    returns = np.add.reduceat(arrays["rewards"], np.r_[0, np.cumsum(lengths)[:-1]]) if len(lengths) else []
+    if lengths.tolist() != manifest["lengths"] or not np.allclose(returns, manifest["returns"], rtol=0, atol=1e-6):
+        raise DemoIntegrityError(
+            f"demo manifest {manifest_path(task, directory)} does not describe {path} (lengths or returns "
+            f"differ); {_restore_hint(task)}"
+        )
+    return arrays
+
+
+def _split(arrays: dict[str, np.ndarray]):
+    """Yield per-episode slices ``(e, obs_slice, step_slice)``."""
+    obs_start = step_start = 0
+    for e, length in enumerate(arrays["episode_lengths"]):
+        yield e, slice(obs_start, obs_start + length + 1), slice(step_start, step_start + length)
+        obs_start += length + 1
+        step_start += length
+
+
+def stack_frames(frames: np.ndarray, k: int) -> np.ndarray:
+    """``(T+1, H, W)`` frames -> ``(T+1, k, H, W)`` stacks of the last ``k``, newest last,
+    padded with the first frame: exactly the pixel env's observations."""
+    padded = np.concatenate([np.repeat(frames[:1], k - 1, axis=0), frames])
+    return np.stack([padded[i : i + len(frames)] for i in range(k)], axis=1)
+
+
+def load_demos(env_id_: str, n: int | None = None, with_actions: bool = False, directory: Path = DEMO_DIR):
+    """The first ``n`` (default: all) frozen demonstrations of ``env_id_``, state-only.
+
+    A pixel id gives the same episodes with observations re-rendered from the stored
+    simulator states as ``(T+1, 4, 64, 64)`` frame stacks, identical to what the pixel env
+    shows. ``with_actions=True`` adds the expert's actions: only agents that the paper
+    gives actions (GAIL) may ask for them.
+    """
+    task = task_of(env_id_)
+    manifest = read_manifest(task, directory)
+    arrays = verify_task(task, directory)
+    available = len(arrays["episode_lengths"])
+    if n is None:
+        n = available
+    if not 1 <= n <= available:
+        raise ValueError(f"{env_id_} has {available} demonstrations; asked for n={n}")
+    renderer = None
+    if obs_type_of(env_id_) == "pixels":
+        renderer = gym.make(env_id_).unwrapped
+    trajectories = []
+    for e, obs_slice, step_slice in _split(arrays):
+        if e >= n:
+            break
+        if renderer is None:
+            observations = arrays["observations"][obs_slice]
+        else:
+            frames = np.stack([renderer.render_sim_state(s) for s in arrays["sim_states"][obs_slice]])
+            observations = stack_frames(frames, renderer.frame_stack)
+        trajectories.append(
+            Trajectory(
+                seed=int(manifest["seeds"][e]),
+                observations=observations,
+                rewards=arrays["rewards"][step_slice],
+                terminated=bool(arrays["terminated"][step_slice][-1]),
+                truncated=bool(arrays["truncated"][step_slice][-1]),
+                actions=arrays["actions"][step_slice] if with_actions else None,
+            )
+        )
+    if renderer is not None:
+        renderer.close()
+    return trajectories
+
+
+def record_demos(task: str, n_episodes: int = N_DEMOS) -> tuple[dict[str, np.ndarray], list]:
+    """Roll out the frozen expert for the recorded seeds; returns the arrays and episodes."""
+    from ifo_bench.experts import load_expert
+
+    env = gym.make(env_id(task))
+    expert = load_expert(env_id(task))
+    episodes = [run_episode(env, expert, DEMO_SEED_BASE + i, record=True) for i in range(n_episodes)]
+    env.close()
+    arrays = {
+        "episode_lengths": np.array([ep.length for ep in episodes], dtype=np.int64),
+        "observations": np.concatenate([np.asarray(ep.observations, dtype=np.float32) for ep in episodes]),
+        "sim_states": np.concatenate([np.asarray(ep.sim_states, dtype=np.float64) for ep in episodes]),
+        "actions": np.concatenate([np.asarray(ep.actions, dtype=np.float32) for ep in episodes]),
+        "rewards": np.concatenate([np.asarray(ep.rewards, dtype=np.float64) for ep in episodes]),
+        "terminated": np.concatenate([np.asarray(ep.terminated, dtype=bool) for ep in episodes]),
+        "truncated": np.concatenate([np.asarray(ep.truncated, dtype=bool) for ep in episodes]),
+    }
+    return arrays, episodes
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import version
+
+    packages = {name: version(name) for name in ("ifo-bench", "numpy", "torch", "pybullet", "gymnasium")}
+    return {"python": platform.python_version(), "platform": f"{platform.system()} {platform.machine()}", **packages}
+
+
+def write_demos(task: str, n_episodes: int = N_DEMOS, directory: Path = DEMO_DIR) -> dict:
+    """Record and write a task's demo file and manifest (npz first, then the manifest)."""
+    from ifo_bench.experts import expert_path, expert_sha256
+
+    arrays, episodes = record_demos(task, n_episodes)
+    name = f"{task}.npz"
+    data = deterministic_npz_bytes(arrays)
+    atomic_write_bytes(Path(directory) / name, data)
+    manifest = {
+        "format_version": FORMAT_VERSION,
+        "task": task,
+        "env_id": env_id(task),
+        "episodes": n_episodes,
+        "seeds": [ep.seed for ep in episodes],
+        "lengths": [ep.length for ep in episodes],
+        "returns": [ep.episode_return for ep in episodes],
+        "expert": {"file": f"ifo_bench/data/experts/{expert_path(task).name}", "sha256": expert_sha256(env_id(task))},
+        "command": f"ifo-bench demos regenerate --task {task} --episodes {n_episodes} --write",
+        "versions": _versions(),
+        "files": {name: sha256_of(Path(directory) / name)},
+    }
+    atomic_write_json(manifest_path(task, directory), manifest)
+    return manifest
+
+
+def available_tasks(directory: Path = DEMO_DIR) -> list[str]:
+    return [task for task in TASKS if manifest_path(task, directory).exists()]
+
+
+def regenerate(task: str, n_episodes: int, directory: Path) -> tuple[bool, str]:
+    """Re-roll the frozen expert into ``directory`` and compare with the shipped demos.
+
+    Returns ``(identical, message)``: for the full episode count the files must be equal
+    byte for byte; for fewer episodes, every array of those episodes must be equal.
+    """
+    manifest = write_demos(task, n_episodes, directory)
+    shipped_manifest = read_manifest(task)
+    (name, shipped_hash), = shipped_manifest["files"].items()
+    new_hash = manifest["files"][name]
+    if n_episodes == shipped_manifest["episodes"]:
+        same = new_hash == shipped_hash
+        return same, f"{task}: sha256 {new_hash} {'==' if same else '!='} shipped {shipped_hash}"
+    shipped, new = verify_task(task), verify_task(task, directory)
+    # Every array is episodes concatenated, so the first episodes are a prefix.
+    same = all(np.array_equal(new[key], shipped[key][: len(new[key])]) for key in ARRAYS)
+    return same, f"{task}: first {n_episodes} episodes {'identical to' if same else 'DIFFER from'} the shipped file"

@@ -1,0 +1,76 @@
+"""The frozen experts: one small MLP policy per task, loadable with torch alone.
+
+Each ``ifo_bench/data/experts/<task>.pt`` holds the observation-normalization statistics
+and the layers of a deterministic policy trained once on the task's low-dimensional env by
+``scripts/train_expert.py`` (PPO) and exported by ``scripts/export_expert.py``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from ifo_bench.envs.registration import task_of
+
+_ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh}
+EXPERT_DIR = Path(str(resources.files("ifo_bench"))) / "data" / "experts"
+
+
+class ExpertPolicy(nn.Module):
+    """``obs -> action``: normalize the observation, run the MLP, clip to [-1, 1].
+
+    Call it with one observation or a batch, as a numpy array (returns numpy, float32) or
+    a tensor (returns a tensor). It acts on the low-dimensional state: in a pixel env, pass
+    ``info["state"]``.
+    """
+
+    def __init__(self, obs_mean, obs_var, clip_obs: float, epsilon: float, sizes: list[int], activation: str):
+        super().__init__()
+        self.register_buffer("obs_mean", torch.as_tensor(obs_mean, dtype=torch.float64))
+        self.register_buffer("obs_std", torch.sqrt(torch.as_tensor(obs_var, dtype=torch.float64) + epsilon))
+        self.clip_obs = clip_obs
+        layers: list[nn.Module] = []
+        for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+            layers.append(nn.Linear(n_in, n_out))
+            if i < len(sizes) - 2:
+                layers.append(_ACTIVATIONS[activation]())
+        self.net = nn.Sequential(*layers)
+
+    @torch.no_grad()
+    def forward(self, obs):
+        as_numpy = not isinstance(obs, torch.Tensor)
+        x = torch.as_tensor(np.asarray(obs) if as_numpy else obs, dtype=torch.float64)
+        x = torch.clamp((x - self.obs_mean) / self.obs_std, -self.clip_obs, self.clip_obs)
+        action = torch.clamp(self.net(x.to(torch.float32)), -1.0, 1.0)
+        return action.numpy() if as_numpy else action
+
+
+def expert_path(env_id: str) -> Path:
+    return EXPERT_DIR / f"{task_of(env_id)}.pt"
+
+
+def expert_sha256(env_id: str) -> str:
+    """The hash that identifies a frozen expert (recorded in every demo manifest)."""
+    return hashlib.sha256(expert_path(env_id).read_bytes()).hexdigest()
+
+
+def load_expert(env_id: str) -> ExpertPolicy:
+    """The frozen expert of ``env_id``'s task (a pixel id gives its task's expert)."""
+    path = expert_path(env_id)
+    if not path.exists():
+        raise FileNotFoundError(
+            f"no frozen expert for {task_of(env_id)} at {path}; reinstall ifo-bench, or train and export "
+            f"one: python scripts/train_expert.py --task {task_of(env_id)} && "
+            f"python scripts/export_expert.py --task {task_of(env_id)}"
+        )
+    blob = torch.load(path, map_location="cpu", weights_only=True)
+    policy = ExpertPolicy(
+        blob["obs_mean"], blob["obs_var"], blob["clip_obs"], blob["epsilon"], blob["sizes"], blob["activation"]
+    )
+    policy.net.load_state_dict(blob["layers"])
+    return policy.eval()

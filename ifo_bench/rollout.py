@@ -1,0 +1,70 @@
+"""Running a policy for one seeded episode: the single loop behind references and demos."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import gymnasium as gym
+import numpy as np
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass
+class Episode:
+    """One episode; ``observations`` and ``sim_states`` have one row more than ``actions``."""
+
+    seed: int
+    observations: list = field(default_factory=list)
+    sim_states: list = field(default_factory=list)
+    actions: list = field(default_factory=list)
+    rewards: list = field(default_factory=list)
+    terminated: list = field(default_factory=list)
+    truncated: list = field(default_factory=list)
+
+    @property
+    def episode_return(self) -> float:
+        return float(np.sum(self.rewards))
+
+    @property
+    def length(self) -> int:
+        return len(self.actions)
+
+
+class UniformRandomPolicy:
+    """Uniform actions in [-1, 1] from a generator seeded per episode: the random baseline."""
+
+    def __init__(self, action_dim: int, seed: int):
+        self.action_dim = action_dim
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, size=self.action_dim).astype(np.float32)
+
+
+def run_episode(env: gym.Env, policy: Policy, seed: int, record: bool = False) -> Episode:
+    """Reset ``env`` with ``seed`` and act with ``policy`` until the episode ends.
+
+    With ``record``, every observation, simulator position state (for re-rendering) and
+    action is kept; otherwise only rewards and end flags.
+    """
+    episode = Episode(seed=seed)
+    base = env.unwrapped
+    obs, _ = env.reset(seed=seed)
+    if record:
+        episode.observations.append(obs)
+        episode.sim_states.append(base.get_sim_state(velocities=False))
+    done = False
+    while not done:
+        action = np.asarray(policy(obs), dtype=np.float32)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        episode.rewards.append(float(reward))
+        episode.terminated.append(bool(terminated))
+        episode.truncated.append(bool(truncated))
+        episode.actions.append(action)
+        if record:
+            episode.observations.append(obs)
+            episode.sim_states.append(base.get_sim_state(velocities=False))
+        done = terminated or truncated
+    return episode
