@@ -79,13 +79,13 @@ def cmd_demos_regenerate(args: argparse.Namespace) -> int:
     import tempfile
     from pathlib import Path
 
-    from ifo_bench.demos import DEMO_DIR, N_DEMOS, regenerate, write_demos
+    from ifo_bench.demos import N_DEMOS, regenerate, write_demos
 
     status = 0
     for task in args.task:
         episodes = args.episodes or N_DEMOS
         if args.write:
-            manifest = write_demos(task, episodes, DEMO_DIR)
+            manifest = write_demos(task, episodes)
             console.print(f"{task}: wrote {episodes} episodes, sha256 {next(iter(manifest['files'].values()))}")
             continue
         out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="ifo-bench-demos-"))
@@ -93,6 +93,10 @@ def cmd_demos_regenerate(args: argparse.Namespace) -> int:
         console.print(("[green]" if same else "[red]") + message + f"[/] (written to {out})")
         status |= 0 if same else 1
     return status
+
+
+def _mean_std(refs: dict, kind: str) -> str:
+    return f"{refs[kind]['mean']:.1f} ± {refs[kind]['std']:.1f}" if kind in refs else "-"
 
 
 def cmd_references(args: argparse.Namespace) -> int:
@@ -104,11 +108,116 @@ def cmd_references(args: argparse.Namespace) -> int:
         out.add_column(column, no_wrap=column != "command")
     for task in ifo_bench.TASKS:
         refs = table.get(task, {})
-        cell = lambda kind: f"{refs[kind]['mean']:.1f} ± {refs[kind]['std']:.1f}" if kind in refs else "-"
         commands = "; ".join(refs[k]["command"] for k in ("random", "expert") if k in refs)
         episodes = "/".join(str(refs[k]["episodes"]) for k in ("random", "expert") if k in refs) or "-"
-        out.add_row(task, cell("random"), cell("expert"), episodes, commands)
+        out.add_row(task, _mean_std(refs, "random"), _mean_std(refs, "expert"), episodes, commands)
     console.print(out)
+    return 0
+
+
+def cmd_agents(args: argparse.Namespace) -> int:
+    from ifo_bench.agent import registered_agents
+
+    table = Table(title="ifo-bench agents (entry-point group ifo_bench.agents)")
+    for column in ("name", "entry point", "version"):
+        table.add_column(column, no_wrap=True)
+    for name, ep in sorted(registered_agents().items()):
+        try:
+            version = str(getattr(ep.load(), "version", "?"))
+        except Exception as exc:  # a broken plug-in is listed, not fatal
+            version = f"[red]cannot load: {exc}[/red]"
+        table.add_row(name, ep.value, version)
+    console.print(table)
+    console.print("Any agent also runs as module:Class or path/to/agent.py.")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from ifo_bench.agent import resolve_agent
+    from ifo_bench.aggregate import per_task
+    from ifo_bench.evaluate import pending_runs, sweep
+    from ifo_bench.protocol import get_protocol
+
+    protocol = get_protocol(args.protocol)
+    try:
+        agent = resolve_agent(args.agent)
+    except (LookupError, FileNotFoundError, TypeError, ValueError, ImportError) as exc:
+        console.print(f"[red]{exc}[/red]")
+        return 2
+    env_ids = [ifo_bench.env_id(t, args.obs) for t in args.tasks] if args.tasks else None
+    runs = protocol.runs(env_ids, args.demos, args.seeds)
+    output = Path(args.output or f"results/{agent.name}-{protocol.name}.csv")
+    todo = pending_runs(output, agent, protocol.name, runs, args.retry_failed)
+    console.print(
+        f"{agent.name} {agent.version}: {len(runs)} runs of the {protocol.name} protocol, "
+        f"{len(runs) - len(todo)} already in {output}, {len(todo)} to run "
+        f"({args.backend}, {args.workers} worker{'s' if args.workers != 1 else ''})"
+    )
+    failed = 0
+    with Progress(
+        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console
+    ) as progress:
+        bar = progress.add_task("runs", total=len(todo))
+
+        def on_row(row):
+            nonlocal failed
+            if row["status"] != "ok":
+                failed += 1
+                progress.console.print(f"[red]failed[/red] {row['env_id']} demos={row['n_demos']} seed={row['seed']}: {row['error']}")
+            else:
+                progress.console.print(
+                    f"{row['env_id']} demos={row['n_demos']} seed={row['seed']}: return {row['mean_return']:.1f}, "
+                    f"score {row['normalized_score']:.3f} ({row['env_steps']:,} env steps, {row['wall_time_s']:.0f} s)"
+                )
+            progress.advance(bar)
+
+        frame = sweep(args.agent, protocol.name, todo, output, args.workers, args.backend, args.address, on_row)
+    mine = frame[(frame["agent"] == agent.name) & (frame["protocol"] == protocol.name)]
+    stats = per_task(mine)
+    summary = Table(title=f"{agent.name}: normalized score, mean ± std over seeds ({output})")
+    for column in ("task", "obs", "demos", "score", "seeds"):
+        summary.add_column(column, justify="right" if column in ("score", "seeds") else "left")
+    for row in stats.itertuples():
+        summary.add_row(row.task, row.obs_type, str(row.n_demos), f"{row.mean:.3f} ± {row.std:.3f}", str(row.seeds))
+    console.print(summary)
+    if failed:
+        console.print(f"[red]{failed} run(s) failed; their errors are in {output}[/red]")
+    return 1 if failed else 0
+
+
+def cmd_leaderboard(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifo_bench.leaderboard import rich_tables, write_outputs
+    from ifo_bench.results import read_results
+
+    frame = read_results(Path(args.file))
+    if frame.empty:
+        console.print(f"{args.file} has no rows yet; add some with: ifo-bench submit results.csv")
+        return 0
+    for table in rich_tables(frame):
+        console.print(table)
+    for path in write_outputs(frame, Path(args.file).parent):
+        console.print(f"wrote {path}")
+    return 0
+
+
+def cmd_submit(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifo_bench.leaderboard import submit
+    from ifo_bench.results import ResultsError
+
+    try:
+        added, same = submit(Path(args.results), Path(args.leaderboard))
+    except ResultsError as exc:
+        console.print(f"[red]refused: {exc}[/red]")
+        return 1
+    console.print(f"{added} row(s) added to {args.leaderboard}, {same} already there")
     return 0
 
 
@@ -144,6 +253,32 @@ def build_parser() -> argparse.ArgumentParser:
     refs.add_argument("--task", nargs="+", default=list(ifo_bench.TASKS), choices=list(ifo_bench.TASKS))
     refs.add_argument("--which", nargs="+", default=["random", "expert"], choices=["random", "expert"])
     refs.set_defaults(func=cmd_references)
+
+    agents = sub.add_parser("agents", help="list the agents available by name")
+    agents.set_defaults(func=cmd_agents)
+
+    evaluate = sub.add_parser("evaluate", help="run the protocol for an agent and write one CSV row per run")
+    evaluate.add_argument("agent", help="an agent name (see ifo-bench agents), module:Class, or path/to/agent.py")
+    evaluate.add_argument("--protocol", default="quick", choices=["quick", "full"])
+    evaluate.add_argument("--tasks", nargs="+", choices=list(ifo_bench.TASKS), help="restrict to these tasks")
+    evaluate.add_argument("--obs", choices=["state", "pixels"], default="state", help="with --tasks: which variant")
+    evaluate.add_argument("--demos", nargs="+", type=int, help="restrict to these demo counts")
+    evaluate.add_argument("--seeds", nargs="+", type=int, help="restrict to these seeds")
+    evaluate.add_argument("--output", help="results CSV (default: results/<agent>-<protocol>.csv); re-running resumes")
+    evaluate.add_argument("--workers", type=int, default=1, help="local worker processes")
+    evaluate.add_argument("--backend", choices=["local", "ray"], default="local")
+    evaluate.add_argument("--address", help="Ray cluster address (with --backend ray; default: start a local one)")
+    evaluate.add_argument("--retry-failed", action="store_true", help="re-run runs recorded as failed")
+    evaluate.set_defaults(func=cmd_evaluate)
+
+    board = sub.add_parser("leaderboard", help="print the leaderboard and write its tables and plots")
+    board.add_argument("--file", default="leaderboard/leaderboard.csv")
+    board.set_defaults(func=cmd_leaderboard)
+
+    submit = sub.add_parser("submit", help="validate a results CSV and merge it into the leaderboard")
+    submit.add_argument("results")
+    submit.add_argument("--leaderboard", default="leaderboard/leaderboard.csv")
+    submit.set_defaults(func=cmd_submit)
     return parser
 
 

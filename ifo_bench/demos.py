@@ -72,11 +72,16 @@ def _restore_hint(task: str) -> str:
     )
 
 
-def manifest_path(task: str, directory: Path = DEMO_DIR) -> Path:
-    return Path(directory) / f"{task}.json"
+def _dir(directory: Path | None) -> Path:
+    """The demo folder: ``directory`` if given, else the package's (looked up at call time)."""
+    return Path(directory) if directory is not None else DEMO_DIR
 
 
-def read_manifest(task: str, directory: Path = DEMO_DIR) -> dict:
+def manifest_path(task: str, directory: Path | None = None) -> Path:
+    return _dir(directory) / f"{task}.json"
+
+
+def read_manifest(task: str, directory: Path | None = None) -> dict:
     path = manifest_path(task, directory)
     if not path.exists():
         raise DemoIntegrityError(f"demo manifest {path} is missing; {_restore_hint(task)}")
@@ -86,7 +91,7 @@ def read_manifest(task: str, directory: Path = DEMO_DIR) -> dict:
         raise DemoIntegrityError(f"demo manifest {path} is not valid JSON ({exc}); {_restore_hint(task)}") from None
 
 
-def verify_task(task: str, directory: Path = DEMO_DIR) -> dict[str, np.ndarray]:
+def verify_task(task: str, directory: Path | None = None) -> dict[str, np.ndarray]:
     """Check a task's demo file against its manifest and return its arrays.
 
     Raises :class:`DemoIntegrityError` naming the file, the expected and the actual hash
@@ -94,7 +99,7 @@ def verify_task(task: str, directory: Path = DEMO_DIR) -> dict[str, np.ndarray]:
     """
     manifest = read_manifest(task, directory)
     (name, expected), = manifest["files"].items()
-    path = Path(directory) / name
+    path = _dir(directory) / name
     if not path.exists():
         raise DemoIntegrityError(f"demo file {path} is missing (expected sha256 {expected}); {_restore_hint(task)}")
     actual = sha256_of(path)
@@ -131,7 +136,7 @@ def stack_frames(frames: np.ndarray, k: int) -> np.ndarray:
     return np.stack([padded[i : i + len(frames)] for i in range(k)], axis=1)
 
 
-def load_demos(env_id_: str, n: int | None = None, with_actions: bool = False, directory: Path = DEMO_DIR):
+def load_demos(env_id_: str, n: int | None = None, with_actions: bool = False, directory: Path | None = None):
     """The first ``n`` (default: all) frozen demonstrations of ``env_id_``, state-only.
 
     A pixel id gives the same episodes with observations re-rendered from the stored
@@ -201,14 +206,14 @@ def _versions() -> dict[str, str]:
     return {"python": platform.python_version(), "platform": f"{platform.system()} {platform.machine()}", **packages}
 
 
-def write_demos(task: str, n_episodes: int = N_DEMOS, directory: Path = DEMO_DIR) -> dict:
+def write_demos(task: str, n_episodes: int = N_DEMOS, directory: Path | None = None) -> dict:
     """Record and write a task's demo file and manifest (npz first, then the manifest)."""
     from ifo_bench.experts import expert_path, expert_sha256
 
     arrays, episodes = record_demos(task, n_episodes)
     name = f"{task}.npz"
     data = deterministic_npz_bytes(arrays)
-    atomic_write_bytes(Path(directory) / name, data)
+    atomic_write_bytes(_dir(directory) / name, data)
     manifest = {
         "format_version": FORMAT_VERSION,
         "task": task,
@@ -217,16 +222,19 @@ def write_demos(task: str, n_episodes: int = N_DEMOS, directory: Path = DEMO_DIR
         "seeds": [ep.seed for ep in episodes],
         "lengths": [ep.length for ep in episodes],
         "returns": [ep.episode_return for ep in episodes],
-        "expert": {"file": f"ifo_bench/data/experts/{expert_path(task).name}", "sha256": expert_sha256(env_id(task))},
+        "expert": {
+            "file": f"ifo_bench/data/experts/{expert_path(env_id(task)).name}",
+            "sha256": expert_sha256(env_id(task)),
+        },
         "command": f"ifo-bench demos regenerate --task {task} --episodes {n_episodes} --write",
         "versions": _versions(),
-        "files": {name: sha256_of(Path(directory) / name)},
+        "files": {name: sha256_of(_dir(directory) / name)},
     }
     atomic_write_json(manifest_path(task, directory), manifest)
     return manifest
 
 
-def available_tasks(directory: Path = DEMO_DIR) -> list[str]:
+def available_tasks(directory: Path | None = None) -> list[str]:
     return [task for task in TASKS if manifest_path(task, directory).exists()]
 
 

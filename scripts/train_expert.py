@@ -7,10 +7,10 @@
 Hyperparameters are in ``scripts/expert_config.json`` (rl-baselines3-zoo's, see there).
 Every ``--checkpoint-every`` steps the model, the observation-normalization statistics and
 a progress record are written atomically to ``<run-dir>/<task>/`` and the checkpoint is
-evaluated (10 deterministic episodes, seeds apart from every protocol seed) into
+evaluated (deterministic episodes, seeds apart from every protocol seed) into
 ``eval_log.csv``; the best checkpoint so far is kept as ``best_model.zip`` +
 ``best_vecnormalize.pkl``. PPO keeps no replay buffer, so a run killed at any point resumes
-exactly from its last checkpoint, in this session or a later one.
+from its last checkpoint, in this session or a later one.
 """
 
 from __future__ import annotations
@@ -40,8 +40,9 @@ def _schedule(value):
     return value
 
 
-def _ppo_kwargs(cfg: dict) -> dict:
-    kwargs = {k: _schedule(v) for k, v in cfg.items() if k not in ("n_timesteps", "n_envs", "policy_kwargs")}
+def _algo_kwargs(cfg: dict) -> dict:
+    skip = ("n_timesteps", "n_envs", "policy_kwargs", "eval_episodes")
+    kwargs = {k: _schedule(v) for k, v in cfg.items() if k not in skip}
     policy_kwargs = dict(cfg.get("policy_kwargs", {}))
     if "activation_fn" in policy_kwargs:
         policy_kwargs["activation_fn"] = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}[policy_kwargs["activation_fn"]]
@@ -49,7 +50,7 @@ def _ppo_kwargs(cfg: dict) -> dict:
     return kwargs
 
 
-def evaluate(model, obs_rms, clip_obs: float, task: str, episodes: int, seed: int) -> list[float]:
+def evaluate(model, venv, task: str, episodes: int, seed: int) -> list[float]:
     """Deterministic returns of ``model`` with frozen observation normalization."""
     env = gym.make(ifo_bench.env_id(task))
     returns = []
@@ -57,8 +58,7 @@ def evaluate(model, obs_rms, clip_obs: float, task: str, episodes: int, seed: in
         obs, _ = env.reset(seed=seed + i)
         done, total = False, 0.0
         while not done:
-            norm = np.clip((obs - obs_rms.mean) / np.sqrt(obs_rms.var + 1e-8), -clip_obs, clip_obs)
-            action, _ = model.predict(norm.astype(np.float32), deterministic=True)
+            action, _ = model.predict(venv.normalize_obs(obs).astype(np.float32), deterministic=True)
             obs, reward, terminated, truncated, _ = env.step(action)
             total += float(reward)
             done = terminated or truncated
@@ -74,35 +74,43 @@ def _atomic(path: Path, write) -> None:
     os.replace(tmp, path)
 
 
-def train(task: str, run_dir: Path, checkpoint_every: int, eval_episodes: int) -> None:
+def _make_or_resume(task: str, cfg: dict, run_dir: Path, timesteps: int):
+    """The model and its (normalizing) vector env, new or loaded from the last checkpoint."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
+    venv = make_vec_env(ifo_bench.env_id(task), n_envs=cfg["n_envs"], seed=TRAIN_SEED + timesteps)
+    if timesteps and (run_dir / "model.zip").exists():
+        venv = VecNormalize.load(str(run_dir / "vecnormalize.pkl"), venv)
+        model = PPO.load(run_dir / "model.zip", env=venv, device="cpu")
+        print(f"resumed {task} at {model.num_timesteps} steps", flush=True)
+        return model, venv
+    venv = VecNormalize(venv)
+    return PPO("MlpPolicy", venv, seed=TRAIN_SEED, device="cpu", verbose=0, **_algo_kwargs(cfg)), venv
+
+
+def _save_checkpoint(model, venv, run_dir: Path, prefix: str = "") -> None:
+    _atomic(run_dir / f"{prefix}model.zip", model.save)
+    _atomic(run_dir / f"{prefix}vecnormalize.pkl", lambda p: venv.save(str(p)))
+
+
+def train(task: str, run_dir: Path, checkpoint_every: int, eval_episodes: int) -> None:
     cfg = json.loads(CONFIG_PATH.read_text())[task]
+    eval_episodes = cfg.get("eval_episodes", eval_episodes)
     run_dir.mkdir(parents=True, exist_ok=True)
     progress_path = run_dir / "progress.json"
-    model_path, norm_path = run_dir / "model.zip", run_dir / "vecnormalize.pkl"
     progress = json.loads(progress_path.read_text()) if progress_path.exists() else {"timesteps": 0}
-    venv = make_vec_env(ifo_bench.env_id(task), n_envs=cfg["n_envs"], seed=TRAIN_SEED + progress["timesteps"])
-    if progress["timesteps"] and model_path.exists():
-        venv = VecNormalize.load(str(norm_path), venv)
-        model = PPO.load(model_path, env=venv, device="cpu")
-        print(f"resumed {task} at {model.num_timesteps} steps", flush=True)
-    else:
-        venv = VecNormalize(venv)
-        model = PPO("MlpPolicy", venv, seed=TRAIN_SEED, device="cpu", verbose=0, **_ppo_kwargs(cfg))
+    model, venv = _make_or_resume(task, cfg, run_dir, progress["timesteps"])
     log_path = run_dir / "eval_log.csv"
     while model.num_timesteps < cfg["n_timesteps"]:
         start = time.time()
         model.learn(checkpoint_every, reset_num_timesteps=False)
-        returns = evaluate(model, venv.obs_rms, venv.clip_obs, task, eval_episodes, EVAL_SEED_BASE + model.num_timesteps)
+        returns = evaluate(model, venv, task, eval_episodes, EVAL_SEED_BASE + model.num_timesteps)
         mean, std = float(np.mean(returns)), float(np.std(returns))
-        _atomic(model_path, model.save)
-        _atomic(norm_path, lambda p: venv.save(str(p)))
+        _save_checkpoint(model, venv, run_dir)
         if mean >= progress.get("best_eval_mean", -np.inf):
-            _atomic(run_dir / "best_model.zip", model.save)
-            _atomic(run_dir / "best_vecnormalize.pkl", lambda p: venv.save(str(p)))
+            _save_checkpoint(model, venv, run_dir, prefix="best_")
             progress.update(best_eval_mean=mean, best_timesteps=model.num_timesteps)
         new_log = not log_path.exists()
         with log_path.open("a", newline="") as f:

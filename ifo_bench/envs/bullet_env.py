@@ -39,6 +39,9 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 60}
+    #: Steps taken by every env of this process; the evaluator checks that an agent's own
+    #: count (through its budgeted envs) accounts for all of them.
+    steps_in_process: ClassVar[int] = 0
 
     # Set by each task.
     mjcf_file: ClassVar[str]
@@ -182,6 +185,7 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._robot is None:
             raise gym.error.ResetNeeded("Call reset() before step().")
         action = self._validate_action(action)
+        BulletEnv.steps_in_process += 1
         self._apply_action(action)
         self._step_simulation()
         state = self._compute_state()

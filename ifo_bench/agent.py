@@ -1,0 +1,173 @@
+"""The agent interface: what an IfO agent is given and what it must return.
+
+An agent is any object with a ``name``, a ``version`` and a method
+``train(context: TrainContext) -> Policy``. It gets the task's env factory (every env it
+makes shares one step budget, enforced), the state-only demonstrations, a seed and a
+logger, and returns a policy: a callable ``obs -> action``. The evaluator, not the agent,
+then measures that policy.
+
+Agents plug in three ways (see :func:`resolve_agent`): by name through the
+``ifo_bench.agents`` entry-point group, as ``module:Class``, or as a path to a ``.py`` file
+that defines one agent class (or an ``AGENT`` object).
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import inspect
+import logging
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import gymnasium as gym
+
+from ifo_bench.demos import Trajectory, load_demos
+from ifo_bench.rollout import Policy
+
+ENTRY_POINT_GROUP = "ifo_bench.agents"
+
+
+class BudgetExceeded(RuntimeError):
+    """Raised by an env when the agent has used up its environment-step budget."""
+
+
+class _StepCounter:
+    def __init__(self, budget: int):
+        self.budget = budget
+        self.used = 0
+
+
+class BudgetedEnv(gym.Wrapper):
+    """Counts every ``step`` against a budget shared by all envs of one run."""
+
+    def __init__(self, env: gym.Env, counter: _StepCounter):
+        super().__init__(env)
+        self._counter = counter
+
+    def step(self, action):
+        if self._counter.used >= self._counter.budget:
+            raise BudgetExceeded(
+                f"the environment-step budget of {self._counter.budget:,} steps is used up; "
+                "an agent may not step its envs any further"
+            )
+        self._counter.used += 1
+        return self.env.step(action)
+
+
+@dataclass
+class TrainContext:
+    """Everything an agent gets for one run."""
+
+    env_id: str
+    task: str
+    obs_type: str
+    demos: list[Trajectory]
+    seed: int
+    budget: int
+    logger: logging.Logger
+    _counter: _StepCounter = field(repr=False, default=None)
+    _expert_actions: bool = field(repr=False, default=False)
+
+    def __post_init__(self):
+        if self._counter is None:
+            self._counter = _StepCounter(self.budget)
+
+    def make_env(self, **kwargs: Any) -> gym.Env:
+        """A new env of the task; its steps count against :attr:`budget`.
+
+        Agents must make every env this way: the evaluator fails a run whose process took
+        more env steps than its budgeted envs counted.
+        """
+        return BudgetedEnv(gym.make(self.env_id, **kwargs), self._counter)
+
+    def make_vec_env(self, num_envs: int, **kwargs: Any) -> gym.vector.VectorEnv:
+        """``num_envs`` budgeted envs in one synchronous vector env (each sub-step counts)."""
+        return gym.vector.SyncVectorEnv([lambda: self.make_env(**kwargs) for _ in range(num_envs)])
+
+    @property
+    def steps_used(self) -> int:
+        return self._counter.used
+
+    @property
+    def steps_left(self) -> int:
+        return self._counter.budget - self._counter.used
+
+    def demos_with_actions(self) -> list[Trajectory]:
+        """The demos with the expert's actions: only for agents that declare
+        ``uses_expert_actions = True`` (GAIL, the paper's upper reference); their rows are
+        marked in the results."""
+        if not self._expert_actions:
+            raise PermissionError(
+                "this agent did not declare uses_expert_actions = True; IfO agents get state-only demos"
+            )
+        return load_demos(self.env_id, n=len(self.demos), with_actions=True)
+
+
+@runtime_checkable
+class Agent(Protocol):
+    """The plug-in interface (a ``typing.Protocol``: no base class needed)."""
+
+    name: str
+    version: str
+
+    def train(self, context: TrainContext) -> Policy: ...
+
+
+# ---------------------------------------------------------------- resolution
+def registered_agents() -> dict[str, Any]:
+    """Entry points of the ``ifo_bench.agents`` group, by name (not loaded)."""
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def _instantiate(obj: Any, origin: str):
+    agent = obj() if inspect.isclass(obj) else obj
+    if not isinstance(agent, Agent):
+        raise TypeError(
+            f"{origin} is not an ifo-bench agent: it needs attributes 'name' and 'version' and a method "
+            "'train(context) -> policy' (see ifo_bench.agent.Agent)"
+        )
+    return agent
+
+
+def _from_file(path: Path):
+    spec = importlib.util.spec_from_file_location(f"ifo_bench_user_agent_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    if hasattr(module, "AGENT"):
+        return _instantiate(module.AGENT, f"{path}:AGENT")
+    classes = [
+        obj
+        for obj in vars(module).values()
+        if inspect.isclass(obj) and obj.__module__ == module.__name__ and callable(getattr(obj, "train", None))
+    ]
+    if len(classes) != 1:
+        raise ValueError(
+            f"{path} defines {len(classes)} agent classes; define exactly one, or an object named AGENT"
+        )
+    return _instantiate(classes[0], f"{path}:{classes[0].__name__}")
+
+
+def resolve_agent(spec: str):
+    """Turn ``spec`` (entry-point name, ``module:Class`` or ``path/to/agent.py``) into an agent.
+
+    An unknown name raises ``LookupError`` listing the available agents.
+    """
+    available = registered_agents()
+    if spec in available:
+        return _instantiate(available[spec].load(), f"entry point {spec!r}")
+    if spec.endswith(".py"):
+        path = Path(spec)
+        if not path.exists():
+            raise FileNotFoundError(f"agent file {spec} does not exist")
+        return _from_file(path)
+    if ":" in spec:
+        module_name, _, attr = spec.partition(":")
+        module = importlib.import_module(module_name)
+        return _instantiate(getattr(module, attr), spec)
+    raise LookupError(
+        f"unknown agent {spec!r}; available: {', '.join(sorted(available)) or '(none)'}; "
+        "or pass module:Class or a path to a .py file"
+    )

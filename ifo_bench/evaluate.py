@@ -1,0 +1,192 @@
+"""Running the protocol: one run per (task, demo count, seed), resumable, in parallel.
+
+Each finished run becomes one row in the output CSV, written atomically as soon as the run
+ends: a sweep killed at any point (even ``kill -9``) keeps every finished row and leaves no
+half-written one, and the same command resumes where it stopped (finished runs, failed
+ones included, are skipped; ``retry_failed`` re-runs the failed ones).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import logging
+import os
+import platform
+import random
+import subprocess
+import time
+import traceback
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Callable, Iterable
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+
+import ifo_bench
+from ifo_bench.agent import BudgetExceeded, TrainContext, resolve_agent
+from ifo_bench.envs.bullet_env import BulletEnv
+from ifo_bench.demos import load_demos
+from ifo_bench.envs.registration import obs_type_of, task_of
+from ifo_bench.protocol import get_protocol
+from ifo_bench.references import normalized_score
+from ifo_bench.results import KEY, append_row, read_results
+from ifo_bench.rollout import run_episode
+
+
+def _git_commit() -> str:
+    """HEAD of the git checkout we run in, with ``-dirty`` if it has uncommitted changes."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
+        if head.returncode != 0:
+            return ""
+        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                                capture_output=True, text=True, timeout=5)
+        return head.stdout.strip() + ("-dirty" if status.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def _machine() -> str:
+    return f"{platform.node()} ({platform.system()} {platform.machine()}, {os.cpu_count()} CPUs)"
+
+
+def _seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    try:
+        import torch
+
+        torch.manual_seed(seed)
+    except ImportError:  # pragma: no cover - torch is a dependency
+        pass
+
+
+def evaluate_policy(env_id: str, policy, seeds: Iterable[int]) -> list[float]:
+    """Returns of ``policy`` on one episode per reset seed (outside any budget)."""
+    env = gym.make(env_id)
+    try:
+        return [run_episode(env, policy, seed).episode_return for seed in seeds]
+    finally:
+        env.close()
+
+
+def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed: int) -> dict:
+    """Train and evaluate one run; never raises: a failure is a row with ``status="failed"``."""
+    protocol = get_protocol(protocol_name)
+    row = {
+        "agent": agent_spec, "agent_version": "", "protocol": protocol_name, "env_id": env_id,
+        "task": task_of(env_id), "obs_type": obs_type_of(env_id), "n_demos": n_demos, "seed": seed,
+        "budget": protocol.budget(env_id), "eval_episodes": protocol.eval_episodes,
+        "ifo_bench_version": ifo_bench.__version__, "git_commit": _git_commit(),
+        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"), "machine": _machine(),
+        "env_steps": 0, "error": "",
+    }
+    start = time.perf_counter()
+    context = None
+    try:
+        agent = resolve_agent(agent_spec)
+        row.update(agent=agent.name, agent_version=str(agent.version))
+        uses_actions = bool(getattr(agent, "uses_expert_actions", False))
+        row["uses_expert_actions"] = uses_actions
+        _seed_everything(seed)
+        context = TrainContext(
+            env_id=env_id, task=task_of(env_id), obs_type=obs_type_of(env_id),
+            demos=load_demos(env_id, n=n_demos), seed=seed, budget=protocol.budget(env_id),
+            logger=logging.getLogger(f"ifo_bench.run.{agent.name}.{task_of(env_id)}.{seed}"),
+            _expert_actions=uses_actions,
+        )
+        steps_before = BulletEnv.steps_in_process
+        policy = agent.train(context)
+        row["env_steps"] = context.steps_used
+        unaccounted = BulletEnv.steps_in_process - steps_before - context.steps_used
+        if unaccounted > 0:
+            raise BudgetExceeded(
+                f"the agent stepped {unaccounted:,} env steps outside its budgeted envs; make every env "
+                "with context.make_env() or context.make_vec_env()"
+            )
+        returns = evaluate_policy(env_id, policy, protocol.eval_seeds(seed))
+        row.update(
+            status="ok", mean_return=float(np.mean(returns)), std_return=float(np.std(returns)),
+            normalized_score=float(normalized_score(env_id, float(np.mean(returns)))),
+        )
+    except Exception as exc:  # the sweep goes on; the error is kept in the row
+        last = traceback.extract_tb(exc.__traceback__)[-1]
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:{last.lineno})")
+        if context is not None:
+            row["env_steps"] = context.steps_used
+    row["wall_time_s"] = round(time.perf_counter() - start, 2)
+    return row
+
+
+def run_key(agent_name: str, agent_version: str, protocol: str, env_id: str, n_demos: int, seed: int) -> tuple:
+    return (agent_name, str(agent_version), protocol, env_id, int(n_demos), int(seed))
+
+
+def pending_runs(output: Path, agent, protocol_name: str, runs, retry_failed: bool = False) -> list:
+    frame = read_results(output)
+    if not retry_failed:
+        finished = frame
+    else:
+        finished = frame[frame["status"] == "ok"]
+    done = {run_key(*(r[k] for k in KEY)) for _, r in finished.iterrows()}
+    return [r for r in runs if run_key(agent.name, agent.version, protocol_name, *r) not in done]
+
+
+def sweep(
+    agent_spec: str,
+    protocol_name: str,
+    runs: list[tuple[str, int, int]],
+    output: Path,
+    workers: int = 1,
+    backend: str = "local",
+    address: str | None = None,
+    on_row: Callable[[dict], None] | None = None,
+) -> pd.DataFrame:
+    """Run every ``(env_id, n_demos, seed)`` in ``runs`` and write each row to ``output``.
+
+    ``backend="local"`` uses ``workers`` local processes (1: in this process);
+    ``backend="ray"`` sends each run to a Ray cluster (``address``, default: a local one).
+    Results do not depend on the backend: each run is a pure function of its arguments.
+    """
+    args = [(agent_spec, protocol_name, *run) for run in runs]
+
+    def record(row):
+        append_row(output, row)
+        if on_row is not None:
+            on_row(row)
+
+    if backend == "ray":
+        _sweep_ray(args, address, record)
+    elif workers <= 1:
+        for a in args:
+            record(run_one(*a))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(run_one, *a) for a in args}
+            while futures:
+                done, futures = wait(futures, return_when=FIRST_COMPLETED)
+                for future in done:
+                    record(future.result())
+    return read_results(output)
+
+
+def _sweep_ray(args, address, record) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError('the ray backend needs the ray extra: pip install "ifo-bench[ray]"') from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
+    try:
+        remote = ray.remote(num_cpus=1)(run_one)
+        pending = [remote.remote(*a) for a in args]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                record(ray.get(ref))
+    finally:
+        if started_here:
+            ray.shutdown()

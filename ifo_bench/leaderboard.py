@@ -1,0 +1,160 @@
+"""The leaderboard: ``leaderboard/leaderboard.csv`` is the record; tables and plots come from it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+from rich.table import Table
+
+from ifo_bench.aggregate import across_tasks, per_task
+from ifo_bench.envs.registration import TASKS
+from ifo_bench.fileio import atomic_write_bytes
+from ifo_bench.results import KEY, read_results, validate, write_results
+
+LEADERBOARD_DIR = Path("leaderboard")
+LEADERBOARD_CSV = LEADERBOARD_DIR / "leaderboard.csv"
+
+
+def rich_tables(frame: pd.DataFrame) -> list[Table]:
+    """The paper's layout: agents × tasks, one table per observation type and demo count."""
+    stats = per_task(frame)
+    tables = []
+    for (obs_type, n_demos), group in stats.groupby(["obs_type", "n_demos"]):
+        table = Table(title=f"normalized score ({obs_type}, {n_demos} demos): mean ± std over seeds")
+        table.add_column("agent", no_wrap=True)
+        tasks = [t for t in TASKS if t in set(group["task"])]
+        for task in tasks:
+            table.add_column(task, justify="right", no_wrap=True)
+        for agent, rows in group.groupby("agent"):
+            cells = []
+            for task in tasks:
+                hit = rows[rows["task"] == task]
+                cells.append(
+                    f"{hit['mean'].iloc[0]:.2f} ± {hit['std'].iloc[0]:.2f} ({hit['seeds'].iloc[0]})" if len(hit) else "-"
+                )
+            table.add_row(agent, *cells)
+        tables.append(table)
+    return tables
+
+
+def markdown_table(frame: pd.DataFrame) -> str:
+    """Agents × tasks per demo count, plus the across-task IQM [95% CI], as Markdown."""
+    stats, agg = per_task(frame), across_tasks(frame)
+    lines = []
+    for (obs_type, n_demos), group in stats.groupby(["obs_type", "n_demos"]):
+        tasks = [t for t in TASKS if t in set(group["task"])]
+        lines.append(f"**{obs_type}, {n_demos} demos** (normalized score, mean ± std over seeds; IQM across tasks with 95% CI)\n")
+        lines.append("| agent | " + " | ".join(tasks) + " | IQM [95% CI] |")
+        lines.append("|---|" + "---:|" * (len(tasks) + 1))
+        for agent, rows in group.groupby("agent"):
+            cells = []
+            for task in tasks:
+                hit = rows[rows["task"] == task]
+                cells.append(f"{hit['mean'].iloc[0]:.2f} ± {hit['std'].iloc[0]:.2f}" if len(hit) else "-")
+            a = agg[(agg["agent"] == agent) & (agg["obs_type"] == obs_type) & (agg["n_demos"] == n_demos)].iloc[0]
+            cells.append(f"{a['iqm']:.2f} [{a['ci_low']:.2f}, {a['ci_high']:.2f}]")
+            lines.append(f"| {agent} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def plot(frame: pd.DataFrame, directory: Path) -> list[Path]:
+    """Normalized score against demo count per task (the paper's Figures 3 and 4: bars with
+    std error bars), and the across-task IQM with 95% CIs. Returns the written files."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    stats, agg = per_task(frame), across_tasks(frame)
+    written = []
+    for obs_type, group in stats.groupby("obs_type"):
+        tasks = [t for t in TASKS if t in set(group["task"])]
+        agents = sorted(group["agent"].unique())
+        fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.4), squeeze=False)
+        for ax, task in zip(axes[0], tasks):
+            rows = group[group["task"] == task]
+            counts = sorted(rows["n_demos"].unique())
+            width = 0.8 / len(agents)
+            for k, agent in enumerate(agents):
+                sub = rows[rows["agent"] == agent].set_index("n_demos").reindex(counts)
+                x = np.arange(len(counts)) + (k - (len(agents) - 1) / 2) * width
+                ax.bar(x, sub["mean"], width, yerr=sub["std"], capsize=2, label=agent)
+            ax.set_xticks(np.arange(len(counts)), [str(c) for c in counts])
+            ax.set_title(task)
+            ax.set_xlabel("number of demonstrated trajectories")
+            ax.axhline(1.0, color="k", lw=0.8)
+            ax.axhline(0.0, color="k", lw=0.5, ls=":")
+        axes[0][0].set_ylabel("normalized score")
+        axes[0][-1].legend(fontsize=7)
+        fig.tight_layout()
+        path = Path(directory) / f"scores_{obs_type}.png"
+        written.append(_save(fig, path))
+        plt.close(fig)
+    if not agg.empty:
+        fig, ax = plt.subplots(figsize=(6, 0.5 + 0.35 * len(agg)))
+        labels = [f"{r.agent} ({r.obs_type}, {r.n_demos} demos)" for r in agg.itertuples()]
+        ax.errorbar(agg["iqm"], np.arange(len(agg)), xerr=[agg["iqm"] - agg["ci_low"], agg["ci_high"] - agg["iqm"]],
+                    fmt="o", capsize=3)
+        ax.set_yticks(np.arange(len(agg)), labels)
+        ax.set_xlabel("IQM of normalized score across tasks (95% stratified-bootstrap CI)")
+        ax.axvline(1.0, color="k", lw=0.8)
+        ax.axvline(0.0, color="k", lw=0.5, ls=":")
+        fig.tight_layout()
+        written.append(_save(fig, Path(directory) / "iqm.png"))
+        plt.close(fig)
+    return written
+
+
+def _save(fig, path: Path) -> Path:
+    import io
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
+    atomic_write_bytes(path, buffer.getvalue())
+    return path
+
+
+def write_outputs(frame: pd.DataFrame, directory: Path = LEADERBOARD_DIR) -> list[Path]:
+    """The aggregate tables (CSV and Markdown) and the plots, next to the record."""
+    directory = Path(directory)
+    written = []
+    agg_path = directory / "aggregate.csv"
+    atomic_write_bytes(agg_path, across_tasks(frame).to_csv(index=False).encode())
+    per_task_path = directory / "per_task.csv"
+    atomic_write_bytes(per_task_path, per_task(frame).to_csv(index=False).encode())
+    md_path = directory / "leaderboard.md"
+    atomic_write_bytes(md_path, markdown_table(frame).encode())
+    written += [agg_path, per_task_path, md_path]
+    written += plot(frame, directory)
+    return written
+
+
+def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV) -> tuple[int, int]:
+    """Validate ``results`` and merge its rows into the leaderboard; ``(added, already there)``.
+
+    Nothing is written unless every row is valid. A row whose run is already on the
+    leaderboard with a different result is refused.
+    """
+    new = read_results(results)
+    validate(new, str(results))
+    board = read_results(leaderboard)
+    merged_keys = board.set_index(KEY).index if not board.empty else None
+    added, same = [], 0
+    for i, row in new.iterrows():
+        key = tuple(row[k] for k in KEY)
+        if merged_keys is not None and key in merged_keys:
+            old = board.set_index(KEY).loc[key]
+            if abs(float(old["mean_return"]) - float(row["mean_return"])) > 1e-9:
+                from ifo_bench.results import ResultsError
+
+                raise ResultsError(f"{results} row {i + 2}: this run is on the leaderboard with another result")
+            same += 1
+            continue
+        added.append(row)
+    if added:
+        frame = pd.concat([board, pd.DataFrame(added)], ignore_index=True) if not board.empty else pd.DataFrame(added)
+        write_results(leaderboard, frame)
+    return len(added), same

@@ -1,0 +1,75 @@
+"""The evaluation protocols, fixed in code: tasks, demo counts, seeds, budgets, evaluation.
+
+=========  ==========================================================================
+``quick``  the four low-dim tasks, 10 demos, seeds 0-2; fits one agent's sweep in about
+           two hours on a 2-core machine (with 2 workers)
+``full``   the paper's: all eight tasks, 1/5/10/25 demos, ten trials (seeds 0-9); for a
+           cluster
+=========  ==========================================================================
+
+Both evaluate the returned policy on ``eval_episodes`` episodes per run, calling it on each
+observation as returned (agents return their deterministic policy, e.g. the mean action),
+with reset seeds ``1_000_000 + 1000 * seed + i``: disjoint from the demo seeds
+(10,000-10,049), the reference seeds (20,000-30,099) and between runs. A run's demos are
+the first ``n_demos`` frozen demonstrations of its task, the same for every seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ifo_bench.envs.registration import TASKS, env_id, obs_type_of, task_of
+
+EVAL_SEED_BASE = 1_000_000
+
+#: Environment steps an agent may take per run, by task (pixel tasks get twice as many).
+STEP_BUDGETS = {
+    "InvertedPendulumSwingup": 500_000,
+    "InvertedDoublePendulum": 300_000,
+    "Hopper": 1_000_000,
+    "Walker2D": 1_000_000,
+}
+
+
+@dataclass(frozen=True)
+class Protocol:
+    name: str
+    env_ids: tuple[str, ...]
+    demo_counts: tuple[int, ...]
+    seeds: tuple[int, ...]
+    eval_episodes: int = 10
+    pixel_budget_factor: int = 2
+
+    def budget(self, env_id_: str) -> int:
+        factor = self.pixel_budget_factor if obs_type_of(env_id_) == "pixels" else 1
+        return STEP_BUDGETS[task_of(env_id_)] * factor
+
+    def eval_seeds(self, seed: int) -> list[int]:
+        return [EVAL_SEED_BASE + 1000 * seed + i for i in range(self.eval_episodes)]
+
+    def runs(self, env_ids=None, demo_counts=None, seeds=None) -> list[tuple[str, int, int]]:
+        """``(env_id, n_demos, seed)`` of every run, optionally restricted."""
+        return [
+            (e, n, s)
+            for e in (env_ids or self.env_ids)
+            for n in (demo_counts or self.demo_counts)
+            for s in (seeds or self.seeds)
+        ]
+
+
+LOW_DIM = tuple(env_id(t) for t in TASKS)
+PROTOCOLS = {
+    "quick": Protocol("quick", env_ids=LOW_DIM, demo_counts=(10,), seeds=(0, 1, 2)),
+    "full": Protocol(
+        "full",
+        env_ids=LOW_DIM + tuple(env_id(t, "pixels") for t in TASKS),
+        demo_counts=(1, 5, 10, 25),
+        seeds=tuple(range(10)),
+    ),
+}
+
+
+def get_protocol(name: str) -> Protocol:
+    if name not in PROTOCOLS:
+        raise ValueError(f"unknown protocol {name!r}; the protocols are: {', '.join(PROTOCOLS)}")
+    return PROTOCOLS[name]

@@ -1,0 +1,88 @@
+"""Freeze a trained expert: turn the best PPO checkpoint into ifo_bench/data/experts/<task>.pt.
+
+    python scripts/export_expert.py --task Hopper [--run-dir scripts/expert_runs] [--checkpoint best]
+
+The .pt file holds plain tensors and numbers (loadable with ``torch.load(weights_only=True)``,
+no stable-baselines3 needed): observation-normalization mean and variance, clip range, the
+policy MLP's layer sizes, activation and weights. The export is checked: on 2,000
+observations from the task, the exported policy's actions must equal stable-baselines3's
+deterministic ``predict`` to 1e-6.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+import ifo_bench
+from ifo_bench.experts import EXPERT_DIR, load_expert
+
+
+def export(task: str, run_dir: Path, checkpoint: str) -> Path:
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    prefix = "best_" if checkpoint == "best" else ""
+    model = PPO.load(run_dir / task / f"{prefix}model.zip", device="cpu")
+    env_id = ifo_bench.env_id(task)
+    norm = VecNormalize.load(str(run_dir / task / f"{prefix}vecnormalize.pkl"), DummyVecEnv([lambda: gym.make(env_id)]))
+    policy_net = model.policy.mlp_extractor.policy_net
+    linears = [m for m in policy_net if isinstance(m, torch.nn.Linear)] + [model.policy.action_net]
+    activation = {torch.nn.ReLU: "relu", torch.nn.Tanh: "tanh"}[type(policy_net[1])]
+    layers, index = {}, 0
+    for i, linear in enumerate(linears):
+        layers[f"{index}.weight"] = linear.weight.detach().clone()
+        layers[f"{index}.bias"] = linear.bias.detach().clone()
+        index += 2 if i < len(linears) - 1 else 1
+    progress = json.loads((run_dir / task / "progress.json").read_text())
+    blob = {
+        "format_version": 1,
+        "task": task,
+        "obs_mean": torch.as_tensor(norm.obs_rms.mean, dtype=torch.float64),
+        "obs_var": torch.as_tensor(norm.obs_rms.var, dtype=torch.float64),
+        "clip_obs": float(norm.clip_obs),
+        "epsilon": float(norm.epsilon),
+        "sizes": [linears[0].in_features] + [lin.out_features for lin in linears],
+        "activation": activation,
+        "layers": layers,
+        "trained_with": "PPO (stable-baselines3), scripts/train_expert.py, scripts/expert_config.json",
+        "checkpoint_timesteps": int(progress.get("best_timesteps" if checkpoint == "best" else "timesteps", -1)),
+    }
+    path = EXPERT_DIR / f"{task}.pt"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(blob, path)
+
+    # Check the export against stable-baselines3 on observations the expert itself visits.
+    expert, env = load_expert(env_id), gym.make(env_id)
+    obs, _ = env.reset(seed=123)
+    worst = 0.0
+    for _ in range(2000):
+        ours = expert(obs)
+        theirs, _ = model.predict(norm.normalize_obs(obs[None]).astype(np.float32), deterministic=True)
+        worst = max(worst, float(np.abs(ours - np.clip(theirs[0], -1, 1)).max()))
+        obs, _, terminated, truncated, _ = env.step(ours)
+        if terminated or truncated:
+            obs, _ = env.reset()
+    if worst > 1e-6:
+        raise SystemExit(f"export of {task} differs from stable-baselines3 by {worst}")
+    print(f"{task}: exported {path} (max action difference to sb3: {worst:.2e})")
+    return path
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--task", nargs="+", required=True, choices=list(ifo_bench.TASKS))
+    parser.add_argument("--run-dir", type=Path, default=Path("scripts/expert_runs"))
+    parser.add_argument("--checkpoint", choices=["best", "last"], default="best")
+    args = parser.parse_args()
+    for task in args.task:
+        export(task, args.run_dir, args.checkpoint)
+
+
+if __name__ == "__main__":
+    main()

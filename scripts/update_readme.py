@@ -1,0 +1,73 @@
+"""Regenerate the README's generated tables (between <!-- name --> and <!-- /name --> markers).
+
+    python scripts/update_readme.py
+
+- ``references``: per task, sizes, episode length, frozen random and expert returns and
+  demo counts, from ifo_bench/data (each number's command is in references.json and the
+  demo manifests);
+- ``leaderboard``: leaderboard/leaderboard.md, made by ``ifo-bench leaderboard``.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import gymnasium as gym
+
+import ifo_bench
+from ifo_bench.demos import available_tasks, read_manifest
+from ifo_bench.references import load_references
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _mean_std(refs: dict, kind: str) -> str:
+    return f"{refs[kind]['mean']:,.1f} ± {refs[kind]['std']:,.1f}" if kind in refs else "not yet frozen"
+
+
+def references_table() -> str:
+    refs, shipped = load_references(), set(available_tasks())
+    lines = [
+        "| task | obs | action | episode | random return | expert return | demos (mean return) |",
+        "|---|---:|---:|---|---:|---:|---:|",
+    ]
+    for task in ifo_bench.TASKS:
+        env = gym.make(ifo_bench.env_id(task))
+        r = refs.get(task, {})
+        if task in shipped:
+            m = read_manifest(task)
+            demos = f"{m['episodes']} ({sum(m['returns']) / len(m['returns']):,.1f})"
+        else:
+            demos = "not yet shipped"
+        lines.append(
+            f"| {task} | {env.observation_space.shape[0]} | {env.action_space.shape[0]} | "
+            f"≤ {env.spec.max_episode_steps} | {_mean_std(r, 'random')} | {_mean_std(r, 'expert')} | {demos} |"
+        )
+    lines.append("")
+    lines.append(
+        "Random and expert: 100 episodes each, `ifo-bench references compute --task T --which random|expert`; "
+        "demos: `ifo-bench demos regenerate --task T --write` (50 episodes, seeds 10000-10049)."
+    )
+    return "\n".join(lines)
+
+
+def leaderboard_table() -> str:
+    path = README.parent / "leaderboard" / "leaderboard.md"
+    if not path.exists():
+        return "No rows yet."
+    return path.read_text().strip() + "\n\n![Figure 3 layout](leaderboard/scores_state.png)"
+
+
+def main() -> None:
+    text = README.read_text()
+    for name, make in (("references", references_table), ("leaderboard", leaderboard_table)):
+        pattern = re.compile(rf"(<!-- {name} -->\n)(?:.*?\n)?(<!-- /{name} -->)", re.S)
+        if not pattern.search(text):
+            raise SystemExit(f"README.md has no <!-- {name} --> ... <!-- /{name} --> block")
+        text = pattern.sub(lambda m: m.group(1) + make() + "\n" + m.group(2), text)
+    README.write_text(text)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,162 @@
+"""The frozen demonstrations: format, state-only default, round trips, integrity, regeneration."""
+
+import shutil
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import ifo_bench
+from ifo_bench import demos as demo_module
+from ifo_bench.demos import N_DEMOS, DemoIntegrityError, load_demos, read_manifest, regenerate, verify_task
+from ifo_bench.experts import expert_sha256
+
+
+@pytest.mark.xfail(strict=True, reason="issue 3: the InvertedDoublePendulum, Hopper and Walker2D experts are still training")
+def test_all_four_tasks_ship_expert_references_and_demos():
+    from conftest import SHIPPED_TASKS
+
+    assert SHIPPED_TASKS == list(ifo_bench.TASKS)
+
+
+def test_every_task_ships_fifty_demos(shipped_task):
+    manifest = read_manifest(shipped_task)
+    arrays = verify_task(shipped_task)
+    assert manifest["episodes"] == len(arrays["episode_lengths"]) >= N_DEMOS
+    assert manifest["seeds"] == [demo_module.DEMO_SEED_BASE + i for i in range(manifest["episodes"])]
+    assert manifest["expert"]["sha256"] == expert_sha256(ifo_bench.env_id(shipped_task))
+    for key in ("command", "versions", "files", "lengths", "returns"):
+        assert key in manifest
+
+
+def test_shipped_data_is_small():
+    sizes = [p.stat().st_size for p in demo_module.DEMO_DIR.parent.rglob("*") if p.is_file()]
+    assert sum(sizes) < 40 * 2**20
+
+
+def test_state_only_by_default(shipped_task):
+    trajectories = load_demos(ifo_bench.env_id(shipped_task), n=3)
+    assert len(trajectories) == 3
+    env = gym.make(ifo_bench.env_id(shipped_task))
+    for traj in trajectories:
+        assert traj.actions is None
+        assert traj.observations.shape == (len(traj) + 1, *env.observation_space.shape)
+        assert traj.observations.dtype == np.float32
+        assert traj.terminated or traj.truncated
+
+
+def test_actions_only_by_opt_in(shipped_task):
+    (traj,) = load_demos(ifo_bench.env_id(shipped_task), n=1, with_actions=True)
+    assert traj.actions.shape == (len(traj), gym.make(ifo_bench.env_id(shipped_task)).action_space.shape[0])
+
+
+def test_replaying_recorded_actions_reproduces_the_demo(shipped_task):
+    """Determinism round trip: same seed + same actions -> the stored observations and rewards."""
+    (traj,) = load_demos(ifo_bench.env_id(shipped_task), n=1, with_actions=True)
+    env = gym.make(ifo_bench.env_id(shipped_task))
+    obs, _ = env.reset(seed=traj.seed)
+    np.testing.assert_array_equal(obs, traj.observations[0])
+    for t, action in enumerate(traj.actions):
+        obs, reward, terminated, truncated, _ = env.step(action)
+        np.testing.assert_array_equal(obs, traj.observations[t + 1])
+        assert reward == traj.rewards[t]
+    assert (terminated, truncated) == (traj.terminated, traj.truncated)
+
+
+def test_pixel_demos_equal_what_the_pixel_env_shows(shipped_task):
+    """Re-rendered from stored states, byte-identical to stepping the pixel env (first 150 steps)."""
+    (pix,) = load_demos(ifo_bench.env_id(shipped_task, "pixels"), n=1)
+    (traj,) = load_demos(ifo_bench.env_id(shipped_task), n=1, with_actions=True)
+    assert pix.observations.shape == (len(traj) + 1, 4, 64, 64) and pix.observations.dtype == np.uint8
+    np.testing.assert_array_equal(pix.rewards, traj.rewards)
+    env = gym.make(ifo_bench.env_id(shipped_task, "pixels"))
+    obs, _ = env.reset(seed=traj.seed)
+    np.testing.assert_array_equal(obs, pix.observations[0])
+    for t, action in enumerate(traj.actions[:150]):
+        obs, *_ = env.step(action)
+        np.testing.assert_array_equal(obs, pix.observations[t + 1])
+
+
+def test_expert_demos_are_expert_level(shipped_task):
+    manifest = read_manifest(shipped_task)
+    random, expert = ifo_bench.reference_returns(ifo_bench.env_id(shipped_task))
+    assert np.mean(manifest["returns"]) > random + 0.9 * (expert - random)
+
+
+def test_bad_n():
+    with pytest.raises(ValueError, match="demonstrations"):
+        load_demos("IfO/InvertedPendulumSwingup-v0", n=0)
+    with pytest.raises(ValueError, match="unknown ifo-bench id"):
+        load_demos("IfO/Nope-v0")
+
+
+# ---------------------------------------------------------------- integrity
+@pytest.fixture
+def demo_copy(tmp_path):
+    for path in demo_module.DEMO_DIR.iterdir():
+        shutil.copy(path, tmp_path / path.name)
+    return tmp_path
+
+
+def test_tampered_file_is_refused(demo_copy):
+    path = demo_copy / "InvertedPendulumSwingup.npz"
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    expected = read_manifest("InvertedPendulumSwingup")["files"]["InvertedPendulumSwingup.npz"]
+    with pytest.raises(DemoIntegrityError) as info:
+        load_demos("IfO/InvertedPendulumSwingup-v0", directory=demo_copy)
+    message = str(info.value)
+    assert str(path) in message and expected in message and "got" in message
+    assert "ifo-bench demos regenerate --task InvertedPendulumSwingup" in message
+
+
+def test_truncated_file_is_refused(demo_copy):
+    path = demo_copy / "InvertedPendulumSwingup.npz"
+    path.write_bytes(path.read_bytes()[:1000])
+    with pytest.raises(DemoIntegrityError, match="corrupt or was modified"):
+        load_demos("IfO/InvertedPendulumSwingup-pixels-v0", directory=demo_copy)
+
+
+def test_missing_file_is_refused(demo_copy):
+    (demo_copy / "InvertedPendulumSwingup.npz").unlink()
+    with pytest.raises(DemoIntegrityError, match="InvertedPendulumSwingup.npz is missing"):
+        load_demos("IfO/InvertedPendulumSwingup-v0", directory=demo_copy)
+
+
+def test_manifest_that_lies_about_returns_is_refused(demo_copy):
+    import json
+
+    path = demo_copy / "InvertedPendulumSwingup.json"
+    manifest = json.loads(path.read_text())
+    manifest["returns"][0] += 100.0
+    path.write_text(json.dumps(manifest))
+    with pytest.raises(DemoIntegrityError, match="does not describe"):
+        verify_task("InvertedPendulumSwingup", demo_copy)
+
+
+def test_cli_verify(capsys, monkeypatch, demo_copy):
+    from conftest import SHIPPED_TASKS
+
+    from ifo_bench.cli import main
+
+    assert main(["demos", "verify", "--task", *SHIPPED_TASKS]) == 0
+    (demo_copy / "InvertedPendulumSwingup.npz").write_bytes(b"garbage")
+    monkeypatch.setattr(demo_module, "DEMO_DIR", demo_copy)
+    assert main(["demos", "verify", "--task", *SHIPPED_TASKS]) == 1
+    assert "InvertedPendulumSwingup: demo file" in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------- regeneration
+def test_regenerate_short_reproduces_shipped_episodes(tmp_path, shipped_task):
+    same, message = regenerate(shipped_task, 2, tmp_path)
+    assert same, message
+    first = (tmp_path / f"{shipped_task}.npz").read_bytes()
+    same, _ = regenerate(shipped_task, 2, tmp_path)
+    assert same and (tmp_path / f"{shipped_task}.npz").read_bytes() == first, "regeneration is byte-stable"
+
+
+@pytest.mark.slow
+def test_regenerate_full_is_byte_identical(tmp_path, shipped_task):
+    same, message = regenerate(shipped_task, read_manifest(shipped_task)["episodes"], tmp_path)
+    assert same, message

@@ -1,0 +1,223 @@
+"""The protocol, agent plug-ins, ifo-bench evaluate, resume and fault handling."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+import ifo_bench
+from ifo_bench.agent import BudgetExceeded, TrainContext, resolve_agent
+from ifo_bench.cli import main
+from ifo_bench.envs.registration import task_of
+from ifo_bench.evaluate import run_one, sweep
+from ifo_bench.protocol import EVAL_SEED_BASE, PROTOCOLS, get_protocol
+from ifo_bench.references import EXPERT_EVAL_SEEDS, RANDOM_SEEDS
+from ifo_bench.results import COLUMNS, read_results
+
+REPO = Path(__file__).resolve().parents[1]
+EXAMPLE = REPO / "agents" / "example_linear_bco.py"
+from conftest import CHEAP_ENV_ID as TASK
+
+CHEAP_TASK = task_of(TASK)
+
+
+def write_agent(tmp_path, body: str, name="faulty") -> Path:
+    path = tmp_path / f"{name}.py"
+    path.write_text(textwrap.dedent(body))
+    return path
+
+
+# ---------------------------------------------------------------- protocol
+def test_protocols_are_fixed():
+    quick, full = PROTOCOLS["quick"], PROTOCOLS["full"]
+    assert quick.env_ids == tuple(ifo_bench.env_id(t) for t in ifo_bench.TASKS)
+    assert len(full.seeds) == 10 and len(full.demo_counts) > 1 and len(full.env_ids) == 8
+    for protocol in (quick, full):
+        for seed in protocol.seeds:
+            eval_seeds = set(protocol.eval_seeds(seed))
+            assert len(eval_seeds) == protocol.eval_episodes
+            assert not eval_seeds & set(range(10_000, 10_050))  # demo seeds
+            assert not eval_seeds & (set(RANDOM_SEEDS) | set(EXPERT_EVAL_SEEDS))
+    assert not set(full.eval_seeds(0)) & set(full.eval_seeds(1))
+    assert min(full.eval_seeds(0)) >= EVAL_SEED_BASE
+    with pytest.raises(ValueError, match="quick"):
+        get_protocol("nope")
+
+
+# ---------------------------------------------------------------- agents
+def test_agent_resolution_three_ways():
+    assert resolve_agent("random").name == "random"
+    assert resolve_agent("ifo_bench.baselines:ExpertAgent").name == "expert"
+    assert resolve_agent(str(EXAMPLE)).name == "example-linear-bco"
+
+
+def test_unknown_agent_lists_available(capsys):
+    with pytest.raises(LookupError, match="available: expert, random"):
+        resolve_agent("nope")
+    assert main(["evaluate", "nope"]) == 2
+    assert "available" in capsys.readouterr().out
+
+
+def test_agents_command_lists_builtins(capsys):
+    assert main(["agents"]) == 0
+    out = capsys.readouterr().out
+    assert "random" in out and "expert" in out
+
+
+def test_vector_env_steps_count_against_the_budget():
+    context = TrainContext(env_id=TASK, task=CHEAP_TASK, obs_type="state", demos=[], seed=0,
+                           budget=100, logger=None)
+    envs = context.make_vec_env(4)
+    envs.reset(seed=0)
+    for _ in range(5):
+        envs.step(envs.action_space.sample())
+    assert context.steps_used == 20
+
+
+def test_budget_is_enforced():
+    context = TrainContext(env_id=TASK, task=CHEAP_TASK, obs_type="state", demos=[], seed=0,
+                           budget=25, logger=None)
+    a, b = context.make_env(), context.make_env()
+    a.reset(seed=0)
+    b.reset(seed=0)
+    for i in range(25):
+        env = a if i % 2 else b
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    assert context.steps_used == 25 and context.steps_left == 0
+    with pytest.raises(BudgetExceeded, match="budget of 25"):
+        a.step(a.action_space.sample())
+
+
+def test_state_only_agents_cannot_read_actions():
+    context = TrainContext(env_id=TASK, task=CHEAP_TASK, obs_type="state",
+                           demos=ifo_bench.load_demos(TASK, n=1), seed=0, budget=1, logger=None)
+    assert all(d.actions is None for d in context.demos)
+    with pytest.raises(PermissionError, match="uses_expert_actions"):
+        context.demos_with_actions()
+
+
+# ---------------------------------------------------------------- runs and faults
+def test_example_agent_runs_and_improves_on_random():
+    if TASK != "IfO/InvertedDoublePendulum-v0":
+        pytest.skip("needs the double pendulum's frozen expert (issue 3)")
+    row = run_one(str(EXAMPLE), "quick", TASK, 10, 0)
+    assert row["status"] == "ok", row["error"]
+    assert 0 < row["env_steps"] <= row["budget"]
+    assert row["normalized_score"] > 0.5, "linear BCO balances the double pendulum (it scores about 1)"
+
+
+@pytest.mark.parametrize(
+    "body, error",
+    [
+        ("def train(self, context):\n        raise RuntimeError('boom')", "RuntimeError: boom"),
+        ("def train(self, context):\n        return lambda obs: np.full(1, np.nan, dtype=np.float32)", "NaN"),
+        ("def train(self, context):\n        return lambda obs: np.zeros(5, dtype=np.float32)", "shape"),
+        (
+            "def train(self, context):\n        env = context.make_env()\n        env.reset(seed=0)\n"
+            "        while True:\n            env.step(env.action_space.sample())",
+            "BudgetExceeded",
+        ),
+        (
+            "def train(self, context):\n        import gymnasium as gym\n        env = gym.make(context.env_id)\n"
+            "        env.reset(seed=0)\n        env.step(env.action_space.sample())\n"
+            "        return lambda obs: np.zeros(1, dtype=np.float32)",
+            "outside its budgeted envs",
+        ),
+    ],
+)
+def test_failures_are_recorded_and_the_sweep_goes_on(tmp_path, body, error, monkeypatch):
+    from ifo_bench import protocol
+
+    monkeypatch.setitem(protocol.STEP_BUDGETS, CHEAP_TASK, 2000)  # a budget quickly exhausted
+    monkeypatch.setitem(PROTOCOLS, "quick", PROTOCOLS["quick"].__class__(
+        "quick", PROTOCOLS["quick"].env_ids, (10,), (0, 1, 2), eval_episodes=2))
+    source = "import numpy as np\n\n\nclass Faulty:\n    name = 'faulty'\n    version = '0'\n\n    " + body + "\n"
+    path = tmp_path / "faulty.py"
+    path.write_text(source)
+    out = tmp_path / "results.csv"
+    frame = sweep(str(path), "quick", [(TASK, 10, 0), (TASK, 10, 1)], out)
+    assert list(frame["status"]) == ["failed", "failed"], "both runs are recorded; the sweep did not stop"
+    assert all(error in e for e in frame["error"])
+
+
+def test_resume_skips_finished_runs(tmp_path):
+    out = tmp_path / "r.csv"
+    assert main(["evaluate", "random", "--tasks", CHEAP_TASK, "--seeds", "0", "--output", str(out)]) == 0
+    first = read_results(out)
+    assert len(first) == 1 and list(first.columns) == COLUMNS
+    assert main(["evaluate", "random", "--tasks", CHEAP_TASK, "--seeds", "0", "1", "--output", str(out)]) == 0
+    second = read_results(out)
+    assert len(second) == 2
+    pd.testing.assert_series_equal(second.iloc[0], first.iloc[0], check_names=False)
+
+
+def test_kill_9_loses_no_row_and_leaves_none_half_written(tmp_path):
+    slow = write_agent(tmp_path, """
+        import time
+        import numpy as np
+
+        class Slow:
+            name = "slow"
+            version = "1"
+
+            def train(self, context):
+                time.sleep(1.5)
+                return lambda obs: np.zeros(1, dtype=np.float32)
+    """, name="slow")
+    out = tmp_path / "r.csv"
+    cmd = [sys.executable, "-m", "ifo_bench", "evaluate", str(slow), "--tasks", CHEAP_TASK,
+           "--demos", "10", "--output", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline and (not out.exists() or len(read_results(out)) < 1):
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    survived = read_results(out)
+    assert 1 <= len(survived) < 3 and (survived["status"] == "ok").all()
+    assert not list(tmp_path.glob("*.tmp")), "no temporary file is left behind"
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    final = read_results(out)
+    assert sorted(final["seed"]) == [0, 1, 2]
+    pd.testing.assert_frame_equal(final.iloc[: len(survived)], survived)
+
+
+def test_workers_give_the_same_results(tmp_path):
+    runs = [(TASK, 10, s) for s in (0, 1)]
+    one = sweep("random", "quick", runs, tmp_path / "a.csv", workers=1)
+    two = sweep("random", "quick", runs, tmp_path / "b.csv", workers=2)
+    cols = ["env_id", "seed", "mean_return", "normalized_score"]
+    pd.testing.assert_frame_equal(one[cols].sort_values("seed").reset_index(drop=True),
+                                  two[cols].sort_values("seed").reset_index(drop=True))
+
+
+def test_ray_backend_gives_identical_results(tmp_path):
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        runs = [(TASK, 10, s) for s in (0, 1)]
+        via_ray = sweep("random", "quick", runs, tmp_path / "ray.csv", backend="ray")
+    finally:
+        ray.shutdown()
+    local = sweep("random", "quick", runs, tmp_path / "local.csv")
+    cols = ["env_id", "seed", "status", "mean_return", "normalized_score"]
+    pd.testing.assert_frame_equal(via_ray[cols].sort_values("seed").reset_index(drop=True),
+                                  local[cols].sort_values("seed").reset_index(drop=True))
+
+
+@pytest.mark.slow
+def test_quick_protocol_random_and_expert_end_to_end(tmp_path):
+    out = tmp_path / "r.csv"
+    assert main(["evaluate", "random", "--output", str(out), "--workers", "2"]) == 0
+    assert main(["evaluate", "expert", "--output", str(out), "--workers", "2"]) == 0
+    frame = read_results(out)
+    scores = frame.groupby("agent")["normalized_score"].mean()
+    assert abs(scores["random"]) < 0.1 and abs(scores["expert"] - 1) < 0.1

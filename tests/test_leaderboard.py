@@ -1,0 +1,100 @@
+"""IQM and bootstrap CIs, the leaderboard outputs and submission validation."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import CHEAP_ENV_ID as TASK
+
+from ifo_bench.aggregate import iqm, per_task, stratified_bootstrap_ci
+from ifo_bench.cli import main
+from ifo_bench.leaderboard import submit
+from ifo_bench.results import ResultsError, read_results, write_results
+
+
+def test_iqm_matches_definition():
+    assert iqm(np.arange(8)) == pytest.approx(np.mean([2, 3, 4, 5]))
+    assert iqm([5.0]) == 5.0
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=40)
+    assert iqm(x) == pytest.approx(np.sort(x)[10:30].mean())
+
+
+def test_bootstrap_ci_contains_its_point_and_is_deterministic():
+    rng = np.random.default_rng(1)
+    by_task = [rng.normal(loc, 0.2, size=3) for loc in (0.2, 0.5, 0.9, 1.0)]
+    point, low, high = stratified_bootstrap_ci(by_task)
+    assert low <= point <= high and high - low > 0
+    assert stratified_bootstrap_ci(by_task) == (point, low, high)
+    same = [np.full(3, 0.7)] * 4
+    assert stratified_bootstrap_ci(same) == pytest.approx((0.7, 0.7, 0.7))
+
+
+def rows(agent="random", seeds=(0, 1, 2)):
+    """Real result rows: the random baseline on the cheapest task."""
+    from ifo_bench.evaluate import run_one
+
+    return pd.DataFrame([run_one(agent, "quick", TASK, 10, s) for s in seeds])
+
+
+@pytest.fixture(scope="module")
+def results_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("results") / "results.csv"
+    frame = pd.concat([rows("random"), rows("expert")], ignore_index=True)
+    write_results(path, frame)
+    return path
+
+
+def test_submit_merges_and_is_idempotent(tmp_path, results_file):
+    board = tmp_path / "leaderboard.csv"
+    assert submit(results_file, board) == (6, 0)
+    assert submit(results_file, board) == (0, 6)
+    assert len(read_results(board)) == 6
+
+
+@pytest.mark.parametrize(
+    "column, value, reason",
+    [
+        ("env_id", "IfO/Nope-v0", "unknown task"),
+        ("protocol", "weekly", "unknown protocol"),
+        ("seed", 77, "not a run of the quick protocol"),
+        ("normalized_score", 0.5, "does not match its mean_return"),
+        ("mean_return", 1e6, "does not match its mean_return"),
+        ("status", "failed", "only finished runs"),
+        ("env_steps", 10**9, "exceed the budget"),
+    ],
+)
+def test_bad_rows_are_refused_naming_row_and_reason(tmp_path, results_file, column, value, reason):
+    frame = read_results(results_file)
+    frame.loc[1, column] = value
+    bad = tmp_path / "bad.csv"
+    frame.to_csv(bad, index=False)
+    board = tmp_path / "leaderboard.csv"
+    write_results(board, read_results(results_file).iloc[:1])
+    before = board.read_bytes()
+    with pytest.raises(ResultsError, match=f"row 3 .*{reason}"):
+        submit(bad, board)
+    assert board.read_bytes() == before, "a refused submission changes nothing"
+
+
+def test_duplicates_and_malformed_files_are_refused(tmp_path, results_file, capsys):
+    frame = read_results(results_file)
+    dup = tmp_path / "dup.csv"
+    pd.concat([frame, frame.iloc[:1]]).to_csv(dup, index=False)
+    with pytest.raises(ResultsError, match="duplicate run"):
+        submit(dup, tmp_path / "board.csv")
+    broken = tmp_path / "broken.csv"
+    broken.write_text("agent,task\nx,y\n")
+    assert main(["submit", str(broken), "--leaderboard", str(tmp_path / "board.csv")]) == 1
+    assert "lacks the columns" in capsys.readouterr().out
+
+
+def test_leaderboard_outputs(tmp_path, results_file):
+    board = tmp_path / "leaderboard.csv"
+    submit(results_file, board)
+    assert main(["leaderboard", "--file", str(board)]) == 0
+    for name in ("leaderboard.md", "aggregate.csv", "per_task.csv", "scores_state.png", "iqm.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    agg = pd.read_csv(tmp_path / "aggregate.csv")
+    assert ((agg["ci_low"] <= agg["iqm"]) & (agg["iqm"] <= agg["ci_high"])).all()
+    stats = per_task(read_results(board)).set_index("agent")
+    assert abs(stats.loc["random", "mean"]) < 0.1 and abs(stats.loc["expert", "mean"] - 1) < 0.05
