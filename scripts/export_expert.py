@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -23,21 +24,36 @@ import ifo_bench
 from ifo_bench.experts import EXPERT_DIR, load_expert
 
 
+def _policy_layers(model) -> tuple[list[torch.nn.Linear], str]:
+    """The linear layers of a PPO or ARS policy, input to output, and its activation."""
+    if hasattr(model.policy, "mlp_extractor"):  # PPO: hidden layers, then the action head
+        hidden = model.policy.mlp_extractor.policy_net
+        linears = [m for m in hidden if isinstance(m, torch.nn.Linear)] + [model.policy.action_net]
+    else:  # ARS: one Sequential, linear for the LinearPolicy
+        hidden = model.policy.action_net
+        linears = [m for m in hidden if isinstance(m, torch.nn.Linear)]
+    activations = [type(m) for m in hidden if not isinstance(m, torch.nn.Linear)]
+    names = {torch.nn.ReLU: "relu", torch.nn.Tanh: "tanh"}
+    return linears, names[activations[0]] if activations else "relu"
+
+
 def export(task: str, run_dir: Path, checkpoint: str) -> Path:
-    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
+    sys.path.insert(0, str(Path(__file__).parent))
+    from train_expert import CONFIG_PATH, algorithm
+
     prefix = "best_" if checkpoint == "best" else ""
-    model = PPO.load(run_dir / task / f"{prefix}model.zip", device="cpu")
+    model = algorithm(json.loads(CONFIG_PATH.read_text())[task]).load(run_dir / task / f"{prefix}model.zip", device="cpu")
     env_id = ifo_bench.env_id(task)
     norm = VecNormalize.load(str(run_dir / task / f"{prefix}vecnormalize.pkl"), DummyVecEnv([lambda: gym.make(env_id)]))
-    policy_net = model.policy.mlp_extractor.policy_net
-    linears = [m for m in policy_net if isinstance(m, torch.nn.Linear)] + [model.policy.action_net]
-    activation = {torch.nn.ReLU: "relu", torch.nn.Tanh: "tanh"}[type(policy_net[1])]
+    linears, activation = _policy_layers(model)
     layers, index = {}, 0
     for i, linear in enumerate(linears):
         layers[f"{index}.weight"] = linear.weight.detach().clone()
-        layers[f"{index}.bias"] = linear.bias.detach().clone()
+        # ARS's linear policy has no bias: an all-zero one is the same function.
+        bias = linear.bias if linear.bias is not None else torch.zeros(linear.out_features)
+        layers[f"{index}.bias"] = bias.detach().clone()
         index += 2 if i < len(linears) - 1 else 1
     progress = json.loads((run_dir / task / "progress.json").read_text())
     blob = {
@@ -50,7 +66,8 @@ def export(task: str, run_dir: Path, checkpoint: str) -> Path:
         "sizes": [linears[0].in_features] + [lin.out_features for lin in linears],
         "activation": activation,
         "layers": layers,
-        "trained_with": "PPO (stable-baselines3), scripts/train_expert.py, scripts/expert_config.json",
+        "trained_with": {"PPO": "PPO (stable-baselines3)", "ARS": "ARS (sb3-contrib)"}[type(model).__name__]
+        + ", scripts/train_expert.py, scripts/expert_config.json",
         "checkpoint_timesteps": int(progress.get("best_timesteps" if checkpoint == "best" else "timesteps", -1)),
     }
     path = EXPERT_DIR / f"{task}.pt"

@@ -1,4 +1,5 @@
-"""Train the frozen expert of an ifo-bench task with PPO (stable-baselines3), resumably.
+"""Train the frozen expert of an ifo-bench task with PPO (stable-baselines3) or ARS
+(sb3-contrib, linear policy), resumably.
 
     pip install -e ".[train]"
     python scripts/train_expert.py --task Hopper            # trains, or resumes where it stopped
@@ -9,8 +10,8 @@ Every ``--checkpoint-every`` steps the model, the observation-normalization stat
 a progress record are written atomically to ``<run-dir>/<task>/`` and the checkpoint is
 evaluated (deterministic episodes, seeds apart from every protocol seed) into
 ``eval_log.csv``; the best checkpoint so far is kept as ``best_model.zip`` +
-``best_vecnormalize.pkl``. PPO keeps no replay buffer, so a run killed at any point resumes
-from its last checkpoint, in this session or a later one.
+``best_vecnormalize.pkl``. Neither algorithm keeps a replay buffer, so a run killed at any
+point resumes from its last checkpoint, in this session or a later one.
 """
 
 from __future__ import annotations
@@ -41,13 +42,25 @@ def _schedule(value):
 
 
 def _algo_kwargs(cfg: dict) -> dict:
-    skip = ("n_timesteps", "n_envs", "policy_kwargs", "eval_episodes")
+    skip = ("algo", "policy", "normalize_reward", "n_timesteps", "n_envs", "policy_kwargs", "eval_episodes")
     kwargs = {k: _schedule(v) for k, v in cfg.items() if k not in skip}
     policy_kwargs = dict(cfg.get("policy_kwargs", {}))
     if "activation_fn" in policy_kwargs:
         policy_kwargs["activation_fn"] = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}[policy_kwargs["activation_fn"]]
-    kwargs["policy_kwargs"] = policy_kwargs
+    if policy_kwargs:
+        kwargs["policy_kwargs"] = policy_kwargs
     return kwargs
+
+
+def algorithm(cfg: dict):
+    """The stable-baselines3 class a task's config names (PPO by default)."""
+    if cfg.get("algo", "ppo") == "ars":
+        from sb3_contrib import ARS
+
+        return ARS
+    from stable_baselines3 import PPO
+
+    return PPO
 
 
 def evaluate(model, venv, task: str, episodes: int, seed: int) -> list[float]:
@@ -76,18 +89,19 @@ def _atomic(path: Path, write) -> None:
 
 def _make_or_resume(task: str, cfg: dict, run_dir: Path, timesteps: int):
     """The model and its (normalizing) vector env, new or loaded from the last checkpoint."""
-    from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
+    cls = algorithm(cfg)
     venv = make_vec_env(ifo_bench.env_id(task), n_envs=cfg["n_envs"], seed=TRAIN_SEED + timesteps)
     if timesteps and (run_dir / "model.zip").exists():
         venv = VecNormalize.load(str(run_dir / "vecnormalize.pkl"), venv)
-        model = PPO.load(run_dir / "model.zip", env=venv, device="cpu")
+        model = cls.load(run_dir / "model.zip", env=venv, device="cpu")
         print(f"resumed {task} at {model.num_timesteps} steps", flush=True)
         return model, venv
-    venv = VecNormalize(venv)
-    return PPO("MlpPolicy", venv, seed=TRAIN_SEED, device="cpu", verbose=0, **_algo_kwargs(cfg)), venv
+    venv = VecNormalize(venv, norm_reward=cfg.get("normalize_reward", True))
+    policy = cfg.get("policy", "MlpPolicy")
+    return cls(policy, venv, seed=TRAIN_SEED, device="cpu", verbose=0, **_algo_kwargs(cfg)), venv
 
 
 def _save_checkpoint(model, venv, run_dir: Path, prefix: str = "") -> None:
