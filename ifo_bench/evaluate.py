@@ -36,12 +36,13 @@ from ifo_bench.rollout import run_episode
 
 
 def _git_commit() -> str:
-    """HEAD of the git checkout we run in, with ``-dirty`` if it has uncommitted changes."""
+    """HEAD of the git checkout we run in, with ``-dirty`` if the code that makes the result
+    (``ifo_bench/`` and ``agents/``) has uncommitted changes."""
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
         if head.returncode != 0:
             return ""
-        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "ifo_bench", "agents"],
                                 capture_output=True, text=True, timeout=5)
         return head.stdout.strip() + ("-dirty" if status.stdout.strip() else "")
     except (OSError, subprocess.SubprocessError):
