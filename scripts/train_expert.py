@@ -110,6 +110,8 @@ def _save_checkpoint(model, venv, run_dir: Path, prefix: str = "") -> None:
 
 
 def train(task: str, run_dir: Path, checkpoint_every: int, eval_episodes: int) -> None:
+    from stable_baselines3.common.callbacks import BaseCallback
+
     cfg = json.loads(CONFIG_PATH.read_text())[task]
     eval_episodes = cfg.get("eval_episodes", eval_episodes)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -117,9 +119,9 @@ def train(task: str, run_dir: Path, checkpoint_every: int, eval_episodes: int) -
     progress = json.loads(progress_path.read_text()) if progress_path.exists() else {"timesteps": 0}
     model, venv = _make_or_resume(task, cfg, run_dir, progress["timesteps"])
     log_path = run_dir / "eval_log.csv"
-    while model.num_timesteps < cfg["n_timesteps"]:
-        start = time.time()
-        model.learn(checkpoint_every, reset_num_timesteps=False)
+    clock = {"start": time.time(), "next": (model.num_timesteps // checkpoint_every + 1) * checkpoint_every}
+
+    def checkpoint() -> None:
         returns = evaluate(model, venv, task, eval_episodes, EVAL_SEED_BASE + model.num_timesteps)
         mean, std = float(np.mean(returns)), float(np.std(returns))
         _save_checkpoint(model, venv, run_dir)
@@ -131,10 +133,31 @@ def train(task: str, run_dir: Path, checkpoint_every: int, eval_episodes: int) -
             writer = csv.writer(f)
             if new_log:
                 writer.writerow(["timesteps", "eval_mean", "eval_std", "episodes", "wall_s"])
-            writer.writerow([model.num_timesteps, f"{mean:.2f}", f"{std:.2f}", eval_episodes, f"{time.time() - start:.0f}"])
+            wall = f"{time.time() - clock['start']:.0f}"
+            writer.writerow([model.num_timesteps, f"{mean:.2f}", f"{std:.2f}", eval_episodes, wall])
         progress["timesteps"] = model.num_timesteps
         _atomic(progress_path, lambda p: p.write_text(json.dumps(progress, indent=2)))
         print(f"{task}: {model.num_timesteps} steps, eval {mean:.1f} ± {std:.1f}", flush=True)
+        clock["start"] = time.time()
+
+    class Checkpoints(BaseCallback):
+        """Checkpoint at the first rollout start past every ``checkpoint_every`` steps, when
+        the model has been updated with every step collected so far."""
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_start(self) -> None:
+            if self.model.num_timesteps >= clock["next"]:
+                checkpoint()
+                clock["next"] = (self.model.num_timesteps // checkpoint_every + 1) * checkpoint_every
+
+    # One learn() call for the whole remaining budget: schedules (lin_...) then run over the
+    # configured n_timesteps, also after a resume, as in rl-baselines3-zoo.
+    remaining = cfg["n_timesteps"] - model.num_timesteps
+    if remaining > 0:
+        model.learn(remaining, reset_num_timesteps=False, callback=Checkpoints())
+        checkpoint()  # the final model
     progress["done"] = True
     _atomic(progress_path, lambda p: p.write_text(json.dumps(progress, indent=2)))
 
