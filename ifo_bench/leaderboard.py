@@ -10,7 +10,7 @@ from rich.table import Table
 from ifo_bench.aggregate import across_tasks, per_task
 from ifo_bench.envs.registration import TASKS
 from ifo_bench.fileio import atomic_write_bytes
-from ifo_bench.results import KEY, read_results, validate, write_results
+from ifo_bench.results import KEY, ResultsError, read_results, validate, write_results
 
 LEADERBOARD_DIR = Path("leaderboard")
 LEADERBOARD_CSV = LEADERBOARD_DIR / "leaderboard.csv"
@@ -141,15 +141,12 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV) -> tuple[int, int
     new = read_results(results)
     validate(new, str(results))
     board = read_results(leaderboard)
-    merged_keys = board.set_index(KEY).index if not board.empty else None
+    known = board.set_index(KEY)["mean_return"].to_dict() if not board.empty else {}
     added, same = [], 0
     for i, row in new.iterrows():
         key = tuple(row[k] for k in KEY)
-        if merged_keys is not None and key in merged_keys:
-            old = board.set_index(KEY).loc[key]
-            if abs(float(old["mean_return"]) - float(row["mean_return"])) > 1e-9:
-                from ifo_bench.results import ResultsError
-
+        if key in known:
+            if abs(float(known[key]) - float(row["mean_return"])) > 1e-9:
                 raise ResultsError(f"{results} row {i + 2}: this run is on the leaderboard with another result")
             same += 1
             continue

@@ -49,6 +49,13 @@ def test_submit_merges_and_is_idempotent(tmp_path, results_file):
     assert submit(results_file, board) == (6, 0)
     assert submit(results_file, board) == (0, 6)
     assert len(read_results(board)) == 6
+    changed = read_results(results_file)
+    changed.loc[0, "mean_return"] += 1.0
+    changed.loc[0, "normalized_score"] = ifo_bench.normalized_score(changed.loc[0, "env_id"], changed.loc[0, "mean_return"])
+    other = tmp_path / "other.csv"
+    write_results(other, changed)
+    with pytest.raises(ResultsError, match="row 2: this run is on the leaderboard with another result"):
+        submit(other, board)
 
 
 @pytest.mark.parametrize(
