@@ -3,6 +3,8 @@
 import numpy as np
 import pandas as pd
 import pytest
+
+import ifo_bench
 from conftest import CHEAP_ENV_ID as TASK
 
 from ifo_bench.aggregate import iqm, per_task, stratified_bootstrap_ci
