@@ -20,7 +20,7 @@ def test_load_expert_acts(shipped_task):
     assert env.action_space.contains(action)
     batch = expert(np.stack([obs, obs]))
     assert batch.shape == (2, *env.action_space.shape)
-    np.testing.assert_array_equal(batch[0], action)
+    np.testing.assert_allclose(batch[0], action, rtol=0, atol=1e-6)  # BLAS may sum a batch in another order
     assert isinstance(expert(torch.as_tensor(obs)), torch.Tensor)
 
 
