@@ -18,16 +18,13 @@ console = Console(width=None if sys.stdout.isatty() else 140)
 
 
 def _random_episode(env: gym.Env, seed: int) -> tuple[int, float, float]:
-    """One episode of uniform random actions: (length, return, steps per second)."""
-    env.action_space.seed(seed)
-    env.reset(seed=seed)
-    length, total, start = 0, 0.0, time.perf_counter()
-    done = False
-    while not done:
-        _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
-        length, total = length + 1, total + float(reward)
-        done = terminated or truncated
-    return length, total, length / (time.perf_counter() - start)
+    """One episode of the random baseline's policy: (length, return, steps per second)."""
+    from ifo_bench.rollout import UniformRandomPolicy, run_episode
+
+    env.reset(seed=seed)  # loads the robot, so the rate below is of stepping (its reset included)
+    start = time.perf_counter()
+    episode = run_episode(env, UniformRandomPolicy(env.action_space.shape[0], seed), seed)
+    return episode.length, episode.episode_return, episode.length / (time.perf_counter() - start)
 
 
 def cmd_tasks(args: argparse.Namespace) -> int:

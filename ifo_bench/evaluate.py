@@ -18,9 +18,8 @@ import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Callable
 
-import gymnasium as gym
 import numpy as np
 import pandas as pd
 
@@ -32,7 +31,7 @@ from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.protocol import get_protocol
 from ifo_bench.references import normalized_score
 from ifo_bench.results import KEY, append_row, read_results
-from ifo_bench.rollout import run_episode
+from ifo_bench.rollout import policy_returns
 
 
 def _git_commit() -> str:
@@ -62,15 +61,6 @@ def _seed_everything(seed: int) -> None:
         torch.manual_seed(seed)
     except ImportError:  # pragma: no cover - torch is a dependency
         pass
-
-
-def evaluate_policy(env_id: str, policy, seeds: Iterable[int]) -> list[float]:
-    """Returns of ``policy`` on one episode per reset seed (outside any budget)."""
-    env = gym.make(env_id)
-    try:
-        return [run_episode(env, policy, seed).episode_return for seed in seeds]
-    finally:
-        env.close()
 
 
 def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed: int) -> dict:
@@ -107,7 +97,7 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
                 f"the agent stepped {unaccounted:,} env steps outside its budgeted envs; make every env "
                 "with context.make_env() or context.make_vec_env()"
             )
-        returns = evaluate_policy(env_id, policy, protocol.eval_seeds(seed))
+        returns = policy_returns(env_id, policy, protocol.eval_seeds(seed))  # outside the budget
         row.update(
             status="ok", mean_return=float(np.mean(returns)), std_return=float(np.std(returns)),
             normalized_score=float(normalized_score(env_id, float(np.mean(returns)))),

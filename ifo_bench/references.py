@@ -18,7 +18,7 @@ import numpy as np
 
 from ifo_bench.envs.registration import TASKS, env_id, task_of
 from ifo_bench.fileio import atomic_write_json
-from ifo_bench.rollout import UniformRandomPolicy, run_episode
+from ifo_bench.rollout import UniformRandomPolicy, policy_returns, run_episode
 
 #: Reset seeds of the reference evaluations (disjoint from demo and protocol seeds).
 RANDOM_SEEDS = tuple(range(30_000, 30_100))
@@ -40,11 +40,7 @@ def expert_returns(task: str, seeds: Iterable[int] = EXPERT_EVAL_SEEDS) -> list[
     """Returns of the frozen expert, deterministic, one episode per seed."""
     from ifo_bench.experts import load_expert
 
-    env = gym.make(env_id(task))
-    expert = load_expert(env_id(task))
-    returns = [run_episode(env, expert, seed).episode_return for seed in seeds]
-    env.close()
-    return returns
+    return policy_returns(env_id(task), load_expert(env_id(task)), seeds)
 
 
 def load_references() -> dict:

@@ -1,9 +1,9 @@
-"""Running a policy for one seeded episode: the single loop behind references and demos."""
+"""Running a policy for seeded episodes: the single loop behind references, demos and evaluation."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Iterable
 
 import gymnasium as gym
 import numpy as np
@@ -68,3 +68,12 @@ def run_episode(env: gym.Env, policy: Policy, seed: int, record: bool = False) -
             episode.sim_states.append(base.get_sim_state(velocities=False))
         done = terminated or truncated
     return episode
+
+
+def policy_returns(env_id: str, policy: Policy, seeds: Iterable[int]) -> list[float]:
+    """Returns of ``policy`` in a fresh ``gym.make(env_id)``, one episode per reset seed."""
+    env = gym.make(env_id)
+    try:
+        return [run_episode(env, policy, seed).episode_return for seed in seeds]
+    finally:
+        env.close()
