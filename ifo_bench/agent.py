@@ -17,6 +17,7 @@ import importlib
 import importlib.util
 import inspect
 import logging
+import time
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -70,6 +71,9 @@ class TrainContext:
     logger: logging.Logger
     _counter: _StepCounter = field(repr=False, default=None)
     _expert_actions: bool = field(repr=False, default=False)
+    #: Learning-curve points from :meth:`record_progress`; saved with the run's result.
+    progress: list[dict[str, float]] = field(repr=False, default_factory=list)
+    _start: float = field(repr=False, default_factory=time.perf_counter)
 
     def __post_init__(self):
         if self._counter is None:
@@ -94,6 +98,15 @@ class TrainContext:
     @property
     def steps_left(self) -> int:
         return self._counter.budget - self._counter.used
+
+    def record_progress(self, **metrics: float) -> None:
+        """Add a learning-curve point at the current env-step count and wall time.
+
+        Agents report e.g. ``train_return`` (the env return of their training episodes);
+        the evaluator saves the points as the run's curve, adding its normalized score.
+        """
+        point = {"env_steps": self.steps_used, "wall_time_s": round(time.perf_counter() - self._start, 3)}
+        self.progress.append({**point, **{k: float(v) for k, v in metrics.items()}})
 
     def demos_with_actions(self) -> list[Trajectory]:
         """The demos with the expert's actions: only for agents that declare

@@ -26,6 +26,7 @@ import pandas as pd
 import ifo_bench
 from ifo_bench.agent import BudgetExceeded, TrainContext, resolve_agent
 from ifo_bench.envs.bullet_env import BulletEnv
+from ifo_bench.curves import write_curve
 from ifo_bench.demos import load_demos
 from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.protocol import get_protocol
@@ -64,7 +65,10 @@ def _seed_everything(seed: int) -> None:
 
 
 def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed: int) -> dict:
-    """Train and evaluate one run; never raises: a failure is a row with ``status="failed"``."""
+    """Train and evaluate one run; never raises: a failure is a row with ``status="failed"``.
+
+    The row's ``_progress`` holds the agent's learning-curve points (not a CSV column).
+    """
     protocol = get_protocol(protocol_name)
     row = {
         "agent": agent_spec, "agent_version": "", "protocol": protocol_name, "env_id": env_id,
@@ -108,6 +112,7 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
         if context is not None:
             row["env_steps"] = context.steps_used
     row["wall_time_s"] = round(time.perf_counter() - start, 2)
+    row["_progress"] = context.progress if context is not None else []
     return row
 
 
@@ -144,6 +149,7 @@ def sweep(
     args = [(agent_spec, protocol_name, *run) for run in runs]
 
     def record(row):
+        write_curve(output, row, row.pop("_progress", []))  # before the row: a row implies its curve
         append_row(output, row)
         if on_row is not None:
             on_row(row)

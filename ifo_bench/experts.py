@@ -22,14 +22,16 @@ EXPERT_DIR = Path(str(resources.files("ifo_bench"))) / "data" / "experts"
 
 
 class ExpertPolicy(nn.Module):
-    """``obs -> action``: normalize the observation, run the MLP, clip to [-1, 1].
+    """``obs -> action``: normalize the observation, run the MLP (``output_activation`` on its
+    last layer: ``"tanh"`` for TD3 actors, none for PPO/ARS), clip to [-1, 1].
 
     Call it with one observation or a batch, as a numpy array (returns numpy, float32) or
     a tensor (returns a tensor). It acts on the low-dimensional state: in a pixel env, pass
     ``info["state"]``.
     """
 
-    def __init__(self, obs_mean, obs_var, clip_obs: float, epsilon: float, sizes: list[int], activation: str):
+    def __init__(self, obs_mean, obs_var, clip_obs: float, epsilon: float, sizes: list[int], activation: str,
+                 output_activation: str | None = None):
         super().__init__()
         self.register_buffer("obs_mean", torch.as_tensor(obs_mean, dtype=torch.float64))
         self.register_buffer("obs_std", torch.sqrt(torch.as_tensor(obs_var, dtype=torch.float64) + epsilon))
@@ -39,6 +41,8 @@ class ExpertPolicy(nn.Module):
             layers.append(nn.Linear(n_in, n_out))
             if i < len(sizes) - 2:
                 layers.append(_ACTIVATIONS[activation]())
+        if output_activation is not None:
+            layers.append(_ACTIVATIONS[output_activation]())
         self.net = nn.Sequential(*layers)
 
     @torch.no_grad()
@@ -70,7 +74,8 @@ def load_expert(env_id: str) -> ExpertPolicy:
         )
     blob = torch.load(path, map_location="cpu", weights_only=True)
     policy = ExpertPolicy(
-        blob["obs_mean"], blob["obs_var"], blob["clip_obs"], blob["epsilon"], blob["sizes"], blob["activation"]
+        blob["obs_mean"], blob["obs_var"], blob["clip_obs"], blob["epsilon"], blob["sizes"], blob["activation"],
+        blob.get("output_activation"),
     )
     policy.net.load_state_dict(blob["layers"])
     return policy.eval()

@@ -25,8 +25,12 @@ from ifo_bench.experts import EXPERT_DIR, load_expert
 
 
 def _policy_layers(model) -> tuple[list[torch.nn.Linear], str]:
-    """The linear layers of a PPO or ARS policy, input to output, and its activation."""
-    if hasattr(model.policy, "mlp_extractor"):  # PPO: hidden layers, then the action head
+    """The linear layers of a PPO, TD3 or ARS policy, input to output, and its activation."""
+    if hasattr(model.policy, "actor"):  # TD3: Linear/ReLU ... Linear, Tanh
+        hidden = model.policy.actor.mu
+        linears = [m for m in hidden if isinstance(m, torch.nn.Linear)]
+        hidden = list(hidden)[:-1]  # the output tanh is not a hidden activation
+    elif hasattr(model.policy, "mlp_extractor"):  # PPO: hidden layers, then the action head
         hidden = model.policy.mlp_extractor.policy_net
         linears = [m for m in hidden if isinstance(m, torch.nn.Linear)] + [model.policy.action_net]
     else:  # ARS: one Sequential, linear for the LinearPolicy
@@ -37,16 +41,22 @@ def _policy_layers(model) -> tuple[list[torch.nn.Linear], str]:
     return linears, names[activations[0]] if activations else "relu"
 
 
-def export(task: str, run_dir: Path, checkpoint: str) -> Path:
+def export(task: str, config: str, run_dir: Path, checkpoint: str) -> Path:
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     sys.path.insert(0, str(Path(__file__).parent))
-    from train_expert import CONFIG_PATH, algorithm
+    from train_expert import algorithm, load_config
 
     prefix = "best_" if checkpoint == "best" else ""
-    model = algorithm(json.loads(CONFIG_PATH.read_text())[task]).load(run_dir / task / f"{prefix}model.zip", device="cpu")
+    run_dir = run_dir / config
+    model = algorithm(load_config(config, task)).load(run_dir / f"{prefix}model.zip", device="cpu")
     env_id = ifo_bench.env_id(task)
-    norm = VecNormalize.load(str(run_dir / task / f"{prefix}vecnormalize.pkl"), DummyVecEnv([lambda: gym.make(env_id)]))
+    norm = VecNormalize.load(str(run_dir / f"{prefix}vecnormalize.pkl"), DummyVecEnv([lambda: gym.make(env_id)]))
+    if norm.norm_obs:
+        obs_mean, obs_var, clip_obs = norm.obs_rms.mean, norm.obs_rms.var, float(norm.clip_obs)
+    else:  # the identity: mean 0, var 1 - epsilon, no clipping
+        dim = norm.observation_space.shape[0]
+        obs_mean, obs_var, clip_obs = np.zeros(dim), np.full(dim, 1.0 - norm.epsilon), float("inf")
     linears, activation = _policy_layers(model)
     layers, index = {}, 0
     for i, linear in enumerate(linears):
@@ -55,18 +65,19 @@ def export(task: str, run_dir: Path, checkpoint: str) -> Path:
         bias = linear.bias if linear.bias is not None else torch.zeros(linear.out_features)
         layers[f"{index}.bias"] = bias.detach().clone()
         index += 2 if i < len(linears) - 1 else 1
-    progress = json.loads((run_dir / task / "progress.json").read_text())
+    progress = json.loads((run_dir / "progress.json").read_text())
     blob = {
         "format_version": 1,
         "task": task,
-        "obs_mean": torch.as_tensor(norm.obs_rms.mean, dtype=torch.float64),
-        "obs_var": torch.as_tensor(norm.obs_rms.var, dtype=torch.float64),
-        "clip_obs": float(norm.clip_obs),
+        "obs_mean": torch.as_tensor(obs_mean, dtype=torch.float64),
+        "obs_var": torch.as_tensor(obs_var, dtype=torch.float64),
+        "clip_obs": clip_obs,
         "epsilon": float(norm.epsilon),
         "sizes": [linears[0].in_features] + [lin.out_features for lin in linears],
         "activation": activation,
+        "output_activation": "tanh" if hasattr(model.policy, "actor") else None,
         "layers": layers,
-        "trained_with": {"PPO": "PPO (stable-baselines3)", "ARS": "ARS (sb3-contrib)"}[type(model).__name__]
+        "trained_with": {"PPO": "PPO (stable-baselines3)", "TD3": "TD3 (stable-baselines3)", "ARS": "ARS (sb3-contrib)"}[type(model).__name__]
         + ", scripts/train_expert.py, scripts/expert_config.json",
         "checkpoint_timesteps": int(progress.get("best_timesteps" if checkpoint == "best" else "timesteps", -1)),
     }
@@ -94,11 +105,12 @@ def export(task: str, run_dir: Path, checkpoint: str) -> Path:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", nargs="+", required=True, choices=list(ifo_bench.TASKS))
+    parser.add_argument("--config", help="entry of expert_config.json (default: the task's name)")
     parser.add_argument("--run-dir", type=Path, default=Path("scripts/expert_runs"))
     parser.add_argument("--checkpoint", choices=["best", "last"], default="best")
     args = parser.parse_args()
     for task in args.task:
-        export(task, args.run_dir, args.checkpoint)
+        export(task, args.config or task, args.run_dir, args.checkpoint)
 
 
 if __name__ == "__main__":

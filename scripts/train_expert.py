@@ -1,17 +1,20 @@
-"""Train the frozen expert of an ifo-bench task with PPO (stable-baselines3) or ARS
+"""Train the frozen expert of an ifo-bench task with PPO or TD3 (stable-baselines3) or ARS
 (sb3-contrib, linear policy), resumably.
 
     pip install -e ".[train]"
     python scripts/train_expert.py --task Hopper            # trains, or resumes where it stopped
     python scripts/train_expert.py --task Hopper --status   # how far it is
+    python scripts/train_expert.py --task Hopper --config Hopper-td3   # another config entry
 
 Hyperparameters are in ``scripts/expert_config.json`` (rl-baselines3-zoo's, see there).
 Every ``--checkpoint-every`` steps the model, the observation-normalization statistics and
 a progress record are written atomically to ``<run-dir>/<task>/`` and the checkpoint is
 evaluated (deterministic episodes, seeds apart from every protocol seed) into
 ``eval_log.csv``; the best checkpoint so far is kept as ``best_model.zip`` +
-``best_vecnormalize.pkl``. Neither algorithm keeps a replay buffer, so a run killed at any
-point resumes from its last checkpoint, in this session or a later one.
+``best_vecnormalize.pkl``. A run killed at any point resumes from its last checkpoint, in
+this session or a later one; TD3 also checkpoints its replay buffer (``replay_buffer.pkl``,
+too big for git: a resume on another machine starts from an empty buffer).
+The run directory is named after the config entry (``--config``, default: the task).
 """
 
 from __future__ import annotations
@@ -42,8 +45,14 @@ def _schedule(value):
 
 
 def _algo_kwargs(cfg: dict) -> dict:
-    skip = ("algo", "policy", "normalize_reward", "n_timesteps", "n_envs", "policy_kwargs", "eval_episodes")
-    kwargs = {k: _schedule(v) for k, v in cfg.items() if k not in skip}
+    skip = ("algo", "policy", "normalize_reward", "normalize_obs", "n_timesteps", "n_envs", "policy_kwargs",
+            "eval_episodes", "action_noise_std", "task")
+    kwargs = {k: _schedule(v) for k, v in cfg.items() if k not in skip and not k.startswith("_")}
+    if "action_noise_std" in cfg:
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        dim = gym.make(ifo_bench.env_id(cfg["task"])).action_space.shape[0]
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(dim), cfg["action_noise_std"] * np.ones(dim))
     policy_kwargs = dict(cfg.get("policy_kwargs", {}))
     if "activation_fn" in policy_kwargs:
         policy_kwargs["activation_fn"] = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}[policy_kwargs["activation_fn"]]
@@ -58,6 +67,10 @@ def algorithm(cfg: dict):
         from sb3_contrib import ARS
 
         return ARS
+    if cfg.get("algo") == "td3":
+        from stable_baselines3 import TD3
+
+        return TD3
     from stable_baselines3 import PPO
 
     return PPO
@@ -97,9 +110,11 @@ def _make_or_resume(task: str, cfg: dict, run_dir: Path, timesteps: int):
     if timesteps and (run_dir / "model.zip").exists():
         venv = VecNormalize.load(str(run_dir / "vecnormalize.pkl"), venv)
         model = cls.load(run_dir / "model.zip", env=venv, device="cpu")
+        if (run_dir / "replay_buffer.pkl").exists():
+            model.load_replay_buffer(run_dir / "replay_buffer.pkl")
         print(f"resumed {task} at {model.num_timesteps} steps", flush=True)
         return model, venv
-    venv = VecNormalize(venv, norm_reward=cfg.get("normalize_reward", True))
+    venv = VecNormalize(venv, norm_obs=cfg.get("normalize_obs", True), norm_reward=cfg.get("normalize_reward", True))
     policy = cfg.get("policy", "MlpPolicy")
     return cls(policy, venv, seed=TRAIN_SEED, device="cpu", verbose=0, **_algo_kwargs(cfg)), venv
 
@@ -107,12 +122,22 @@ def _make_or_resume(task: str, cfg: dict, run_dir: Path, timesteps: int):
 def _save_checkpoint(model, venv, run_dir: Path, prefix: str = "") -> None:
     _atomic(run_dir / f"{prefix}model.zip", model.save)
     _atomic(run_dir / f"{prefix}vecnormalize.pkl", lambda p: venv.save(str(p)))
+    if not prefix and getattr(model, "replay_buffer", None) is not None:
+        _atomic(run_dir / "replay_buffer.pkl", model.save_replay_buffer)
 
 
-def train(task: str, run_dir: Path, checkpoint_every: int, eval_episodes: int) -> None:
+def load_config(name: str, task: str) -> dict:
+    """The config entry ``name`` of ``expert_config.json`` (for ``task``)."""
+    configs = json.loads(CONFIG_PATH.read_text())
+    if name not in configs:
+        raise SystemExit(f"no config {name!r} in {CONFIG_PATH}; entries: {', '.join(k for k in configs if not k.startswith('_'))}")
+    return {**configs[name], "task": task}
+
+
+def train(task: str, config: str, run_dir: Path, checkpoint_every: int, eval_episodes: int) -> None:
     from stable_baselines3.common.callbacks import BaseCallback
 
-    cfg = json.loads(CONFIG_PATH.read_text())[task]
+    cfg = load_config(config, task)
     eval_episodes = cfg.get("eval_episodes", eval_episodes)
     run_dir.mkdir(parents=True, exist_ok=True)
     progress_path = run_dir / "progress.json"
@@ -165,6 +190,7 @@ def train(task: str, run_dir: Path, checkpoint_every: int, eval_episodes: int) -
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", required=True, choices=list(ifo_bench.TASKS), nargs="+")
+    parser.add_argument("--config", help="entry of expert_config.json (default: the task's name)")
     parser.add_argument("--run-dir", type=Path, default=Path("scripts/expert_runs"))
     parser.add_argument("--checkpoint-every", type=int, default=100_000)
     parser.add_argument("--eval-episodes", type=int, default=10)
@@ -173,11 +199,12 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     for task in args.task:
+        config = args.config or task
         if args.status:
-            path = args.run_dir / task / "progress.json"
-            print(task, path.read_text() if path.exists() else "not started")
+            path = args.run_dir / config / "progress.json"
+            print(config, path.read_text() if path.exists() else "not started")
             continue
-        train(task, args.run_dir / task, args.checkpoint_every, args.eval_episodes)
+        train(task, config, args.run_dir / config, args.checkpoint_every, args.eval_episodes)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,144 @@
+"""GAIfO and GAIL: a discriminator as the reward model of the shared core.
+
+The two differ only in what the discriminator sees: GAIfO a state transition (s, s'),
+GAIL a state-action pair (s, a). As in the paper, D is an MLP trained with Adam on the
+cross-entropy loss that pushes expert data toward 0 and the imitator's toward 1, and the
+policy's reward is -log D(x): high where the imitator looks like the expert.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from ifo_bench_agents.config import section, task_config
+from ifo_bench_agents.networks import RunningNorm, mlp
+from ifo_bench_agents.policy_optimization import RLConfig, train_on_learned_reward
+from ifo_bench_agents.sampling import Batch
+from ifo_bench_agents.timing import PhaseTimer
+
+
+@dataclass(frozen=True)
+class DiscriminatorConfig:
+    hidden: Sequence[int]
+    activation: str
+    learning_rate: float
+    updates_per_iteration: int  # Adam steps per policy iteration
+    batch_size: int  # expert and imitator samples per Adam step, each
+    # Options beyond the paper (off by default in the paper's setting):
+    normalize_inputs: bool = False  # standardize D's inputs with the expert data's statistics
+    gradient_penalty: float = 0.0  # weight of a zero-centred gradient penalty on expert inputs (R1)
+    entropy_coef: float = 0.0  # bonus on the entropy of D's output (GAIL's implementation uses 1e-3)
+
+
+class Discriminator(nn.Module):
+    """D(x) = sigmoid(logit(x)): near 0 for expert data, near 1 for the imitator's."""
+
+    def __init__(self, in_dim: int, config: DiscriminatorConfig, expert_inputs: np.ndarray):
+        super().__init__()
+        self.norm = RunningNorm(in_dim, clip=10.0, enabled=config.normalize_inputs)
+        self.norm.update(expert_inputs)
+        self.net = mlp(in_dim, 1, config.hidden, config.activation)
+
+    def logits(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(self.norm(x)).squeeze(-1)
+
+
+def discriminator_loss(model: Discriminator, expert: torch.Tensor, imitator: torch.Tensor,
+                       config: DiscriminatorConfig) -> tuple[torch.Tensor, dict[str, float]]:
+    """Cross-entropy with expert -> 0 and imitator -> 1, plus the configured options."""
+    expert = expert.clone().requires_grad_(config.gradient_penalty > 0)
+    expert_logits, imitator_logits = model.logits(expert), model.logits(imitator)
+    loss = F.binary_cross_entropy_with_logits(expert_logits, torch.zeros_like(expert_logits)) + \
+        F.binary_cross_entropy_with_logits(imitator_logits, torch.ones_like(imitator_logits))
+    if config.gradient_penalty > 0:
+        (grad,) = torch.autograd.grad(expert_logits.sum(), expert, create_graph=True)
+        loss = loss + config.gradient_penalty * grad.pow(2).sum(-1).mean()
+    if config.entropy_coef > 0:
+        logits = torch.cat([expert_logits, imitator_logits])
+        entropy = F.binary_cross_entropy_with_logits(logits, torch.sigmoid(logits))
+        loss = loss - config.entropy_coef * entropy
+    with torch.no_grad():
+        logs = {"d_loss": float(loss), "d_expert": float(torch.sigmoid(expert_logits).mean()),
+                "d_imitator": float(torch.sigmoid(imitator_logits).mean())}
+    return loss, logs
+
+
+class AdversarialReward:
+    """The reward model: one discriminator, its optimizer and its expert data."""
+
+    def __init__(self, expert_inputs: np.ndarray, features, config: DiscriminatorConfig, seed: int):
+        self.features = features  # Batch -> [T * n, in_dim] array
+        self.config = config
+        self.expert = torch.as_tensor(expert_inputs, dtype=torch.float32)
+        self.model = Discriminator(self.expert.shape[1], config, expert_inputs)
+        self.optimizer = torch.optim.Adam(self.model.net.parameters(), lr=config.learning_rate)
+        self.generator = torch.Generator().manual_seed(seed + 2)
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        imitator = torch.as_tensor(self.features(batch), dtype=torch.float32)
+        logs: dict[str, float] = {}
+        for _ in range(self.config.updates_per_iteration):
+            e = torch.randint(len(self.expert), (self.config.batch_size,), generator=self.generator)
+            i = torch.randint(len(imitator), (self.config.batch_size,), generator=self.generator)
+            loss, logs = discriminator_loss(self.model, self.expert[e], imitator[i], self.config)
+            self.optimizer.zero_grad()
+            loss.backward()
+            self.optimizer.step()
+        return logs
+
+    @torch.no_grad()
+    def rewards(self, batch: Batch) -> np.ndarray:
+        logits = self.model.logits(torch.as_tensor(self.features(batch), dtype=torch.float32))
+        return F.softplus(-logits).numpy().reshape(batch.env_rewards.shape)  # -log sigmoid(logit) = -log D
+
+
+def transitions(batch: Batch) -> np.ndarray:
+    return np.hstack([batch.flat("obs"), batch.flat("next_obs")])
+
+
+def state_actions(batch: Batch) -> np.ndarray:
+    return np.hstack([batch.flat("obs"), np.clip(batch.flat("actions"), -1.0, 1.0)])
+
+
+def train_adversarial(context, expert_inputs: np.ndarray, features, name: str):
+    config = task_config(context.task, context.obs_type)
+    timer = PhaseTimer()
+    torch.manual_seed(context.seed)  # the discriminator's initialization
+    reward = AdversarialReward(expert_inputs, features, section(config, "adversarial", DiscriminatorConfig),
+                               context.seed)
+    policy = train_on_learned_reward(context, section(config, "rl", RLConfig), reward, timer,
+                                     reward_phase="discriminator")
+    context.logger.info("%s done after %d env steps; time split %s", name, context.steps_used, timer.summary())
+    return policy
+
+
+class GAIfO:
+    """Generative Adversarial Imitation from Observation (Torabi, Warnell & Stone 2019),
+    Algorithm 1: D(s, s') on state transitions only, TRPO on -log D(s, s')."""
+
+    name = "gaifo"
+    version = "1.0"
+
+    def train(self, context):
+        expert = np.concatenate([np.hstack([d.observations[:-1], d.observations[1:]]) for d in context.demos])
+        return train_adversarial(context, expert, transitions, self.name)
+
+
+class GAIL:
+    """Generative Adversarial Imitation Learning (Ho & Ermon 2016): D(s, a). It reads the
+    demonstrator's actions (the paper's upper reference, not an IfO method)."""
+
+    name = "gail"
+    version = "1.0"
+    uses_expert_actions = True
+
+    def train(self, context):
+        demos = context.demos_with_actions()
+        expert = np.concatenate([np.hstack([d.observations[:-1], np.clip(d.actions, -1, 1)]) for d in demos])
+        return train_adversarial(context, expert, state_actions, self.name)

@@ -1,0 +1,133 @@
+"""Behavioural Cloning from Observation (Torabi, Warnell & Stone 2018), and BCO(alpha).
+
+1. Explore with uniform random actions for ``pre_demo_steps`` env steps (the paper's I^pre).
+2. Fit an inverse-dynamics model M(s, s') -> a on that experience.
+3. Infer the demonstrator's actions a_t = M(s_t, s_{t+1}) from the state-only demos.
+4. Behavioural cloning: fit the policy pi(s) -> a_t.
+BCO(alpha) then repeats: run pi (with Gaussian exploration noise) for
+``alpha * pre_demo_steps`` further steps, add them to M's data, refit M, re-infer, refit pi,
+for as many rounds as ``rounds`` and the env-step budget allow.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from ifo_bench_agents.config import section, task_config
+from ifo_bench_agents.networks import DeterministicPolicy
+from ifo_bench_agents.supervised import ClippedOutput, Regressor
+from ifo_bench_agents.timing import PhaseTimer
+
+
+@dataclass(frozen=True)
+class BCOConfig:
+    pre_demo_steps: int
+    alpha: float  # BCO(alpha) only: post-demonstration steps per round, relative to pre_demo_steps
+    rounds: int  # BCO(alpha) only: at most this many post-demonstration rounds
+    exploration_std: float  # BCO(alpha): Gaussian noise on pi's actions while it explores
+    hidden: Sequence[int]
+    activation: str
+    learning_rate: float
+    batch_size: int
+    inverse_epochs: int  # the first fit of M
+    inverse_refit_epochs: int  # BCO(alpha): each later refit continues from the last fit
+    policy_epochs: int
+
+
+class _Experience:
+    def __init__(self):
+        self.states, self.actions, self.next_states = [], [], []
+
+    def arrays(self):
+        return np.asarray(self.states), np.asarray(self.actions), np.asarray(self.next_states)
+
+
+def _explore(env, act, steps: int, seed: int, experience: _Experience, timer: PhaseTimer) -> list[float]:
+    """Step ``env`` with ``act(obs)`` for ``steps`` steps; returns the finished episodes' returns."""
+    obs, _ = env.reset(seed=seed)
+    returns, running = [], 0.0
+    for _ in range(steps):
+        with timer("policy"):
+            action = act(obs)
+        with timer("simulation"):
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+        experience.states.append(obs), experience.actions.append(action), experience.next_states.append(next_obs)
+        running += reward
+        if terminated or truncated:
+            returns.append(running)
+            running = 0.0
+            with timer("simulation"):
+                next_obs, _ = env.reset()
+        obs = next_obs
+    return returns
+
+
+class BCO:
+    """BCO(0): one exploration phase, then behavioural cloning on inferred actions."""
+
+    name = "bco"
+    version = "1.0"
+    post_demo = False
+
+    def train(self, context):
+        torch.set_num_threads(1)
+        torch.manual_seed(context.seed)  # network initialization: the run is a function of its seed
+        cfg = section(task_config(context.task, context.obs_type), "bco", BCOConfig)
+        timer, rng = PhaseTimer(), np.random.default_rng(context.seed)
+        generator = torch.Generator().manual_seed(context.seed)
+        env = context.make_env()
+        obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+        demo_s = np.concatenate([d.observations[:-1] for d in context.demos])
+        demo_next = np.concatenate([d.observations[1:] for d in context.demos])
+
+        experience = _Experience()
+        uniform = lambda obs: rng.uniform(-1, 1, act_dim).astype(np.float32)  # noqa: E731
+        _explore(env, uniform, min(cfg.pre_demo_steps, context.steps_left), context.seed, experience, timer)
+        inverse = Regressor(2 * obs_dim, act_dim, cfg.hidden, cfg.activation)
+        policy = Regressor(obs_dim, act_dim, cfg.hidden, cfg.activation)
+        policy.set_input_statistics(demo_s)
+
+        def refit(round_: int) -> None:
+            states, actions, next_states = experience.arrays()
+            x = np.hstack([states, next_states])
+            with timer("inverse_model"):
+                if round_ == 0:
+                    inverse.set_input_statistics(x)
+                epochs = cfg.inverse_epochs if round_ == 0 else cfg.inverse_refit_epochs
+                inverse_loss = inverse.fit(x, actions, epochs, cfg.batch_size, cfg.learning_rate, generator)
+                inferred = np.clip(inverse.predict(np.hstack([demo_s, demo_next])), -1.0, 1.0)
+            with timer("policy"):
+                policy_loss = policy.fit(demo_s, inferred, cfg.policy_epochs, cfg.batch_size, cfg.learning_rate,
+                                         generator)
+            context.record_progress(inverse_loss=inverse_loss, bc_loss=policy_loss, **timer.summary(),
+                                    **({"train_return": float(np.mean(returns))} if returns else {}))
+            context.logger.info("round %d: %d transitions, inverse loss %.4f, BC loss %.4f", round_,
+                                len(states), inverse_loss, policy_loss)
+
+        returns: list[float] = []
+        refit(0)
+        if self.post_demo:
+            acting = DeterministicPolicy(ClippedOutput(policy))
+            steps = int(cfg.alpha * cfg.pre_demo_steps)
+
+            def noisy(obs):
+                return np.clip(acting(obs) + cfg.exploration_std * rng.standard_normal(act_dim), -1, 1).astype(np.float32)
+
+            for round_ in range(1, cfg.rounds + 1):
+                if steps <= 0 or context.steps_left < steps:
+                    break
+                returns = _explore(env, noisy, steps, context.seed + round_, experience, timer)
+                refit(round_)
+        context.logger.info("%s done after %d env steps; time split %s", self.name, context.steps_used, timer.summary())
+        return DeterministicPolicy(ClippedOutput(policy))
+
+
+class BCOAlpha(BCO):
+    """BCO(alpha): BCO, then rounds of acting with the cloned policy and refitting."""
+
+    name = "bco-alpha"
+    post_demo = True

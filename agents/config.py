@@ -1,0 +1,42 @@
+"""Loading an agent's hyperparameters for a task from ``configs/<Task>.toml``.
+
+Each task's file holds every hyperparameter of every reference agent, in sections:
+``[rl]`` (the shared policy-optimization core), ``[adversarial]`` (the discriminator of
+GAIfO and GAIL), ``[bco]`` and ``[tcn]``. Comments there say where the values come from.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from pathlib import Path
+from typing import Any, TypeVar
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+T = TypeVar("T")
+
+
+def task_config(task: str, obs_type: str = "state") -> dict[str, Any]:
+    """The whole config of ``task``; only low-dim tasks have one (the reference agents act
+    on low-dimensional states)."""
+    if obs_type != "state":
+        raise ValueError(
+            f"the reference agents are configured for the low-dim tasks only, not {task} {obs_type}; "
+            f"evaluate them on IfO/{task}-v0"
+        )
+    path = CONFIG_DIR / f"{task}.toml"
+    if not path.exists():
+        known = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.toml")))
+        raise FileNotFoundError(f"no agent config for task {task!r} ({path}); configured tasks: {known}")
+    with path.open("rb") as handle:
+        return tomllib.load(handle)
+
+
+def section(config: dict[str, Any], name: str, cls: type[T], **overrides: Any) -> T:
+    """Build the dataclass ``cls`` from ``config[name]``; unknown or missing keys are errors."""
+    values = {**config.get(name, {}), **overrides}
+    fields = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - fields)
+    if unknown:
+        raise ValueError(f"config section [{name}] has unknown keys {unknown}; {cls.__name__} takes {sorted(fields)}")
+    return cls(**values)

@@ -1,0 +1,114 @@
+"""The networks every reference agent builds from: MLPs, a Gaussian policy, a running normalizer."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
+
+
+def mlp(in_dim: int, out_dim: int, hidden: Sequence[int], activation: str = "tanh") -> nn.Sequential:
+    """``in_dim -> hidden... -> out_dim``, with ``activation`` between layers and a linear output."""
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers += [nn.Linear(in_dim, width), ACTIVATIONS[activation]()]
+        in_dim = width
+    layers.append(nn.Linear(in_dim, out_dim))
+    return nn.Sequential(*layers)
+
+
+class RunningNorm(nn.Module):
+    """Per-feature running mean/std (Chan et al.'s parallel update); identity until updated.
+
+    Kept as buffers so that a returned policy carries the statistics it was trained with.
+    """
+
+    def __init__(self, dim: int, clip: float = 10.0, enabled: bool = True):
+        super().__init__()
+        self.enabled = enabled
+        self.clip = clip
+        self.register_buffer("mean", torch.zeros(dim, dtype=torch.float64))
+        self.register_buffer("var", torch.ones(dim, dtype=torch.float64))
+        self.register_buffer("count", torch.tensor(1e-4, dtype=torch.float64))
+
+    @torch.no_grad()
+    def update(self, x: np.ndarray) -> None:
+        if not self.enabled:
+            return
+        x = torch.as_tensor(x, dtype=torch.float64).reshape(-1, self.mean.shape[0])
+        batch_mean, batch_var, n = x.mean(0), x.var(0, unbiased=False), x.shape[0]
+        delta, total = batch_mean - self.mean, self.count + n
+        self.mean += delta * n / total
+        self.var = (self.var * self.count + batch_var * n + delta**2 * self.count * n / total) / total
+        self.count = total
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.enabled:
+            return x
+        std = torch.sqrt(self.var + 1e-8).to(x.dtype)
+        return torch.clamp((x - self.mean.to(x.dtype)) / std, -self.clip, self.clip)
+
+
+class GaussianPolicy(nn.Module):
+    """A diagonal Gaussian over actions: mean from an MLP of the (normalized) observation,
+    a state-independent log standard deviation, as in TRPO's and GAIL's experiments."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], activation: str,
+                 log_std_init: float, normalize_obs: bool):
+        super().__init__()
+        self.obs_norm = RunningNorm(obs_dim, enabled=normalize_obs)
+        self.mean_net = mlp(obs_dim, act_dim, hidden, activation)
+        self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
+        with torch.no_grad():  # small initial actions: the policy starts near "do nothing"
+            self.mean_net[-1].weight.mul_(0.01)
+            self.mean_net[-1].bias.zero_()
+
+    def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.mean_net(self.obs_norm(obs))
+
+    def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
+        return torch.distributions.Normal(self.mean_action(obs), self.log_std.exp(), validate_args=False)
+
+    def log_prob(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return self.distribution(obs).log_prob(actions).sum(-1)
+
+
+class ValueFunction(nn.Module):
+    def __init__(self, obs_dim: int, hidden: Sequence[int], activation: str, obs_norm: RunningNorm):
+        super().__init__()
+        self.obs_norm = obs_norm  # shared with the policy: one set of statistics
+        self.net = mlp(obs_dim, 1, hidden, activation)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(self.obs_norm(obs)).squeeze(-1)
+
+
+class DeterministicPolicy:
+    """What an agent returns: ``obs -> action`` with a frozen network, numpy in and out.
+
+    ``forward`` maps a float32 batch of observations to actions; the result is clipped to
+    ``[-1, 1]`` (every ifo-bench action space).
+    """
+
+    def __init__(self, forward: nn.Module):
+        self.forward = forward.eval()
+
+    @torch.no_grad()
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        action = self.forward(torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0))[0]
+        return np.clip(action.numpy(), -1.0, 1.0).astype(np.float32)
+
+
+class PolicyMean(nn.Module):
+    """The mean action of a :class:`GaussianPolicy` (its deterministic version)."""
+
+    def __init__(self, policy: GaussianPolicy):
+        super().__init__()
+        self.policy = policy
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.policy.mean_action(obs)

@@ -1,0 +1,249 @@
+"""The policy-optimization core shared by GAIfO, GAIL and TCN: TRPO (the paper's) or PPO,
+on a reward given by a pluggable reward model.
+
+The loop is the paper's Algorithm 1 with the reward model left open: each iteration
+collects a batch with the current policy, lets the reward model learn from it (GAIfO/GAIL:
+one discriminator update), relabels the batch with the model's rewards and takes one
+policy step. The environment's own reward is never used for learning, only reported (the
+training-episode returns become the run's learning curve).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, Sequence
+
+import numpy as np
+import torch
+from torch.distributions import Normal, kl_divergence
+
+from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean, ValueFunction
+from ifo_bench_agents.sampling import Batch, Sampler
+from ifo_bench_agents.timing import PhaseTimer
+
+
+@dataclass(frozen=True)
+class RLConfig:
+    """Hyperparameters of the core (each task's values: ``configs/<Task>.toml``)."""
+
+    algorithm: str  # "trpo" (the paper's) or "ppo"
+    n_envs: int
+    steps_per_iteration: int  # summed over the envs
+    gamma: float
+    gae_lambda: float
+    policy_hidden: Sequence[int]
+    value_hidden: Sequence[int]
+    activation: str
+    log_std_init: float
+    normalize_obs: bool
+    entropy_coef: float
+    value_lr: float
+    value_epochs: int
+    minibatch_size: int
+    # TRPO
+    max_kl: float = 0.01
+    cg_iters: int = 10
+    cg_damping: float = 0.1
+    line_search_steps: int = 10
+    # PPO
+    ppo_lr: float = 3e-4
+    ppo_epochs: int = 10
+    ppo_clip: float = 0.2
+
+    def __post_init__(self):
+        if self.algorithm not in ("trpo", "ppo"):
+            raise ValueError(f"algorithm must be 'trpo' or 'ppo', not {self.algorithm!r}")
+        if self.steps_per_iteration % self.n_envs:
+            raise ValueError("steps_per_iteration must be a multiple of n_envs")
+
+
+class RewardModel(Protocol):
+    """What an imitation method plugs into the core."""
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        """Learn from the imitator's latest batch (e.g. one discriminator step); return logs."""
+
+    def rewards(self, batch: Batch) -> np.ndarray:
+        """The learning reward of every transition, shaped ``[T, n_envs]``."""
+
+
+def gae(rewards, values, next_values, terminated, done, gamma: float, lam: float) -> np.ndarray:
+    """Generalized advantage estimates over ``[T, n]`` arrays: bootstrap from ``V(s')``
+    unless the episode terminated; the recursion stops at every episode or batch end."""
+    deltas = rewards + gamma * next_values * (1.0 - terminated) - values
+    advantages = np.zeros_like(deltas)
+    running = np.zeros(deltas.shape[1], dtype=deltas.dtype)
+    for t in reversed(range(len(deltas))):
+        running = deltas[t] + gamma * lam * (1.0 - done[t]) * running
+        advantages[t] = running
+    return advantages
+
+
+def _flat(tensors) -> torch.Tensor:
+    return torch.cat([t.reshape(-1) for t in tensors])
+
+
+def _set_flat(params, flat: torch.Tensor) -> None:
+    offset = 0
+    for p in params:
+        p.data.copy_(flat[offset: offset + p.numel()].view_as(p))
+        offset += p.numel()
+
+
+def conjugate_gradient(matvec, b: torch.Tensor, iters: int, tol: float = 1e-10) -> torch.Tensor:
+    """Approximately solve ``A x = b`` for symmetric positive-definite ``A`` given ``matvec``."""
+    x, r = torch.zeros_like(b), b.clone()
+    p, rr = r.clone(), r @ r
+    for _ in range(iters):
+        ap = matvec(p)
+        alpha = rr / (p @ ap)
+        x += alpha * p
+        r -= alpha * ap
+        new_rr = r @ r
+        if new_rr < tol:
+            break
+        p = r + new_rr / rr * p
+        rr = new_rr
+    return x
+
+
+class PolicyOptimizer:
+    """One policy (and value function) and its update rule."""
+
+    def __init__(self, obs_dim: int, act_dim: int, config: RLConfig):
+        self.config = config
+        self.policy = GaussianPolicy(obs_dim, act_dim, config.policy_hidden, config.activation,
+                                     config.log_std_init, config.normalize_obs)
+        self.value = ValueFunction(obs_dim, config.value_hidden, config.activation, self.policy.obs_norm)
+        self.value_optimizer = torch.optim.Adam(self.value.net.parameters(), lr=config.value_lr)
+        if config.algorithm == "ppo":
+            self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.ppo_lr)
+
+    def deterministic_policy(self) -> DeterministicPolicy:
+        return DeterministicPolicy(PolicyMean(self.policy))
+
+    def update(self, batch: Batch, rewards: np.ndarray, generator: torch.Generator) -> dict[str, float]:
+        cfg = self.config
+        obs, next_obs = torch.as_tensor(batch.flat("obs")), torch.as_tensor(batch.flat("next_obs"))
+        actions = torch.as_tensor(batch.flat("actions"))
+        with torch.no_grad():
+            old_log_probs = self.policy.log_prob(obs, actions)  # the policy that collected the batch
+        with torch.no_grad():
+            shape = batch.env_rewards.shape
+            values = self.value(obs).numpy().reshape(shape)
+            next_values = self.value(next_obs).numpy().reshape(shape)
+        advantages = gae(rewards.astype(np.float32), values, next_values, batch.terminated.astype(np.float32),
+                         batch.done.astype(np.float32), cfg.gamma, cfg.gae_lambda)
+        returns = torch.as_tensor((advantages + values).reshape(-1))
+        adv = torch.as_tensor(advantages.reshape(-1))
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        if cfg.algorithm == "trpo":
+            logs = self._trpo_step(obs, actions, adv, old_log_probs)
+        else:
+            logs = self._ppo_epochs(obs, actions, adv, old_log_probs, generator)
+        logs["value_loss"] = self._fit_value(obs, returns, generator)
+        logs["policy_std"] = float(self.policy.log_std.detach().exp().mean())
+        self.policy.obs_norm.update(batch.flat("obs"))  # after the step: the step's ratios start at 1
+        return logs
+
+    def _surrogate(self, obs, actions, adv, old_log_probs) -> torch.Tensor:
+        dist = self.policy.distribution(obs)
+        ratio = torch.exp(dist.log_prob(actions).sum(-1) - old_log_probs)
+        return (ratio * adv).mean() + self.config.entropy_coef * dist.entropy().sum(-1).mean()
+
+    def _trpo_step(self, obs, actions, adv, old_log_probs) -> dict[str, float]:
+        cfg = self.config
+        params = list(self.policy.parameters())
+        with torch.no_grad():
+            old = self.policy.distribution(obs)
+            old = Normal(old.mean.clone(), old.stddev.clone(), validate_args=False)
+
+        def kl() -> torch.Tensor:
+            return kl_divergence(old, self.policy.distribution(obs)).sum(-1).mean()
+
+        surrogate = self._surrogate(obs, actions, adv, old_log_probs)
+        gradient = _flat(torch.autograd.grad(surrogate, params))
+
+        def fisher_vector(v: torch.Tensor) -> torch.Tensor:
+            grads = _flat(torch.autograd.grad(kl(), params, create_graph=True))
+            return _flat(torch.autograd.grad(grads @ v, params)) + cfg.cg_damping * v
+
+        direction = conjugate_gradient(fisher_vector, gradient, cfg.cg_iters)
+        step = direction * torch.sqrt(2 * cfg.max_kl / (direction @ fisher_vector(direction) + 1e-12))
+        start = _flat(p.data for p in params)
+        with torch.no_grad():
+            for fraction in 0.5 ** np.arange(cfg.line_search_steps):
+                _set_flat(params, start + fraction * step)
+                improvement = float(self._surrogate(obs, actions, adv, old_log_probs) - surrogate)
+                divergence = float(kl())
+                if divergence <= 1.5 * cfg.max_kl and improvement > 0:
+                    return {"kl": divergence, "surrogate_gain": improvement, "step_fraction": float(fraction)}
+            _set_flat(params, start)  # no acceptable step: keep the old policy
+        return {"kl": 0.0, "surrogate_gain": 0.0, "step_fraction": 0.0}
+
+    def _minibatches(self, n: int, generator: torch.Generator):
+        order = torch.randperm(n, generator=generator)
+        for start in range(0, n, self.config.minibatch_size):
+            yield order[start: start + self.config.minibatch_size]
+
+    def _ppo_epochs(self, obs, actions, adv, old_log_probs, generator) -> dict[str, float]:
+        cfg = self.config
+        for _ in range(cfg.ppo_epochs):
+            for idx in self._minibatches(len(obs), generator):
+                dist = self.policy.distribution(obs[idx])
+                ratio = torch.exp(dist.log_prob(actions[idx]).sum(-1) - old_log_probs[idx])
+                clipped = torch.clamp(ratio, 1 - cfg.ppo_clip, 1 + cfg.ppo_clip)
+                loss = -torch.min(ratio * adv[idx], clipped * adv[idx]).mean()
+                loss = loss - cfg.entropy_coef * dist.entropy().sum(-1).mean()
+                self.policy_optimizer.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(self.policy.parameters(), 0.5)
+                self.policy_optimizer.step()
+        with torch.no_grad():
+            log_ratio = self.policy.log_prob(obs, actions) - old_log_probs
+            approx_kl = float(((log_ratio.exp() - 1) - log_ratio).mean())
+        return {"kl": approx_kl}
+
+    def _fit_value(self, obs, returns, generator) -> float:
+        loss = torch.tensor(0.0)
+        for _ in range(self.config.value_epochs):
+            for idx in self._minibatches(len(obs), generator):
+                loss = ((self.value(obs[idx]) - returns[idx]) ** 2).mean()
+                self.value_optimizer.zero_grad()
+                loss.backward()
+                self.value_optimizer.step()
+        return float(loss.detach())
+
+
+def train_on_learned_reward(context, config: RLConfig, reward_model: RewardModel, timer: PhaseTimer,
+                            reward_phase: str = "reward_model") -> DeterministicPolicy:
+    """Run the core until the env-step budget is spent; return the deterministic policy.
+
+    Every iteration logs to ``context.logger`` and records the mean env return of the
+    training episodes that ended in it (``context.record_progress``): the learning curve.
+    """
+    torch.set_num_threads(1)  # networks this small only lose from intra-op threads
+    torch.manual_seed(context.seed)  # network initialization: the run is a function of its seed
+    envs = [context.make_env() for _ in range(config.n_envs)]
+    obs_dim, act_dim = envs[0].observation_space.shape[0], envs[0].action_space.shape[0]
+    optimizer = PolicyOptimizer(obs_dim, act_dim, config)
+    sampler = Sampler(envs, context.seed, timer)
+    generator = torch.Generator().manual_seed(context.seed + 1)
+    steps_per_env = config.steps_per_iteration // config.n_envs
+    iteration = 0
+    while context.steps_left >= config.steps_per_iteration:
+        batch = sampler.collect(optimizer.policy, steps_per_env)
+        with timer(reward_phase):
+            reward_logs = reward_model.update(batch)
+            rewards = reward_model.rewards(batch)
+        with timer("policy"):
+            policy_logs = optimizer.update(batch, rewards, generator)
+        iteration += 1
+        metrics = {**reward_logs, **policy_logs, "learned_reward": float(rewards.mean())}
+        if batch.finished_returns:
+            metrics["train_return"] = float(np.mean(batch.finished_returns))
+        context.record_progress(**metrics, **timer.summary())
+        if iteration % 10 == 0:
+            context.logger.info("iteration %d, %d steps: %s", iteration, context.steps_used,
+                                {k: round(v, 3) for k, v in metrics.items()})
+    return optimizer.deterministic_policy()

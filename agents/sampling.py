@@ -1,0 +1,91 @@
+"""Collecting on-policy experience from several budgeted envs at once.
+
+One policy forward serves all envs per step (the envs are stepped one after another in this
+process). Each transition keeps the true next observation, also when the episode ended
+there (a learned reward such as GAIfO's D(s, s') needs it), and its time index in the
+episode (TCN's time-aligned reward needs that).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from ifo_bench_agents.networks import GaussianPolicy
+from ifo_bench_agents.timing import PhaseTimer
+
+
+@dataclass
+class Batch:
+    """Arrays shaped ``[T, n_envs, ...]``; ``done = terminated | truncated``, where
+    ``truncated`` also marks the last step collected for an unfinished episode."""
+
+    obs: np.ndarray
+    actions: np.ndarray
+    next_obs: np.ndarray
+    env_rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    timesteps: np.ndarray
+    finished_returns: list[float] = field(default_factory=list)
+
+    @property
+    def done(self) -> np.ndarray:
+        return self.terminated | self.truncated
+
+    def flat(self, name: str) -> np.ndarray:
+        value = getattr(self, name)
+        return value.reshape(-1, *value.shape[2:])
+
+    def __len__(self) -> int:
+        return self.obs.shape[0] * self.obs.shape[1]
+
+
+class Sampler:
+    """Runs a stochastic policy in ``envs`` for batches of steps, keeping episodes running
+    across batches. Env reset seeds follow from ``seed``; actions are sampled with a torch
+    generator seeded from it, so a run is reproducible."""
+
+    def __init__(self, envs: list, seed: int, timer: PhaseTimer):
+        self.envs = envs
+        self.timer = timer
+        self.generator = torch.Generator().manual_seed(seed)
+        self.obs = np.stack([env.reset(seed=seed * 1000 + i)[0] for i, env in enumerate(envs)])
+        self.t = np.zeros(len(envs), dtype=np.int64)
+        self.running_return = np.zeros(len(envs))
+
+    def collect(self, policy: GaussianPolicy, steps_per_env: int) -> Batch:
+        n = len(self.envs)
+        obs_dim, act_dim = self.obs.shape[1], policy.log_std.shape[0]
+        out = {
+            "obs": np.empty((steps_per_env, n, obs_dim), np.float32),
+            "actions": np.empty((steps_per_env, n, act_dim), np.float32),
+            "next_obs": np.empty((steps_per_env, n, obs_dim), np.float32),
+            "env_rewards": np.empty((steps_per_env, n), np.float32),
+            "terminated": np.zeros((steps_per_env, n), bool),
+            "truncated": np.zeros((steps_per_env, n), bool),
+            "timesteps": np.empty((steps_per_env, n), np.int64),
+        }
+        finished: list[float] = []
+        for step in range(steps_per_env):
+            with self.timer("policy"), torch.no_grad():  # log-probs are computed later, in one batch
+                mean = policy.mean_action(torch.as_tensor(self.obs))
+                actions = (mean + policy.log_std.exp() * torch.randn(mean.shape, generator=self.generator)).numpy()
+            out["obs"][step], out["actions"][step] = self.obs, actions
+            out["timesteps"][step] = self.t
+            with self.timer("simulation"):
+                for i, env in enumerate(self.envs):
+                    next_obs, reward, terminated, truncated, _ = env.step(np.clip(actions[i], -1.0, 1.0))
+                    out["next_obs"][step, i], out["env_rewards"][step, i] = next_obs, reward
+                    out["terminated"][step, i], out["truncated"][step, i] = terminated, truncated
+                    self.running_return[i] += reward
+                    self.t[i] += 1
+                    if terminated or truncated:
+                        finished.append(float(self.running_return[i]))
+                        self.running_return[i], self.t[i] = 0.0, 0
+                        next_obs, _ = env.reset()
+                    self.obs[i] = next_obs
+        out["truncated"][-1] |= ~out["terminated"][-1]  # the batch cuts running episodes here
+        return Batch(**out, finished_returns=finished)

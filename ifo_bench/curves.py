@@ -1,0 +1,68 @@
+"""Learning curves: the points an agent records during training, one CSV per run.
+
+A results file ``results/x.csv`` keeps its runs' curves in ``results/x.curves/``, one file
+per run named after the run's key. Each point has the env steps and wall time at which it
+was recorded, the agent's metrics, and, where the agent reported ``train_return`` (the env
+return of its training episodes, from its stochastic policy), ``train_score``: that return
+normalized with the task's frozen references. From them, :func:`time_to_threshold` finds the
+env steps and seconds an agent needed to reach a score (the issue's 0.9 of expert).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ifo_bench.fileio import atomic_write_bytes
+from ifo_bench.references import normalized_score
+
+
+def curves_dir(results_path: Path) -> Path:
+    results_path = Path(results_path)
+    return results_path.with_name(results_path.stem + ".curves")
+
+
+def curve_name(row: dict) -> str:
+    key = f"{row['agent']}-{row['agent_version']}-{row['protocol']}-{row['env_id']}-{row['n_demos']}demos-seed{row['seed']}"
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", key) + ".csv"
+
+
+def write_curve(results_path: Path, row: dict, points: list[dict]) -> Path | None:
+    """Write one run's curve atomically (nothing if the agent recorded no points)."""
+    if not points:
+        return None
+    frame = pd.DataFrame(points)
+    if "train_return" in frame:
+        frame["train_score"] = normalized_score(row["env_id"], frame["train_return"].to_numpy(dtype=float))
+    path = curves_dir(results_path) / curve_name(row)
+    atomic_write_bytes(path, frame.to_csv(index=False).encode())
+    return path
+
+
+def read_curves(results_path: Path) -> pd.DataFrame:
+    """Every curve of a results file, with the run's key columns, in one frame."""
+    frames = []
+    for row in pd.read_csv(results_path, keep_default_na=False).to_dict("records"):
+        path = curves_dir(results_path) / curve_name(row)
+        if path.exists():
+            curve = pd.read_csv(path)
+            for key in ("agent", "protocol", "env_id", "task", "n_demos", "seed"):
+                curve[key] = row[key]
+            frames.append(curve)
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def time_to_threshold(curve: pd.DataFrame, threshold: float = 0.9, window: int = 5) -> tuple[float, float]:
+    """``(env_steps, wall_time_s)`` at which the running mean of ``train_score`` over
+    ``window`` points first reaches ``threshold``; ``(nan, nan)`` if it never does."""
+    if "train_score" not in curve or curve["train_score"].isna().all():
+        return float("nan"), float("nan")
+    smooth = curve["train_score"].rolling(window, min_periods=1).mean().to_numpy()
+    hits = np.flatnonzero(smooth >= threshold)
+    if not len(hits):
+        return float("nan"), float("nan")
+    first = curve.iloc[hits[0]]
+    return float(first["env_steps"]), float(first["wall_time_s"])

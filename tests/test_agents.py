@@ -1,0 +1,252 @@
+"""The reference agents: their parts (shapes, losses, one update), a single short run of
+every agent, reproducibility, and (slow) that each one learns on a pendulum task."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+import torch
+
+import ifo_bench
+from ifo_bench.agent import TrainContext, resolve_agent
+from ifo_bench.demos import load_demos
+from ifo_bench.envs.registration import task_of
+from ifo_bench.rollout import policy_returns
+from ifo_bench_agents.adversarial import Discriminator, DiscriminatorConfig, discriminator_loss
+from ifo_bench_agents.config import section, task_config
+from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean
+from ifo_bench_agents.policy_optimization import PolicyOptimizer, RLConfig, conjugate_gradient, gae
+from ifo_bench_agents.sampling import Sampler
+from ifo_bench_agents.supervised import Regressor
+from ifo_bench_agents.tcn import TCNConfig, TimeAlignedReward, fit_embedding, sample_triplets
+from ifo_bench_agents.timing import PhaseTimer
+
+from conftest import SHIPPED_TASKS
+
+REFERENCE_AGENTS = ["gaifo", "gail", "bco", "bco-alpha", "tcn"]
+ENV_ID = "IfO/InvertedDoublePendulum-v0"
+TASK = "InvertedDoublePendulum"
+OBS_DIM = ifo_bench.make(ENV_ID).observation_space.shape[0]
+needs_demos = pytest.mark.skipif(TASK not in SHIPPED_TASKS, reason="the double-pendulum demos are not shipped")
+
+
+def context_for(env_id: str, budget: int, seed: int = 0, n_demos: int = 5, expert_actions: bool = False):
+    return TrainContext(env_id=env_id, task=task_of(env_id), obs_type="state",
+                        demos=load_demos(env_id, n=n_demos), seed=seed, budget=budget,
+                        logger=logging.getLogger("test"), _expert_actions=expert_actions)
+
+
+def rl_config(**overrides) -> RLConfig:
+    return section(task_config(TASK), "rl", RLConfig, **overrides)
+
+
+# ------------------------------------------------------------------ parts
+def test_every_task_has_a_complete_config_for_every_agent():
+    from ifo_bench_agents.bco import BCOConfig
+
+    for task in ifo_bench.TASKS:
+        config = task_config(task)
+        section(config, "rl", RLConfig)
+        section(config, "adversarial", DiscriminatorConfig)
+        section(config, "bco", BCOConfig)
+        section(config, "tcn", TCNConfig)
+
+
+def test_config_errors_are_clear():
+    with pytest.raises(ValueError, match="unknown keys"):
+        rl_config(learning_rat=1.0)
+    with pytest.raises(ValueError, match="low-dim tasks only"):
+        task_config("Hopper", "pixels")
+    with pytest.raises(ValueError, match="trpo"):
+        rl_config(algorithm="sgd")
+
+
+def test_gaussian_policy_shapes_and_deterministic_policy():
+    policy = GaussianPolicy(5, 2, [16, 16], "tanh", log_std_init=-0.5, normalize_obs=True)
+    obs = torch.randn(7, 5)
+    assert policy.mean_action(obs).shape == (7, 2)
+    assert policy.log_prob(obs, torch.zeros(7, 2)).shape == (7,)
+    with torch.no_grad():
+        policy.mean_net[-1].bias.fill_(5.0)  # far outside the bounds
+    act = DeterministicPolicy(PolicyMean(policy))(np.zeros(5, np.float32))
+    assert act.shape == (2,) and act.dtype == np.float32 and np.all(act == 1.0)
+
+
+def test_gae_bootstraps_truncation_not_termination_and_cuts_at_episode_ends():
+    rewards = np.array([[1.0], [1.0], [1.0]], np.float32)
+    values = np.zeros((3, 1), np.float32)
+    next_values = np.full((3, 1), 10.0, np.float32)
+    terminated = np.array([[0.0], [1.0], [0.0]], np.float32)
+    done = np.array([[0.0], [1.0], [1.0]], np.float32)  # ends: terminal at 1, truncated at 2
+    adv = gae(rewards, values, next_values, terminated, done, gamma=0.5, lam=1.0)
+    assert adv[2, 0] == pytest.approx(1 + 0.5 * 10)  # truncated: bootstrapped
+    assert adv[1, 0] == pytest.approx(1.0)  # terminated: no bootstrap
+    assert adv[0, 0] == pytest.approx(1 + 0.5 * 10 + 0.5 * adv[1, 0])  # cut: step 2 does not leak in
+
+
+def test_conjugate_gradient_solves_a_spd_system():
+    rng = np.random.default_rng(0)
+    m = torch.as_tensor(rng.standard_normal((6, 6)))
+    a = m @ m.T + 6 * torch.eye(6, dtype=torch.float64)
+    b = torch.as_tensor(rng.standard_normal(6))
+    x = conjugate_gradient(lambda v: a @ v, b, iters=20)
+    assert torch.allclose(a @ x, b, atol=1e-6)
+
+
+def _batch(seed=0, steps=200):
+    envs = [ifo_bench.make(ENV_ID) for _ in range(2)]
+    policy = GaussianPolicy(envs[0].observation_space.shape[0], 1, [16], "tanh", 0.0, False)
+    return Sampler(envs, seed, PhaseTimer()).collect(policy, steps), policy
+
+
+def test_sampler_keeps_true_next_states_and_time_indices():
+    batch, _ = _batch()
+    assert batch.obs.shape == batch.next_obs.shape == (200, 2, OBS_DIM)
+    assert batch.terminated.any()  # a random-ish double pendulum falls within 100 steps
+    cont = ~batch.done[:-1]
+    assert np.array_equal(batch.next_obs[:-1][cont], batch.obs[1:][cont])  # s' is the next s inside episodes
+    assert np.all(batch.timesteps[1:][cont] == batch.timesteps[:-1][cont] + 1)
+    assert np.all(batch.timesteps[1:][batch.done[:-1]] == 0)  # a new episode starts at t = 0
+    assert batch.done[-1].all()  # the batch end cuts running episodes
+
+
+@pytest.mark.parametrize("algorithm", ["trpo", "ppo"])
+def test_one_policy_update_respects_the_trust_region_and_raises_the_surrogate(algorithm):
+    batch, _ = _batch()
+    cfg = rl_config(algorithm=algorithm, policy_hidden=[16], value_hidden=[16], n_envs=2, steps_per_iteration=400)
+    optimizer = PolicyOptimizer(OBS_DIM, 1, cfg)
+    rewards = -np.abs(batch.flat("actions")[:, 0]).reshape(batch.env_rewards.shape)  # prefer small actions
+    before = [p.clone() for p in optimizer.policy.parameters()]
+    logs = optimizer.update(batch, rewards, torch.Generator().manual_seed(0))
+    assert any(not torch.equal(a, b) for a, b in zip(before, optimizer.policy.parameters()))
+    assert logs["kl"] <= (1.5 * cfg.max_kl if algorithm == "trpo" else 0.1)
+    if algorithm == "trpo":
+        assert logs["surrogate_gain"] > 0
+
+
+def test_discriminator_learns_expert_toward_0_and_rewards_expert_like_data():
+    cfg = DiscriminatorConfig(hidden=[32], activation="tanh", learning_rate=1e-2, updates_per_iteration=1,
+                              batch_size=64)
+    gen = torch.Generator().manual_seed(0)
+    expert, imitator = torch.randn(256, 4, generator=gen) + 2.0, torch.randn(256, 4, generator=gen) - 2.0
+    model = Discriminator(4, cfg, expert.numpy())
+    optimizer = torch.optim.Adam(model.net.parameters(), lr=cfg.learning_rate)
+    first, _ = discriminator_loss(model, expert, imitator, cfg)
+    for _ in range(100):
+        loss, logs = discriminator_loss(model, expert, imitator, cfg)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    assert float(loss) < float(first) / 5
+    assert logs["d_expert"] < 0.1 and logs["d_imitator"] > 0.9
+    reward = torch.nn.functional.softplus(-model.logits(torch.cat([expert[:5], imitator[:5]])))  # -log D
+    assert reward[:5].min() > reward[5:].max()
+    penalized, _ = discriminator_loss(model, expert, imitator, DiscriminatorConfig(**{**cfg.__dict__, "gradient_penalty": 10.0}))
+    assert float(penalized) > float(loss)
+
+
+def test_triplets_respect_the_windows():
+    cfg = section(task_config(TASK), "tcn", TCNConfig)
+    lengths = np.array([100, 60, 1000])
+    demo, anchor, positive, negative = sample_triplets(lengths, cfg, np.random.default_rng(0), 5000)
+    assert np.all(np.abs(positive - anchor) <= cfg.positive_window)
+    assert np.all(np.abs(negative - anchor) >= cfg.negative_gap)
+    assert np.all((negative < lengths[demo]) & (positive < lengths[demo]) & (anchor < lengths[demo]))
+
+
+@needs_demos
+def test_tcn_embedding_learns_and_the_demo_state_at_t_scores_best():
+    demos = load_demos(ENV_ID, n=5)
+    cfg = section(task_config(TASK), "tcn", TCNConfig, training_steps=300)
+    embedding, losses = fit_embedding(demos, cfg, seed=0)
+    assert np.mean(losses[-30:]) < np.mean(losses[:30])
+    reward = TimeAlignedReward(embedding, demos, cfg)
+    batch, _ = _batch(steps=50)
+    batch.next_obs[:] = demos[0].observations[np.minimum(batch.timesteps + 1, len(demos[0].observations) - 1)]
+    on_demo = reward.rewards(batch)
+    batch.next_obs[:] += 1.0
+    assert on_demo.mean() > reward.rewards(batch).mean()
+
+
+def test_inverse_dynamics_regressor_recovers_a_linear_model():
+    rng = np.random.default_rng(0)
+    s, a = rng.standard_normal((2000, 3)), rng.uniform(-1, 1, (2000, 1))
+    s_next = s + 0.5 * a
+    model = Regressor(6, 1, [32], "relu")
+    x = np.hstack([s, s_next])
+    model.set_input_statistics(x)
+    loss = model.fit(x, a, epochs=80, batch_size=128, learning_rate=1e-3, generator=torch.Generator().manual_seed(0))
+    assert loss < 1e-3
+
+
+# ------------------------------------------------------------------ whole agents
+def test_reference_agents_are_registered():
+    from ifo_bench.agent import registered_agents
+
+    assert set(REFERENCE_AGENTS) <= set(registered_agents())
+    assert resolve_agent("gail").uses_expert_actions
+    assert not getattr(resolve_agent("gaifo"), "uses_expert_actions", False)
+
+
+@needs_demos
+@pytest.mark.parametrize("name", REFERENCE_AGENTS)
+def test_each_agent_trains_within_a_tiny_budget(name):
+    agent = resolve_agent(name)
+    context = context_for(ENV_ID, budget=10_000, expert_actions=getattr(agent, "uses_expert_actions", False))
+    policy = agent.train(context)
+    assert 0 < context.steps_used <= 10_000
+    action = policy(np.zeros(OBS_DIM, np.float32))
+    assert action.shape == (1,) and np.isfinite(action).all()
+    assert context.progress and all(p["env_steps"] <= 10_000 for p in context.progress)
+
+
+@needs_demos
+def test_a_run_with_a_given_seed_is_reproducible():
+    def actions(seed):
+        policy = resolve_agent("gaifo").train(context_for(ENV_ID, budget=10_000, seed=seed))
+        obs = load_demos(ENV_ID, n=1)[0].observations[:50]
+        return np.stack([policy(o) for o in obs])
+
+    assert np.array_equal(actions(3), actions(3))
+    assert not np.array_equal(actions(3), actions(4))
+
+
+def permutation_p_value(trained: np.ndarray, untrained: np.ndarray, rounds: int = 20_000) -> float:
+    """One-sided p-value that ``trained`` has the higher mean, by random label permutations."""
+    rng = np.random.default_rng(0)
+    pooled, n = np.concatenate([trained, untrained]), len(trained)
+    observed = trained.mean() - untrained.mean()
+    diffs = [(p[:n].mean() - p[n:].mean()) for p in (rng.permutation(pooled) for _ in range(rounds))]
+    return (1 + np.sum(np.array(diffs) >= observed)) / (rounds + 1)
+
+
+# (agent, pendulum task, budget): the short budgets a slow test affords
+LEARNING = [
+    ("gaifo", "IfO/InvertedDoublePendulum-v0", 150_000),
+    ("gail", "IfO/InvertedDoublePendulum-v0", 150_000),
+    ("bco", "IfO/InvertedDoublePendulum-v0", 50_000),
+    ("bco-alpha", "IfO/InvertedDoublePendulum-v0", 100_000),
+    ("tcn", "IfO/InvertedPendulumSwingup-v0", 150_000),  # TCN fails on the double pendulum, as in the paper
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name,env_id,budget", LEARNING)
+def test_each_agent_learns_on_a_short_budget(name, env_id, budget):
+    agent = resolve_agent(name)
+    uses_actions = getattr(agent, "uses_expert_actions", False)
+    untrained = agent.train(context_for(env_id, budget=0, n_demos=10, expert_actions=uses_actions)) \
+        if name.startswith("bco") else None
+    policy = agent.train(context_for(env_id, budget=budget, n_demos=10, expert_actions=uses_actions))
+    if untrained is None:  # the RL agents' untrained policy: the core's initial mean action
+        env = ifo_bench.make(env_id)
+        optimizer = PolicyOptimizer(env.observation_space.shape[0], env.action_space.shape[0],
+                                    section(task_config(task_of(env_id)), "rl", RLConfig))
+        untrained = optimizer.deterministic_policy()
+    seeds = list(range(555_000, 555_010))
+    trained_returns = np.array(policy_returns(env_id, policy, seeds))
+    untrained_returns = np.array(policy_returns(env_id, untrained, seeds))
+    p = permutation_p_value(trained_returns, untrained_returns)
+    assert p < 0.01, (trained_returns.mean(), untrained_returns.mean(), p)
