@@ -35,7 +35,8 @@ class BCOConfig:
     batch_size: int
     inverse_epochs: int  # the first fit of M
     inverse_refit_epochs: int  # BCO(alpha): each later refit continues from the last fit
-    policy_epochs: int
+    policy_epochs: int  # the first fit of pi
+    policy_refit_epochs: int  # BCO(alpha): each later refit continues from the last fit
 
 
 class _Experience:
@@ -101,8 +102,8 @@ class BCO:
                 inverse_loss = inverse.fit(x, actions, epochs, cfg.batch_size, cfg.learning_rate, generator)
                 inferred = np.clip(inverse.predict(np.hstack([demo_s, demo_next])), -1.0, 1.0)
             with timer("policy"):
-                policy_loss = policy.fit(demo_s, inferred, cfg.policy_epochs, cfg.batch_size, cfg.learning_rate,
-                                         generator)
+                epochs = cfg.policy_epochs if round_ == 0 else cfg.policy_refit_epochs
+                policy_loss = policy.fit(demo_s, inferred, epochs, cfg.batch_size, cfg.learning_rate, generator)
             context.record_progress(inverse_loss=inverse_loss, bc_loss=policy_loss, **timer.summary(),
                                     **({"train_return": float(np.mean(returns))} if returns else {}))
             context.logger.info("round %d: %d transitions, inverse loss %.4f, BC loss %.4f", round_,
