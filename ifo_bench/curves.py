@@ -42,11 +42,16 @@ def write_curve(results_path: Path, row: dict, points: list[dict]) -> Path | Non
     return path
 
 
-def read_curves(results_path: Path) -> pd.DataFrame:
-    """Every curve of a results file, with the run's key columns, in one frame."""
+def read_curves(results_path: Path, directory: Path | None = None) -> pd.DataFrame:
+    """Every curve of a results file's runs, with the run's key columns, in one frame
+    (``directory``: where the curves are, default ``curves_dir(results_path)``)."""
     frames = []
+    results_path = Path(results_path)
+    if not results_path.exists():
+        return pd.DataFrame()
+    directory = curves_dir(results_path) if directory is None else Path(directory)
     for row in pd.read_csv(results_path, keep_default_na=False).to_dict("records"):
-        path = curves_dir(results_path) / curve_name(row)
+        path = directory / curve_name(row)
         if path.exists():
             curve = pd.read_csv(path)
             for key in ("agent", "protocol", "env_id", "task", "n_demos", "seed"):
@@ -66,3 +71,22 @@ def time_to_threshold(curve: pd.DataFrame, threshold: float = 0.9, window: int =
         return float("nan"), float("nan")
     first = curve.iloc[hits[0]]
     return float(first["env_steps"]), float(first["wall_time_s"])
+
+
+def efficiency(curves: pd.DataFrame, threshold: float = 0.9) -> pd.DataFrame:
+    """Per agent, task and demo count: how many runs' training score reached ``threshold``
+    and the median env steps and wall-clock seconds they needed (over the runs that did)."""
+    columns = ["agent", "protocol", "task", "n_demos", "runs", "reached", "median_env_steps", "median_wall_time_s"]
+    if curves.empty:
+        return pd.DataFrame(columns=columns)
+    rows = []
+    for (agent, protocol, task, n_demos), group in curves.groupby(["agent", "protocol", "task", "n_demos"]):
+        hits = [time_to_threshold(run, threshold) for _, run in group.groupby("seed")]
+        reached = [h for h in hits if not np.isnan(h[0])]
+        rows.append({
+            "agent": agent, "protocol": protocol, "task": task, "n_demos": n_demos, "runs": len(hits),
+            "reached": len(reached),
+            "median_env_steps": float(np.median([h[0] for h in reached])) if reached else float("nan"),
+            "median_wall_time_s": float(np.median([h[1] for h in reached])) if reached else float("nan"),
+        })
+    return pd.DataFrame(rows, columns=columns)

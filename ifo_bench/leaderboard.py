@@ -8,12 +8,19 @@ import pandas as pd
 from rich.table import Table
 
 from ifo_bench.aggregate import across_tasks, per_task
+from ifo_bench.curves import curve_name, curves_dir, efficiency, read_curves
 from ifo_bench.envs.registration import TASKS
 from ifo_bench.fileio import atomic_write_bytes
 from ifo_bench.results import KEY, ResultsError, read_results, validate, write_results
 
 LEADERBOARD_DIR = Path("leaderboard")
 LEADERBOARD_CSV = LEADERBOARD_DIR / "leaderboard.csv"
+EFFICIENCY_THRESHOLD = 0.9  # the issue's "0.9 of expert"
+
+
+def board_curves_dir(leaderboard: Path) -> Path:
+    """Where the leaderboard keeps its runs' learning curves."""
+    return Path(leaderboard).parent / "curves"
 
 
 def rich_tables(frame: pd.DataFrame) -> list[Table]:
@@ -117,10 +124,49 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def plot_learning_curves(curves: pd.DataFrame, path: Path) -> Path:
+    """Training score against env steps, per task (mean over seeds, band: min to max)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    tasks = [t for t in TASKS if t in set(curves["task"])]
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.4), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        for (agent, n_demos), group in curves[curves["task"] == task].groupby(["agent", "n_demos"]):
+            grid = np.linspace(0, group["env_steps"].max(), 60)
+            runs = [np.interp(grid, run["env_steps"], run["train_score"].ffill().fillna(0.0))
+                    for _, run in group.groupby("seed") if run["train_score"].notna().any()]
+            if not runs:
+                continue
+            runs = np.array(runs)
+            ax.plot(grid, runs.mean(0), label=f"{agent} ({n_demos} demos)")
+            ax.fill_between(grid, runs.min(0), runs.max(0), alpha=0.2)
+        ax.set_title(task)
+        ax.set_xlabel("env steps")
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.axhline(EFFICIENCY_THRESHOLD, color="k", lw=0.5, ls="--")
+        ax.axhline(0.0, color="k", lw=0.5, ls=":")
+    axes[0][0].set_ylabel("normalized score of training episodes")
+    axes[0][-1].legend(fontsize=7)
+    fig.tight_layout()
+    path = _save(fig, path)
+    plt.close(fig)
+    return path
+
+
 def write_outputs(frame: pd.DataFrame, directory: Path = LEADERBOARD_DIR) -> list[Path]:
-    """The aggregate tables (CSV and Markdown) and the plots, next to the record."""
+    """The aggregate tables (CSV and Markdown) and the plots, next to the record; with the
+    runs' learning curves (``curves/``), the sample-efficiency table and plot too."""
     directory = Path(directory)
     written = []
+    curves = read_curves(directory / "leaderboard.csv", board_curves_dir(directory / "leaderboard.csv"))
+    if "train_score" in curves:
+        eff_path = directory / "efficiency.csv"
+        atomic_write_bytes(eff_path, efficiency(curves, EFFICIENCY_THRESHOLD).to_csv(index=False).encode())
+        written += [eff_path, plot_learning_curves(curves, directory / "learning_curves.png")]
     agg_path = directory / "aggregate.csv"
     atomic_write_bytes(agg_path, across_tasks(frame).to_csv(index=False).encode())
     per_task_path = directory / "per_task.csv"
@@ -152,6 +198,11 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV) -> tuple[int, int
             continue
         added.append(row)
     if added:
+        # the curves first: a row on the board implies its curve (where the run recorded one)
+        for row in added:
+            source = curves_dir(results) / curve_name(row)
+            if source.exists():
+                atomic_write_bytes(board_curves_dir(leaderboard) / source.name, source.read_bytes())
         frame = pd.concat([board, pd.DataFrame(added)], ignore_index=True) if not board.empty else pd.DataFrame(added)
         write_results(leaderboard, frame)
     return len(added), same

@@ -1,0 +1,78 @@
+"""Learning curves: recorded by agents, written beside the results, carried to the
+leaderboard by submit, and turned into the sample-efficiency table and plot."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from ifo_bench.cli import main
+from ifo_bench.curves import curves_dir, read_curves, time_to_threshold
+from ifo_bench.envs.registration import task_of
+from ifo_bench.evaluate import sweep
+from ifo_bench.leaderboard import submit
+from ifo_bench.references import load_references
+
+from conftest import CHEAP_ENV_ID
+
+TASK = task_of(CHEAP_ENV_ID)
+
+AGENT = '''
+import numpy as np
+
+
+class CurveAgent:
+    """Steps 300 random actions; reports the random return, then the expert return from step 100."""
+
+    name = "curve-agent"
+    version = "1"
+
+    def train(self, context):
+        from ifo_bench.references import load_references
+
+        refs = load_references()[context.task]
+        env = context.make_env()
+        env.reset(seed=0)
+        for step in range(1, 301):
+            obs, _, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape, np.float32))
+            if terminated or truncated:
+                env.reset()
+            if step % 50 == 0:
+                value = refs["expert"]["mean"] if step >= 100 else refs["random"]["mean"]
+                context.record_progress(train_return=value, loss=1.0 / step)
+        return lambda obs: np.zeros(env.action_space.shape, np.float32)
+'''
+
+
+def test_time_to_threshold_uses_the_smoothed_score():
+    curve = pd.DataFrame({"env_steps": [10, 20, 30, 40], "wall_time_s": [1.0, 2.0, 3.0, 4.0],
+                          "train_score": [0.0, 1.0, 1.0, 1.0]})
+    assert time_to_threshold(curve, 0.9, window=1) == (20.0, 2.0)
+    assert time_to_threshold(curve, 0.9, window=2) == (30.0, 3.0)  # (1 + 1) / 2 first at step 30
+    assert np.isnan(time_to_threshold(curve.assign(train_score=0.5), 0.9)[0])
+
+
+def test_curves_go_from_a_sweep_to_the_leaderboard_and_its_efficiency_table(tmp_path):
+    agent = tmp_path / "curve_agent.py"
+    agent.write_text(AGENT)
+    results = tmp_path / "results" / "r.csv"
+    sweep(str(agent), "quick", [(CHEAP_ENV_ID, 10, 0)], results)
+    curve_files = list(curves_dir(results).glob("*.csv"))
+    assert len(curve_files) == 1
+    curves = read_curves(results)
+    assert list(curves["env_steps"]) == [50, 100, 150, 200, 250, 300]
+    refs = load_references()[TASK]
+    assert curves["train_score"].iloc[0] == pytest.approx(0.0)
+    assert curves["train_score"].iloc[-1] == pytest.approx(1.0)
+    assert refs  # the scores come from the frozen references
+
+    board = tmp_path / "board" / "leaderboard.csv"
+    assert submit(results, board) == (1, 0)
+    assert (board.parent / "curves" / curve_files[0].name).read_bytes() == curve_files[0].read_bytes()
+    assert main(["leaderboard", "--file", str(board)]) == 0
+    efficiency = pd.read_csv(board.parent / "efficiency.csv")
+    row = efficiency.iloc[0]
+    assert (row["agent"], row["task"], row["runs"], row["reached"]) == ("curve-agent", TASK, 1, 1)
+    assert row["median_env_steps"] == 300  # the 5-point running mean first reaches 0.9 at step 300
+    assert (board.parent / "learning_curves.png").stat().st_size > 0
