@@ -1,0 +1,112 @@
+"""Training throughput of the reference agents on Hopper: env steps per second, and where
+the time goes (simulation, policy sampling and updates, discriminator / inverse model /
+embedding), next to raw env stepping measured in the same run.
+
+Each agent trains for ``--steps`` env steps (default 50,000: ten TRPO iterations of the
+shared core), repeated ``--repeats`` times, interleaved, on one core; the table reports
+medians. Uses Hopper's frozen demos when they ship, else stand-in demos rolled out with
+random actions (throughput does not depend on what the demos show).
+
+    python benchmarks/agent_throughput.py
+    python benchmarks/agent_throughput.py --agents gaifo bco --steps 20000 --repeats 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import statistics
+import time
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+import ifo_bench
+from ifo_bench.agent import TrainContext, resolve_agent
+from ifo_bench.demos import Trajectory, load_demos
+from ifo_bench.rollout import UniformRandomPolicy
+
+ENV_ID = "IfO/Hopper-v0"
+
+
+def stand_in_demos(n: int) -> list[Trajectory]:
+    env, demos = ifo_bench.make(ENV_ID), []
+    for seed in range(n):
+        policy = UniformRandomPolicy(env.action_space.shape[0], seed)
+        obs, _ = env.reset(seed=seed)
+        observations, actions, rewards, done = [obs], [], [], False
+        while not done:
+            action = policy(obs)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            observations.append(obs), actions.append(action), rewards.append(reward)
+            done = terminated or truncated
+        demos.append(Trajectory(seed, np.array(observations), np.array(rewards), terminated, truncated, np.array(actions)))
+    return demos
+
+
+class BenchmarkContext(TrainContext):
+    """A TrainContext whose demos (with actions, for GAIL) may be stand-ins."""
+
+    def demos_with_actions(self):
+        return self.demos if self.demos[0].actions is not None else super().demos_with_actions()
+
+
+def raw_steps_per_second(steps: int) -> float:
+    env = ifo_bench.make(ENV_ID)
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+        if terminated or truncated:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def time_agent(name: str, steps: int, demos: list[Trajectory]) -> dict[str, float]:
+    agent = resolve_agent(name)
+    context = BenchmarkContext(env_id=ENV_ID, task="Hopper", obs_type="state", demos=demos, seed=0, budget=steps,
+                               logger=logging.getLogger("benchmark"), _expert_actions=True)
+    start = time.perf_counter()
+    agent.train(context)
+    seconds = time.perf_counter() - start
+    split = {k[len("time_"):-2]: v for k, v in context.progress[-1].items() if k.startswith("time_")}
+    return {"steps_per_s": context.steps_used / seconds, "seconds": seconds, **{f"{k}_share": v / seconds for k, v in split.items()}}
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--agents", nargs="*", default=["gaifo", "gail", "tcn", "bco", "bco-alpha"])
+    parser.add_argument("--steps", type=int, default=50_000)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args(argv)
+    try:
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
+    except (AttributeError, OSError):
+        pass
+    try:
+        demos, source = load_demos(ENV_ID, n=10, with_actions=True), "frozen demos"
+    except (FileNotFoundError, RuntimeError):
+        demos, source = stand_in_demos(10), "stand-in random-action demos"
+    samples: dict[str, list[dict]] = {name: [] for name in ["raw env", *args.agents]}
+    for _ in range(args.repeats):
+        samples["raw env"].append({"steps_per_s": raw_steps_per_second(args.steps)})
+        for name in args.agents:
+            samples[name].append(time_agent(name, args.steps, demos))
+    raw = statistics.median(s["steps_per_s"] for s in samples["raw env"])
+    phases = sorted({k for runs in samples.values() for s in runs for k in s if k.endswith("_share")})
+    table = Table(title=f"Hopper training throughput, {args.steps:,} env steps, median of {args.repeats} ({source})")
+    for column in ["agent", "env steps/s", "x raw env", *[p[: -len("_share")] for p in phases]]:
+        table.add_column(column, justify="left" if column == "agent" else "right")
+    for name, runs in samples.items():
+        rate = statistics.median(s["steps_per_s"] for s in runs)
+        shares = [f"{100 * statistics.median(s.get(p, 0.0) for s in runs):.0f}%" if name != "raw env" else ""
+                  for p in phases]
+        table.add_row(name, f"{rate:,.0f}", f"{rate / raw:.2f}", *shares)
+    Console().print(table)
+
+
+if __name__ == "__main__":
+    main()
