@@ -5,7 +5,9 @@
 - ``references``: per task, sizes, episode length, frozen random and expert returns and
   demo counts, from ifo_bench/data (each number's command is in references.json and the
   demo manifests);
-- ``leaderboard``: leaderboard/leaderboard.md, made by ``ifo-bench leaderboard``.
+- ``leaderboard``: leaderboard/leaderboard.md, made by ``ifo-bench leaderboard``;
+- ``efficiency``: leaderboard/efficiency.csv (env steps and seconds to 0.9 of expert), made
+  by ``ifo-bench leaderboard`` from the runs' learning curves.
 """
 
 from __future__ import annotations
@@ -59,9 +61,33 @@ def leaderboard_table() -> str:
     return path.read_text().strip() + "\n\n![Figure 3 layout](leaderboard/scores_state.png)"
 
 
+def efficiency_table() -> str:
+    import pandas as pd
+
+    path = README.parent / "leaderboard" / "efficiency.csv"
+    if not path.exists():
+        return "No learning curves yet."
+    frame = pd.read_csv(path)
+    tasks = [t for t in ifo_bench.TASKS if t in set(frame["task"])]
+    lines = ["| agent | demos | " + " | ".join(tasks) + " |", "|---|---:|" + "---:|" * len(tasks)]
+    for (agent, n_demos), group in frame.groupby(["agent", "n_demos"]):
+        cells = []
+        for task in tasks:
+            hit = group[group["task"] == task]
+            if not len(hit):
+                cells.append("-")
+                continue
+            r = hit.iloc[0]
+            cells.append(f"{r.reached}/{r.runs}" + (f": {r.median_env_steps / 1e3:,.0f}k steps, "
+                                                     f"{r.median_wall_time_s:,.0f} s" if r.reached else ""))
+        lines.append(f"| {agent} | {n_demos} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n\n![learning curves](leaderboard/learning_curves.png)"
+
+
 def main() -> None:
     text = README.read_text()
-    for name, make in (("references", references_table), ("leaderboard", leaderboard_table)):
+    blocks = (("references", references_table), ("leaderboard", leaderboard_table), ("efficiency", efficiency_table))
+    for name, make in blocks:
         pattern = re.compile(rf"(<!-- {name} -->\n)(?:.*?\n)?(<!-- /{name} -->)", re.S)
         if not pattern.search(text):
             raise SystemExit(f"README.md has no <!-- {name} --> ... <!-- /{name} --> block")
