@@ -106,13 +106,13 @@ def state_actions(batch: Batch) -> np.ndarray:
     return np.hstack([batch.flat("obs"), np.clip(batch.flat("actions"), -1.0, 1.0)])
 
 
-def train_adversarial(context, expert_inputs: np.ndarray, features, name: str):
+def train_adversarial(context, expert_inputs: np.ndarray, features, name: str, variant: str | None = None):
     config = task_config(context.task, context.obs_type)
     timer = PhaseTimer()
     torch.manual_seed(context.seed)  # the discriminator's initialization
-    reward = AdversarialReward(expert_inputs, features, section(config, "adversarial", DiscriminatorConfig),
+    reward = AdversarialReward(expert_inputs, features, section(config, "adversarial", DiscriminatorConfig, variant),
                                context.seed)
-    policy = train_on_learned_reward(context, section(config, "rl", RLConfig), reward, timer,
+    policy = train_on_learned_reward(context, section(config, "rl", RLConfig, variant), reward, timer,
                                      reward_phase="discriminator")
     context.logger.info("%s done after %d env steps; time split %s", name, context.steps_used, timer.summary())
     return policy
@@ -124,10 +124,11 @@ class GAIfO:
 
     name = "gaifo"
     version = "1.0"
+    variant: str | None = None  # the paper's setting
 
     def train(self, context):
         expert = np.concatenate([np.hstack([d.observations[:-1], d.observations[1:]]) for d in context.demos])
-        return train_adversarial(context, expert, transitions, self.name)
+        return train_adversarial(context, expert, transitions, self.name, self.variant)
 
 
 class GAIL:
@@ -137,8 +138,24 @@ class GAIL:
     name = "gail"
     version = "1.0"
     uses_expert_actions = True
+    variant: str | None = None
 
     def train(self, context):
         demos = context.demos_with_actions()
         expert = np.concatenate([np.hstack([d.observations[:-1], np.clip(d.actions, -1, 1)]) for d in demos])
-        return train_adversarial(context, expert, state_actions, self.name)
+        return train_adversarial(context, expert, state_actions, self.name, self.variant)
+
+
+class GAIfOPPO(GAIfO):
+    """GAIfO with the options of ``[variants.ppo]``: PPO instead of TRPO, running observation
+    normalization for the policy, and the discriminator's inputs standardized."""
+
+    name = "gaifo-ppo"
+    variant = "ppo"
+
+
+class GAILPPO(GAIL):
+    """GAIL with the options of ``[variants.ppo]`` (as :class:`GAIfOPPO`)."""
+
+    name = "gail-ppo"
+    variant = "ppo"

@@ -2,7 +2,9 @@
 
 Each task's file holds every hyperparameter of every reference agent, in sections:
 ``[rl]`` (the shared policy-optimization core), ``[adversarial]`` (the discriminator of
-GAIfO and GAIL), ``[bco]`` and ``[tcn]``. Comments there say where the values come from.
+GAIfO and GAIL), ``[bco]`` and ``[tcn]``; and ``[variants.<name>]``: named sets of options
+that an agent variant (e.g. ``gaifo-ppo``) applies over those sections. Comments there say
+where the values come from.
 """
 
 from __future__ import annotations
@@ -32,9 +34,16 @@ def task_config(task: str, obs_type: str = "state") -> dict[str, Any]:
         return tomllib.load(handle)
 
 
-def section(config: dict[str, Any], name: str, cls: type[T], **overrides: Any) -> T:
-    """Build the dataclass ``cls`` from ``config[name]``; unknown or missing keys are errors."""
-    values = {**config.get(name, {}), **overrides}
+def section(config: dict[str, Any], name: str, cls: type[T], variant: str | None = None, **overrides: Any) -> T:
+    """Build the dataclass ``cls`` from ``config[name]``, with the options of
+    ``[variants.<variant>]`` and then ``overrides`` over it; unknown or missing keys are errors."""
+    options = {}
+    if variant is not None:
+        variants = config.get("variants", {})
+        if variant not in variants:
+            raise ValueError(f"no [variants.{variant}] in this task's config; variants: {sorted(variants)}")
+        options = variants[variant].get(name, {})
+    values = {**config.get(name, {}), **options, **overrides}
     fields = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - fields)
     if unknown:

@@ -25,7 +25,7 @@ from ifo_bench_agents.timing import PhaseTimer
 
 from conftest import SHIPPED_TASKS
 
-REFERENCE_AGENTS = ["gaifo", "gail", "bco", "bco-alpha", "tcn"]
+REFERENCE_AGENTS = ["gaifo", "gail", "bco", "bco-alpha", "tcn", "gaifo-ppo", "gail-ppo"]
 ENV_ID = "IfO/InvertedDoublePendulum-v0"
 TASK = "InvertedDoublePendulum"
 OBS_DIM = ifo_bench.make(ENV_ID).observation_space.shape[0]
@@ -52,6 +52,17 @@ def test_every_task_has_a_complete_config_for_every_agent():
         section(config, "adversarial", DiscriminatorConfig)
         section(config, "bco", BCOConfig)
         section(config, "tcn", TCNConfig)
+
+
+def test_variants_apply_their_options_over_the_paper_defaults():
+    config = task_config(TASK)
+    paper, ppo = section(config, "rl", RLConfig), section(config, "rl", RLConfig, variant="ppo")
+    assert (paper.algorithm, paper.normalize_obs) == ("trpo", False)
+    assert (ppo.algorithm, ppo.normalize_obs) == ("ppo", True)
+    assert section(config, "adversarial", DiscriminatorConfig, variant="ppo").normalize_inputs
+    assert ppo.gamma == paper.gamma  # everything else is the same
+    with pytest.raises(ValueError, match="no \\[variants.nope\\]"):
+        section(config, "rl", RLConfig, variant="nope")
 
 
 def test_config_errors_are_clear():
