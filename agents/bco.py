@@ -85,6 +85,8 @@ class BCO:
         demo_s = np.concatenate([d.observations[:-1] for d in context.demos])
         demo_next = np.concatenate([d.observations[1:] for d in context.demos])
 
+        if context.steps_left < 1000:
+            raise ValueError(f"BCO needs env steps to explore; only {context.steps_left} of the budget are left")
         experience = _Experience()
         uniform = lambda obs: rng.uniform(-1, 1, act_dim).astype(np.float32)  # noqa: E731
         _explore(env, uniform, min(cfg.pre_demo_steps, context.steps_left), context.seed, experience, timer)

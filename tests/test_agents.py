@@ -15,11 +15,12 @@ from ifo_bench.demos import load_demos
 from ifo_bench.envs.registration import task_of
 from ifo_bench.rollout import policy_returns
 from ifo_bench_agents.adversarial import Discriminator, DiscriminatorConfig, discriminator_loss
+from ifo_bench_agents.bco import BCOConfig
 from ifo_bench_agents.config import section, task_config
 from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean
 from ifo_bench_agents.policy_optimization import PolicyOptimizer, RLConfig, conjugate_gradient, gae
 from ifo_bench_agents.sampling import Sampler
-from ifo_bench_agents.supervised import Regressor
+from ifo_bench_agents.supervised import ClippedOutput, Regressor
 from ifo_bench_agents.tcn import TCNConfig, TimeAlignedReward, fit_embedding, sample_triplets
 from ifo_bench_agents.timing import PhaseTimer
 
@@ -44,8 +45,6 @@ def rl_config(**overrides) -> RLConfig:
 
 # ------------------------------------------------------------------ parts
 def test_every_task_has_a_complete_config_for_every_agent():
-    from ifo_bench_agents.bco import BCOConfig
-
     for task in ifo_bench.TASKS:
         config = task_config(task)
         section(config, "rl", RLConfig)
@@ -243,19 +242,31 @@ LEARNING = [
 ]
 
 
+def untrained_policy(name: str, env_id: str) -> DeterministicPolicy:
+    """The agent's policy network as initialized, before any training."""
+    env, config = ifo_bench.make(env_id), task_config(task_of(env_id))
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    torch.manual_seed(0)
+    if name.startswith("bco"):
+        cfg = section(config, "bco", BCOConfig)
+        network = Regressor(obs_dim, act_dim, cfg.hidden, cfg.activation)
+        network.set_input_statistics(np.concatenate([d.observations for d in load_demos(env_id, n=10)]))
+        return DeterministicPolicy(ClippedOutput(network))
+    return PolicyOptimizer(obs_dim, act_dim, section(config, "rl", RLConfig)).deterministic_policy()
+
+
+def test_bco_refuses_a_budget_too_small_to_explore():
+    with pytest.raises(ValueError, match="BCO needs env steps to explore"):
+        resolve_agent("bco").train(context_for(ENV_ID, budget=10))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name,env_id,budget", LEARNING)
 def test_each_agent_learns_on_a_short_budget(name, env_id, budget):
     agent = resolve_agent(name)
     uses_actions = getattr(agent, "uses_expert_actions", False)
-    untrained = agent.train(context_for(env_id, budget=0, n_demos=10, expert_actions=uses_actions)) \
-        if name.startswith("bco") else None
     policy = agent.train(context_for(env_id, budget=budget, n_demos=10, expert_actions=uses_actions))
-    if untrained is None:  # the RL agents' untrained policy: the core's initial mean action
-        env = ifo_bench.make(env_id)
-        optimizer = PolicyOptimizer(env.observation_space.shape[0], env.action_space.shape[0],
-                                    section(task_config(task_of(env_id)), "rl", RLConfig))
-        untrained = optimizer.deterministic_policy()
+    untrained = untrained_policy(name, env_id)
     seeds = list(range(555_000, 555_010))
     trained_returns = np.array(policy_returns(env_id, policy, seeds))
     untrained_returns = np.array(policy_returns(env_id, untrained, seeds))
