@@ -80,6 +80,9 @@ def efficiency(curves: pd.DataFrame, threshold: float = 0.9) -> pd.DataFrame:
     if curves.empty:
         return pd.DataFrame(columns=columns)
     rows = []
+    if "train_score" in curves:  # runs without training episodes (e.g. BCO's) have no curve to read
+        curves = curves.groupby(["agent", "protocol", "task", "n_demos", "seed"]).filter(
+            lambda run: run["train_score"].notna().any())
     for (agent, protocol, task, n_demos), group in curves.groupby(["agent", "protocol", "task", "n_demos"]):
         hits = [time_to_threshold(run, threshold) for _, run in group.groupby("seed")]
         reached = [h for h in hits if not np.isnan(h[0])]
