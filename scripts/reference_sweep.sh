@@ -7,4 +7,5 @@ set -euo pipefail
 TASKS=${TASKS:-"InvertedPendulumSwingup InvertedDoublePendulum Walker2D Hopper"}
 for agent in ${AGENTS:-bco gaifo gail tcn bco-alpha}; do
   ifo-bench evaluate "$agent" --protocol quick --tasks $TASKS --output results/reference-quick.csv "$@" || true
+  # (a later --output in "$@" overrides the default file: argparse keeps the last one)
 done
