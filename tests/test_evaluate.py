@@ -58,8 +58,12 @@ def test_agent_resolution_three_ways():
 
 
 def test_unknown_agent_lists_available(capsys):
-    with pytest.raises(LookupError, match="available: expert, random"):
+    from ifo_bench.agent import registered_agents
+
+    with pytest.raises(LookupError, match="available: ") as error:
         resolve_agent("nope")
+    listed = str(error.value).split("available: ")[1].split(";")[0].split(", ")
+    assert listed == sorted(registered_agents()) and {"expert", "random", "gaifo"} <= set(listed)
     assert main(["evaluate", "nope"]) == 2
     assert "available" in capsys.readouterr().out
 
