@@ -97,15 +97,16 @@ def main(argv: list[str] | None = None) -> None:
             samples[name].append(time_agent(name, args.steps, demos))
     raw = statistics.median(s["steps_per_s"] for s in samples["raw env"])
     phases = sorted({k for runs in samples.values() for s in runs for k in s if k.endswith("_share")})
-    table = Table(title=f"Hopper training throughput, {args.steps:,} env steps, median of {args.repeats} ({source})")
+    table = Table(title=f"Hopper training throughput, {args.steps:,} env steps, median of {args.repeats} ({source}); "
+                        "time shares by phase")
     for column in ["agent", "env steps/s", "x raw env", *[p[: -len("_share")] for p in phases]]:
-        table.add_column(column, justify="left" if column == "agent" else "right")
+        table.add_column(column, justify="left" if column == "agent" else "right", no_wrap=True)
     for name, runs in samples.items():
         rate = statistics.median(s["steps_per_s"] for s in runs)
         shares = [f"{100 * statistics.median(s.get(p, 0.0) for s in runs):.0f}%" if name != "raw env" else ""
                   for p in phases]
         table.add_row(name, f"{rate:,.0f}", f"{rate / raw:.2f}", *shares)
-    Console().print(table)
+    Console(width=200).print(table)
 
 
 if __name__ == "__main__":
