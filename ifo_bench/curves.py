@@ -35,8 +35,13 @@ def write_curve(results_path: Path, row: dict, points: list[dict]) -> Path | Non
     if not points:
         return None
     frame = pd.DataFrame(points)
-    if "train_return" in frame:
-        frame["train_score"] = normalized_score(row["env_id"], frame["train_return"].to_numpy(dtype=float))
+    if "train_return" in frame:  # points without training episodes (NaN) get no score
+        returns = frame["train_return"].to_numpy(dtype=float)
+        finite = np.isfinite(returns)
+        scores = np.full(len(returns), np.nan)
+        if finite.any():
+            scores[finite] = normalized_score(row["env_id"], returns[finite])
+        frame["train_score"] = scores
     path = curves_dir(results_path) / curve_name(row)
     atomic_write_bytes(path, frame.to_csv(index=False).encode())
     return path

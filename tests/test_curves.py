@@ -53,6 +53,17 @@ def test_time_to_threshold_uses_the_smoothed_score():
     assert np.isnan(time_to_threshold(curve.assign(train_score=0.5), 0.9)[0])
 
 
+def test_points_without_training_episodes_get_no_score(tmp_path):
+    from ifo_bench.curves import write_curve
+
+    row = {"agent": "a", "agent_version": "1", "protocol": "quick", "env_id": CHEAP_ENV_ID, "n_demos": 10, "seed": 0}
+    refs = load_references()[TASK]
+    path = write_curve(tmp_path / "r.csv", row, [{"env_steps": 10, "loss": 1.0},
+                                                 {"env_steps": 20, "train_return": refs["expert"]["mean"]}])
+    curve = pd.read_csv(path)
+    assert np.isnan(curve["train_score"].iloc[0]) and curve["train_score"].iloc[1] == pytest.approx(1.0)
+
+
 def test_curves_go_from_a_sweep_to_the_leaderboard_and_its_efficiency_table(tmp_path):
     agent = tmp_path / "curve_agent.py"
     agent.write_text(AGENT)
