@@ -149,7 +149,12 @@ def sweep(
     args = [(agent_spec, protocol_name, *run) for run in runs]
 
     def record(row):
-        write_curve(output, row, row.pop("_progress", []))  # before the row: a row implies its curve
+        progress = row.pop("_progress", [])
+        try:
+            write_curve(output, row, progress)  # before the row: a row implies its curve
+        except Exception as exc:  # a curve that cannot be written must not cost the run's result
+            logging.getLogger("ifo_bench.evaluate").warning("no learning curve for %s seed %s: %s",
+                                                            row["env_id"], row["seed"], exc)
         append_row(output, row)
         if on_row is not None:
             on_row(row)
