@@ -17,6 +17,7 @@ import argparse
 import logging
 import os
 import statistics
+import sys
 import time
 
 import numpy as np
@@ -26,7 +27,10 @@ from rich.table import Table
 import ifo_bench
 from ifo_bench.agent import TrainContext, resolve_agent
 from ifo_bench.demos import Trajectory, load_demos
-from ifo_bench.rollout import UniformRandomPolicy
+from ifo_bench.rollout import UniformRandomPolicy, run_episode
+
+sys.path.insert(0, os.path.dirname(__file__))
+from env_speed import steps_per_second  # noqa: E402  (the same timing loop as the env benchmark)
 
 ENV_ID = "IfO/Hopper-v0"
 
@@ -34,15 +38,9 @@ ENV_ID = "IfO/Hopper-v0"
 def stand_in_demos(n: int) -> list[Trajectory]:
     env, demos = ifo_bench.make(ENV_ID), []
     for seed in range(n):
-        policy = UniformRandomPolicy(env.action_space.shape[0], seed)
-        obs, _ = env.reset(seed=seed)
-        observations, actions, rewards, done = [obs], [], [], False
-        while not done:
-            action = policy(obs)
-            obs, reward, terminated, truncated, _ = env.step(action)
-            observations.append(obs), actions.append(action), rewards.append(reward)
-            done = terminated or truncated
-        demos.append(Trajectory(seed, np.array(observations), np.array(rewards), terminated, truncated, np.array(actions)))
+        ep = run_episode(env, UniformRandomPolicy(env.action_space.shape[0], seed), seed, record=True)
+        demos.append(Trajectory(seed, np.array(ep.observations), np.array(ep.rewards), ep.terminated[-1],
+                                ep.truncated[-1], np.array(ep.actions)))
     return demos
 
 
@@ -51,18 +49,6 @@ class BenchmarkContext(TrainContext):
 
     def demos_with_actions(self):
         return self.demos if self.demos[0].actions is not None else super().demos_with_actions()
-
-
-def raw_steps_per_second(steps: int) -> float:
-    env = ifo_bench.make(ENV_ID)
-    rng = np.random.default_rng(0)
-    env.reset(seed=0)
-    start = time.perf_counter()
-    for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
-        if terminated or truncated:
-            env.reset()
-    return steps / (time.perf_counter() - start)
 
 
 def time_agent(name: str, steps: int, demos: list[Trajectory]) -> dict[str, float]:
@@ -92,7 +78,7 @@ def main(argv: list[str] | None = None) -> None:
         demos, source = stand_in_demos(10), "stand-in random-action demos"
     samples: dict[str, list[dict]] = {name: [] for name in ["raw env", *args.agents]}
     for _ in range(args.repeats):
-        samples["raw env"].append({"steps_per_s": raw_steps_per_second(args.steps)})
+        samples["raw env"].append({"steps_per_s": steps_per_second(ifo_bench.make(ENV_ID), args.steps, seed=0)})
         for name in args.agents:
             samples[name].append(time_agent(name, args.steps, demos))
     raw = statistics.median(s["steps_per_s"] for s in samples["raw env"])
