@@ -110,8 +110,16 @@ def _make_or_resume(task: str, cfg: dict, run_dir: Path, timesteps: int):
     if timesteps and (run_dir / "model.zip").exists():
         venv = VecNormalize.load(str(run_dir / "vecnormalize.pkl"), venv)
         model = cls.load(run_dir / "model.zip", env=venv, device="cpu")
+        if "action_noise" in _algo_kwargs(cfg):  # a config change applies to the resumed run
+            model.action_noise = _algo_kwargs(cfg)["action_noise"]
         if (run_dir / "replay_buffer.pkl").exists():
             model.load_replay_buffer(run_dir / "replay_buffer.pkl")
+        elif hasattr(model, "replay_buffer"):
+            # The buffer is git-ignored (144 MB), so a fresh clone resumes without it: refill
+            # learning_starts steps before the first update, or the first updates would
+            # resample a handful of transitions hundreds of times.
+            model.learning_starts = model.num_timesteps + cfg.get("learning_starts", 0)
+            print(f"no replay buffer in {run_dir}: warming up for {cfg.get('learning_starts', 0)} steps", flush=True)
         print(f"resumed {task} at {model.num_timesteps} steps", flush=True)
         return model, venv
     venv = VecNormalize(venv, norm_obs=cfg.get("normalize_obs", True), norm_reward=cfg.get("normalize_reward", True))
