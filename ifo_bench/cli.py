@@ -92,6 +92,25 @@ def cmd_demos_regenerate(args: argparse.Namespace) -> int:
     return status
 
 
+def cmd_demos_export_minari(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifo_bench.minari_export import export_minari
+
+    env_id_ = ifo_bench.env_id(args.task, args.obs)
+    try:
+        dataset = export_minari(env_id_, args.dataset_id, Path(args.path) if args.path else None, args.episodes)
+    except (ImportError, ValueError) as exc:  # no extra, or the dataset id exists already
+        console.print(f"[red]{exc}[/red]")
+        return 1
+    console.print(
+        f"{env_id_}: wrote Minari dataset {dataset.spec.dataset_id} ({dataset.total_episodes} episodes, "
+        f"{dataset.total_steps} steps) to {dataset.spec.data_path}; load it with "
+        f"minari.load_dataset({dataset.spec.dataset_id!r})"
+    )
+    return 0
+
+
 def _mean_std(refs: dict, kind: str) -> str:
     return f"{refs[kind]['mean']:.1f} ± {refs[kind]['std']:.1f}" if kind in refs else "-"
 
@@ -244,6 +263,15 @@ def build_parser() -> argparse.ArgumentParser:
     regen.add_argument("--out", help="folder for the new files (default: a temporary folder)")
     regen.add_argument("--write", action="store_true", help="overwrite the shipped files instead of comparing")
     regen.set_defaults(func=cmd_demos_regenerate)
+    export = demos_sub.add_parser(
+        "export-minari", help="write a task's frozen demos as a Minari dataset (needs the minari extra)"
+    )
+    export.add_argument("--task", required=True, choices=list(ifo_bench.TASKS))
+    export.add_argument("--obs", choices=["state", "pixels"], default="state")
+    export.add_argument("--episodes", type=int, help="the first N demos (default: all 50)")
+    export.add_argument("--dataset-id", help="default: ifo_bench/<task>[-pixels]/expert-v0")
+    export.add_argument("--path", help="Minari datasets folder (default: $MINARI_DATASETS_PATH or ~/.minari/datasets)")
+    export.set_defaults(func=cmd_demos_export_minari)
 
     refs = sub.add_parser("references", help="show or recompute the random and expert reference returns")
     refs.add_argument("action", choices=["show", "compute"])
