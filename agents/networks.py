@@ -21,6 +21,24 @@ def mlp(in_dim: int, out_dim: int, hidden: Sequence[int], activation: str = "tan
     return nn.Sequential(*layers)
 
 
+class Standardize(nn.Module):
+    """Fixed per-feature standardization ``(x - mean) / std``, with the statistics of one data
+    set (:meth:`fit`); the identity until fitted."""
+
+    def __init__(self, dim: int):
+        super().__init__()
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("std", torch.ones(dim))
+
+    def fit(self, x: np.ndarray) -> "Standardize":
+        self.mean.copy_(torch.as_tensor(x.mean(0), dtype=torch.float32))
+        self.std.copy_(torch.as_tensor(x.std(0) + 1e-6, dtype=torch.float32))
+        return self
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.mean) / self.std
+
+
 class RunningNorm(nn.Module):
     """Per-feature running mean/std (Chan et al.'s parallel update); identity until updated.
 

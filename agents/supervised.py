@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ifo_bench_agents.networks import mlp
+from ifo_bench_agents.networks import Standardize, mlp
 
 
 class Regressor(nn.Module):
@@ -18,15 +18,13 @@ class Regressor(nn.Module):
     def __init__(self, in_dim: int, out_dim: int, hidden: Sequence[int], activation: str):
         super().__init__()
         self.net = mlp(in_dim, out_dim, hidden, activation)
-        self.register_buffer("x_mean", torch.zeros(in_dim))
-        self.register_buffer("x_std", torch.ones(in_dim))
+        self.x_norm = Standardize(in_dim)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net((x - self.x_mean) / self.x_std)
+        return self.net(self.x_norm(x))
 
     def set_input_statistics(self, x: np.ndarray) -> None:
-        self.x_mean.copy_(torch.as_tensor(x.mean(0), dtype=torch.float32))
-        self.x_std.copy_(torch.as_tensor(x.std(0) + 1e-6, dtype=torch.float32))
+        self.x_norm.fit(x)
 
     def fit(self, x: np.ndarray, y: np.ndarray, epochs: int, batch_size: int, learning_rate: float,
             generator: torch.Generator) -> float:

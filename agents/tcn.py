@@ -20,7 +20,7 @@ import torch
 from torch.nn import functional as F
 
 from ifo_bench_agents.config import section, task_config
-from ifo_bench_agents.networks import mlp
+from ifo_bench_agents.networks import Standardize, mlp
 from ifo_bench_agents.policy_optimization import RLConfig, train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
 from ifo_bench_agents.timing import PhaseTimer
@@ -48,12 +48,11 @@ class TCNConfig:
 class Embedding(torch.nn.Module):
     def __init__(self, obs_dim: int, cfg: TCNConfig, demo_states: np.ndarray):
         super().__init__()
-        self.register_buffer("mean", torch.as_tensor(demo_states.mean(0), dtype=torch.float32))
-        self.register_buffer("std", torch.as_tensor(demo_states.std(0) + 1e-6, dtype=torch.float32))
+        self.norm = Standardize(obs_dim).fit(demo_states)
         self.net = mlp(obs_dim, cfg.embedding_dim, cfg.hidden, cfg.activation)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.net((obs - self.mean) / self.std)
+        return self.net(self.norm(obs))
 
 
 def sample_triplets(lengths: np.ndarray, cfg: TCNConfig, rng: np.random.Generator, n: int):
