@@ -154,6 +154,15 @@ class GAIfOPPO(GAIfO):
     variant = "ppo"
 
 
+class GAIfONorm(GAIfO):
+    """GAIfO with the options of ``[variants.norm]``: the paper's TRPO, with the policy's
+    observations and the discriminator's inputs normalized as in :class:`GAIfOPPO`; it
+    separates the effect of the normalization from that of PPO."""
+
+    name = "gaifo-norm"
+    variant = "norm"
+
+
 class GAILPPO(GAIL):
     """GAIL with the options of ``[variants.ppo]`` (as :class:`GAIfOPPO`)."""
 

@@ -26,7 +26,7 @@ from ifo_bench_agents.timing import PhaseTimer
 
 from conftest import SHIPPED_TASKS
 
-REFERENCE_AGENTS = ["gaifo", "gail", "bco", "bco-alpha", "tcn", "gaifo-ppo", "gail-ppo"]
+REFERENCE_AGENTS = ["gaifo", "gail", "bco", "bco-alpha", "tcn", "gaifo-ppo", "gail-ppo", "gaifo-norm"]
 ENV_ID = "IfO/InvertedDoublePendulum-v0"
 TASK = "InvertedDoublePendulum"
 OBS_DIM = ifo_bench.make(ENV_ID).observation_space.shape[0]
@@ -60,6 +60,9 @@ def test_variants_apply_their_options_over_the_paper_defaults():
     assert (ppo.algorithm, ppo.normalize_obs) == ("ppo", True)
     assert section(config, "adversarial", DiscriminatorConfig, variant="ppo").normalize_inputs
     assert ppo.gamma == paper.gamma  # everything else is the same
+    norm = section(config, "rl", RLConfig, variant="norm")
+    assert (norm.algorithm, norm.normalize_obs) == ("trpo", True)
+    assert section(config, "adversarial", DiscriminatorConfig, variant="norm").normalize_inputs
     with pytest.raises(ValueError, match="no \\[variants.nope\\]"):
         section(config, "rl", RLConfig, variant="nope")
 
