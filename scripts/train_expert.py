@@ -109,9 +109,9 @@ def _make_or_resume(task: str, cfg: dict, run_dir: Path, timesteps: int):
     venv = make_vec_env(ifo_bench.env_id(task), n_envs=cfg["n_envs"], seed=TRAIN_SEED + timesteps)
     if timesteps and (run_dir / "model.zip").exists():
         venv = VecNormalize.load(str(run_dir / "vecnormalize.pkl"), venv)
-        model = cls.load(run_dir / "model.zip", env=venv, device="cpu")
-        if "action_noise" in _algo_kwargs(cfg):  # a config change applies to the resumed run
-            model.action_noise = _algo_kwargs(cfg)["action_noise"]
+        # Config changes to these apply to the resumed run (a new buffer_size to a new buffer).
+        changed = {k: v for k, v in _algo_kwargs(cfg).items() if k in ("gamma", "action_noise", "buffer_size")}
+        model = cls.load(run_dir / "model.zip", env=venv, device="cpu", **changed)
         if (run_dir / "replay_buffer.pkl").exists():
             model.load_replay_buffer(run_dir / "replay_buffer.pkl")
         elif hasattr(model, "replay_buffer"):
