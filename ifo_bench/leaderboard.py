@@ -45,6 +45,13 @@ def rich_tables(frame: pd.DataFrame) -> list[Table]:
     return tables
 
 
+def _mean_std_cell(stats: pd.Series) -> str:
+    """``mean ± std`` over seeds; a single seed has no spread, so it says so instead."""
+    if stats["seeds"] == 1:
+        return f"{stats['mean']:.2f} (1 seed)"
+    return f"{stats['mean']:.2f} ± {stats['std']:.2f}"
+
+
 def markdown_table(frame: pd.DataFrame) -> str:
     """Agents × tasks per demo count, plus the across-task IQM [95% CI], as Markdown."""
     stats, agg = per_task(frame), across_tasks(frame)
@@ -58,7 +65,7 @@ def markdown_table(frame: pd.DataFrame) -> str:
             cells = []
             for task in tasks:
                 hit = rows[rows["task"] == task]
-                cells.append(f"{hit['mean'].iloc[0]:.2f} ± {hit['std'].iloc[0]:.2f}" if len(hit) else "-")
+                cells.append(_mean_std_cell(hit.iloc[0]) if len(hit) else "-")
             a = agg[(agg["agent"] == agent) & (agg["obs_type"] == obs_type) & (agg["n_demos"] == n_demos)].iloc[0]
             cells.append(f"{a['iqm']:.2f} [{a['ci_low']:.2f}, {a['ci_high']:.2f}]")
             lines.append(f"| {agent} | " + " | ".join(cells) + " |")

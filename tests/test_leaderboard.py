@@ -107,3 +107,15 @@ def test_leaderboard_outputs(tmp_path, results_file):
     assert ((agg["ci_low"] <= agg["iqm"]) & (agg["iqm"] <= agg["ci_high"])).all()
     stats = per_task(read_results(board)).set_index("agent")
     assert abs(stats.loc["random", "mean"]) < 0.1 and abs(stats.loc["expert", "mean"] - 1) < 0.05
+
+
+def test_markdown_table_marks_a_single_seed(results_file):
+    from ifo_bench.leaderboard import markdown_table
+
+    frame = read_results(results_file)
+    one_seed = frame[(frame["agent"] == "expert") & (frame["seed"] == 0)]
+    table = markdown_table(pd.concat([frame[frame["agent"] == "random"], one_seed]))
+    expert_line = next(line for line in table.splitlines() if line.startswith("| expert |"))
+    random_line = next(line for line in table.splitlines() if line.startswith("| random |"))
+    assert "(1 seed)" in expert_line and "±" not in expert_line.split("|")[2]
+    assert "±" in random_line.split("|")[2]
