@@ -11,6 +11,7 @@ from ifo_bench.aggregate import across_tasks, per_task
 from ifo_bench.curves import curve_name, curves_dir, efficiency, read_curves
 from ifo_bench.envs.registration import TASKS
 from ifo_bench.fileio import atomic_write_bytes
+from ifo_bench.protocol import PROTOCOLS
 from ifo_bench.results import KEY, ResultsError, read_results, validate, write_results
 
 LEADERBOARD_DIR = Path("leaderboard")
@@ -95,7 +96,7 @@ def plot(frame: pd.DataFrame, directory: Path) -> list[Path]:
             for k, agent in enumerate(agents):
                 sub = rows[rows["agent"] == agent].set_index("n_demos").reindex(counts)
                 x = np.arange(len(counts)) + (k - (len(agents) - 1) / 2) * width
-                ax.bar(x, sub["mean"], width, yerr=sub["std"], capsize=2, label=agent)
+                ax.bar(x, sub["mean"], width, yerr=sub["std"], capsize=2, label=agent, color=_agent_color(k))
             ax.set_xticks(np.arange(len(counts)), [str(c) for c in counts])
             ax.set_title(task)
             ax.set_xlabel("number of demonstrated trajectories")
@@ -122,6 +123,14 @@ def plot(frame: pd.DataFrame, directory: Path) -> list[Path]:
     return written
 
 
+def _agent_color(k: int):
+    """Twenty distinct colours (tab20: its ten strong shades first, then the light ones),
+    so that more than ten agents still get a colour each."""
+    import matplotlib.pyplot as plt
+
+    return plt.get_cmap("tab20")((2 * k) % 20 + (2 * k) // 20 % 2)
+
+
 def _save(fig, path: Path) -> Path:
     import io
 
@@ -132,13 +141,18 @@ def _save(fig, path: Path) -> Path:
 
 
 def plot_learning_curves(curves: pd.DataFrame, path: Path) -> Path:
-    """Training score against env steps, per task (mean over seeds, band: min to max)."""
+    """Training score against env steps, per task (mean over seeds, band: min to max), for
+    the quick protocol's demo count where there are such runs (one line per agent stays
+    readable; efficiency.csv has every demo count)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
+    quick_counts = set(PROTOCOLS["quick"].demo_counts)
+    if curves["n_demos"].isin(quick_counts).any():
+        curves = curves[curves["n_demos"].isin(quick_counts)]
     tasks = [t for t in TASKS if t in set(curves["task"])]
     fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.4), squeeze=False)
     for ax, task in zip(axes[0], tasks):
