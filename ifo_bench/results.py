@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -53,12 +54,33 @@ def write_results(path: Path, frame: pd.DataFrame) -> None:
     atomic_write_bytes(Path(path), buffer.getvalue().encode())
 
 
+@contextmanager
+def _exclusive(path: Path):
+    """Hold an exclusive lock on ``<path>.lock`` (POSIX ``flock``; elsewhere no lock), so that
+    two processes appending to one results file cannot drop each other's rows."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: one writer per file, as documented
+        yield
+        return
+    lock = Path(f"{path}.lock")
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
 def append_row(path: Path, row: dict) -> None:
-    """Add one row (re-writing the file atomically, so a kill loses nothing written before)."""
-    frame = read_results(path)
-    new = pd.DataFrame([{c: row.get(c) for c in COLUMNS}])
-    frame = new if frame.empty else pd.concat([frame, new], ignore_index=True)
-    write_results(path, frame)
+    """Add one row (re-writing the file atomically, so a kill loses nothing written before;
+    under a lock, so that concurrent ``ifo-bench evaluate`` runs can share one file)."""
+    with _exclusive(Path(path)):
+        frame = read_results(path)
+        new = pd.DataFrame([{c: row.get(c) for c in COLUMNS}])
+        frame = new if frame.empty else pd.concat([frame, new], ignore_index=True)
+        write_results(path, frame)
 
 
 def validate(frame: pd.DataFrame, source: str) -> None:

@@ -225,3 +225,22 @@ def test_quick_protocol_random_and_expert_end_to_end(tmp_path):
     frame = read_results(out)
     scores = frame.groupby("agent")["normalized_score"].mean()
     assert abs(scores["random"]) < 0.1 and abs(scores["expert"] - 1) < 0.1
+
+
+def test_concurrent_writers_to_one_results_file_lose_no_row(tmp_path):
+    """Two processes appending to the same file (two `ifo-bench evaluate` runs sharing
+    --output) keep every row: appends hold a lock on <file>.lock."""
+    output = tmp_path / "shared.csv"
+    script = textwrap.dedent(f"""
+        import sys
+        from ifo_bench.results import COLUMNS, append_row
+        for seed in range(40):
+            row = {{c: "" for c in COLUMNS}}
+            row.update(agent=sys.argv[1], agent_version="1", protocol="quick", env_id="{TASK}", n_demos=10,
+                       seed=seed, status="ok")
+            append_row({str(output)!r}, row)
+    """)
+    writers = [subprocess.Popen([sys.executable, "-c", script, name]) for name in ("a", "b")]
+    assert [w.wait(timeout=120) for w in writers] == [0, 0]
+    frame = read_results(output)
+    assert sorted(frame.groupby("agent").size().to_dict().items()) == [("a", 40), ("b", 40)]
