@@ -80,19 +80,22 @@ def time_to_threshold(curve: pd.DataFrame, threshold: float = 0.9, window: int =
 
 def efficiency(curves: pd.DataFrame, threshold: float = 0.9) -> pd.DataFrame:
     """Per agent, task and demo count: how many runs' training score reached ``threshold``
-    and the median env steps and wall-clock seconds they needed (over the runs that did)."""
-    columns = ["agent", "protocol", "task", "n_demos", "runs", "reached", "median_env_steps", "median_wall_time_s"]
+    and the median env steps and wall-clock seconds they needed (over the runs that did).
+
+    Runs of either protocol pool, as in the score tables: a (task, demo count, seed) run is
+    the same experiment under both (same budget and evaluation)."""
+    columns = ["agent", "task", "n_demos", "runs", "reached", "median_env_steps", "median_wall_time_s"]
     if curves.empty:
         return pd.DataFrame(columns=columns)
     rows = []
     if "train_score" in curves:  # runs without training episodes (e.g. BCO's) have no curve to read
         curves = curves.groupby(["agent", "protocol", "task", "n_demos", "seed"]).filter(
             lambda run: run["train_score"].notna().any())
-    for (agent, protocol, task, n_demos), group in curves.groupby(["agent", "protocol", "task", "n_demos"]):
-        hits = [time_to_threshold(run, threshold) for _, run in group.groupby("seed")]
+    for (agent, task, n_demos), group in curves.groupby(["agent", "task", "n_demos"]):
+        hits = [time_to_threshold(run, threshold) for _, run in group.groupby(["protocol", "seed"])]
         reached = [h for h in hits if not np.isnan(h[0])]
         rows.append({
-            "agent": agent, "protocol": protocol, "task": task, "n_demos": n_demos, "runs": len(hits),
+            "agent": agent, "task": task, "n_demos": n_demos, "runs": len(hits),
             "reached": len(reached),
             "median_env_steps": float(np.median([h[0] for h in reached])) if reached else float("nan"),
             "median_wall_time_s": float(np.median([h[1] for h in reached])) if reached else float("nan"),

@@ -159,7 +159,7 @@ def plot_learning_curves(curves: pd.DataFrame, path: Path) -> Path:
         for (agent, n_demos), group in curves[curves["task"] == task].groupby(["agent", "n_demos"]):
             grid = np.linspace(0, group["env_steps"].max(), 60)
             runs = [np.interp(grid, run["env_steps"], run["train_score"].ffill().fillna(0.0))
-                    for _, run in group.groupby("seed") if run["train_score"].notna().any()]
+                    for _, run in group.groupby(["protocol", "seed"]) if run["train_score"].notna().any()]
             if not runs:
                 continue
             runs = np.array(runs)
