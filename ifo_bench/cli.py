@@ -95,12 +95,14 @@ def cmd_demos_regenerate(args: argparse.Namespace) -> int:
 def cmd_demos_export_minari(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from ifo_bench.demos import DemoIntegrityError
     from ifo_bench.minari_export import export_minari
 
     env_id_ = ifo_bench.env_id(args.task, args.obs)
     try:
         dataset = export_minari(env_id_, args.dataset_id, Path(args.path) if args.path else None, args.episodes)
-    except (ImportError, ValueError) as exc:  # no extra, or the dataset id exists already
+    # no extra; the id exists already or a bad --episodes; no frozen references; demos missing or tampered
+    except (ImportError, ValueError, LookupError, DemoIntegrityError) as exc:
         console.print(f"[red]{exc}[/red]")
         return 1
     console.print(

@@ -63,8 +63,8 @@ def export_minari(env_id_: str, dataset_id: str | None = None, datasets_path: Pa
 
     ``datasets_path`` defaults to Minari's own (``MINARI_DATASETS_PATH`` or
     ``~/.minari/datasets``); ``demo_dir`` the demo folder (default: the package's, verified
-    as by :func:`ifo_bench.load_demos`). Returns the :class:`minari.MinariDataset`. Minari refuses to
-    overwrite an existing dataset id: delete it or pass another ``dataset_id``.
+    as by :func:`ifo_bench.load_demos`). Returns the :class:`minari.MinariDataset`. An existing
+    dataset id is refused (``ValueError``), not overwritten: delete it or pass another ``dataset_id``.
     """
     try:
         import minari
@@ -85,8 +85,7 @@ def export_minari(env_id_: str, dataset_id: str | None = None, datasets_path: Pa
         for i, demo in enumerate(load_demos(env_id_, n=n, with_actions=True, directory=demo_dir))
     ]
     dataset_id = dataset_id or default_dataset_id(env_id_)
-    root = Path(datasets_path or os.environ.get("MINARI_DATASETS_PATH") or Path.home() / ".minari" / "datasets")
-    root = root.resolve()
+    root = Path(datasets_path).resolve() if datasets_path else minari.storage.get_dataset_path().resolve()
     if (root / dataset_id).exists():
         raise ValueError(f"a Minari dataset {dataset_id} exists already in {root}; delete it or pass another dataset id")
     root.mkdir(parents=True, exist_ok=True)

@@ -76,3 +76,14 @@ def test_cli(tmp_path, capsys):
     assert "minari.load_dataset('ifo_bench/InvertedPendulumSwingup/expert-v0')" in capsys.readouterr().out.replace("\n", "")
     assert main(args) == 1
     assert "exists already" in capsys.readouterr().out
+
+
+
+def test_cli_reports_tampered_demos_without_a_traceback(tmp_path, capsys, monkeypatch):
+    demo_dir = tmp_path / "demos"
+    shutil.copytree(demo_module.DEMO_DIR, demo_dir)
+    (demo_dir / "InvertedPendulumSwingup.npz").write_bytes(b"not the shipped file")
+    monkeypatch.setattr(demo_module, "DEMO_DIR", demo_dir)
+    assert main(["demos", "export-minari", "--task", "InvertedPendulumSwingup", "--path", str(tmp_path / "m")]) == 1
+    out = capsys.readouterr().out.replace("\n", "")
+    assert "corrupt or was modified" in out and "ifo-bench demos regenerate --task InvertedPendulumSwingup" in out
