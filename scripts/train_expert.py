@@ -6,7 +6,8 @@
     python scripts/train_expert.py --task Hopper --status   # how far it is
     python scripts/train_expert.py --task Hopper --config Hopper-td3   # another config entry
 
-Hyperparameters are in ``scripts/expert_config.json`` (rl-baselines3-zoo's, see there).
+Hyperparameters are in ``scripts/expert_config.json`` (rl-baselines3-zoo's, see there); an
+entry's optional ``seed`` (default 0) seeds the algorithm and the training envs.
 Every ``--checkpoint-every`` steps the model, the observation-normalization statistics and
 a progress record are written atomically to ``<run-dir>/<task>/`` and the checkpoint is
 evaluated (deterministic episodes, seeds apart from every protocol seed) into
@@ -46,7 +47,7 @@ def _schedule(value):
 
 def _algo_kwargs(cfg: dict) -> dict:
     skip = ("algo", "policy", "normalize_reward", "normalize_obs", "n_timesteps", "n_envs", "policy_kwargs",
-            "eval_episodes", "action_noise_std", "task")
+            "eval_episodes", "action_noise_std", "task", "seed")
     kwargs = {k: _schedule(v) for k, v in cfg.items() if k not in skip and not k.startswith("_")}
     if "action_noise_std" in cfg:
         from stable_baselines3.common.noise import NormalActionNoise
@@ -106,7 +107,8 @@ def _make_or_resume(task: str, cfg: dict, run_dir: Path, timesteps: int):
     from stable_baselines3.common.vec_env import VecNormalize
 
     cls = algorithm(cfg)
-    venv = make_vec_env(ifo_bench.env_id(task), n_envs=cfg["n_envs"], seed=TRAIN_SEED + timesteps)
+    seed = cfg.get("seed", TRAIN_SEED)
+    venv = make_vec_env(ifo_bench.env_id(task), n_envs=cfg["n_envs"], seed=seed + timesteps)
     if timesteps and (run_dir / "model.zip").exists():
         venv = VecNormalize.load(str(run_dir / "vecnormalize.pkl"), venv)
         # Config changes to these apply to the resumed run (a new buffer_size to a new buffer).
@@ -124,7 +126,7 @@ def _make_or_resume(task: str, cfg: dict, run_dir: Path, timesteps: int):
         return model, venv
     venv = VecNormalize(venv, norm_obs=cfg.get("normalize_obs", True), norm_reward=cfg.get("normalize_reward", True))
     policy = cfg.get("policy", "MlpPolicy")
-    return cls(policy, venv, seed=TRAIN_SEED, device="cpu", verbose=0, **_algo_kwargs(cfg)), venv
+    return cls(policy, venv, seed=seed, device="cpu", verbose=0, **_algo_kwargs(cfg)), venv
 
 
 def _save_checkpoint(model, venv, run_dir: Path, prefix: str = "") -> None:

@@ -275,3 +275,19 @@ def test_each_agent_learns_on_a_short_budget(name, env_id, budget):
     untrained_returns = np.array(policy_returns(env_id, untrained, seeds))
     p = permutation_p_value(trained_returns, untrained_returns)
     assert p < 0.01, (trained_returns.mean(), untrained_returns.mean(), p)
+
+
+@needs_demos
+def test_the_env_reward_diagnostic_learns_from_the_env_reward_and_is_no_plug_in():
+    from ifo_bench.agent import registered_agents
+    from ifo_bench_agents.reinforcement import EnvReward
+
+    batch, _ = _batch()
+    assert np.array_equal(EnvReward().rewards(batch), batch.env_rewards)
+    agent = resolve_agent("ifo_bench_agents.reinforcement:EnvRewardRL")
+    assert agent.name not in registered_agents()  # it reads the task reward: not an IfO agent
+    context = context_for(ENV_ID, budget=10_000)
+    policy = agent.train(context)
+    assert 0 < context.steps_used <= 10_000
+    assert policy(np.zeros(OBS_DIM, np.float32)).shape == (1,)
+    assert "train_return" in context.progress[-1]

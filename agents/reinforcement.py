@@ -1,0 +1,57 @@
+"""A diagnostic, not an imitation agent: the shared core trained on the env's own reward.
+
+It answers "can the policy optimizer of GAIfO, GAIL and TCN learn this task at all within
+the protocol's budget?": an imitation agent on a learned reward cannot be expected to
+beat what the same optimizer reaches on the true one. It reads the task reward, which no
+IfO agent may, so it is not registered as a plug-in and its rows do not belong on the
+leaderboard; run it by path::
+
+    ifo-bench evaluate ifo_bench_agents.reinforcement:EnvRewardRL --tasks Walker2D \
+        --output results/diagnostics.csv
+
+``EnvRewardPPO`` does the same with the options of ``[variants.ppo]`` (see the configs).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from ifo_bench_agents.config import section, task_config
+from ifo_bench_agents.policy_optimization import RLConfig, train_on_learned_reward
+from ifo_bench_agents.sampling import Batch
+from ifo_bench_agents.timing import PhaseTimer
+
+
+class EnvReward:
+    """The reward model that passes the env's reward through unchanged."""
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        return {}
+
+    def rewards(self, batch: Batch) -> np.ndarray:
+        return batch.env_rewards
+
+
+class EnvRewardRL:
+    """The task's ``[rl]`` config (the paper's TRPO) on the env's own reward."""
+
+    name = "rl-env-reward"
+    version = "1.0"
+    variant: str | None = None
+
+    def train(self, context):
+        config = task_config(context.task, context.obs_type)
+        timer = PhaseTimer()
+        torch.manual_seed(context.seed)
+        policy = train_on_learned_reward(context, section(config, "rl", RLConfig, self.variant), EnvReward(), timer)
+        context.logger.info("%s done after %d env steps; time split %s", self.name, context.steps_used,
+                            timer.summary())
+        return policy
+
+
+class EnvRewardPPO(EnvRewardRL):
+    """:class:`EnvRewardRL` with the ``[rl]`` options of ``[variants.ppo]``."""
+
+    name = "rl-env-reward-ppo"
+    variant = "ppo"
