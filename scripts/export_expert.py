@@ -1,6 +1,6 @@
 """Freeze a trained expert: turn the best PPO checkpoint into ifo_bench/data/experts/<task>.pt.
 
-    python scripts/export_expert.py --task Hopper [--run-dir scripts/expert_runs] [--checkpoint best]
+    python scripts/export_expert.py --task Hopper [--config Hopper-ppo-2M --seed 1] [--run-dir scripts/expert_runs] [--checkpoint best]
 
 The .pt file holds plain tensors and numbers (loadable with ``torch.load(weights_only=True)``,
 no stable-baselines3 needed): observation-normalization mean and variance, clip range, the
@@ -41,15 +41,15 @@ def _policy_layers(model) -> tuple[list[torch.nn.Linear], str]:
     return linears, names[activations[0]] if activations else "relu"
 
 
-def export(task: str, config: str, run_dir: Path, checkpoint: str) -> Path:
+def export(task: str, config: str, seed: int, run_dir: Path, checkpoint: str) -> Path:
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     sys.path.insert(0, str(Path(__file__).parent))
-    from train_expert import algorithm, load_config
+    from train_expert import algorithm, load_config, run_name
 
     prefix = "best_" if checkpoint == "best" else ""
-    run_dir = run_dir / config
-    model = algorithm(load_config(config, task)).load(run_dir / f"{prefix}model.zip", device="cpu")
+    run_dir = run_dir / run_name(config, seed)
+    model = algorithm(load_config(config, task, seed)).load(run_dir / f"{prefix}model.zip", device="cpu")
     env_id = ifo_bench.env_id(task)
     norm = VecNormalize.load(str(run_dir / f"{prefix}vecnormalize.pkl"), DummyVecEnv([lambda: gym.make(env_id)]))
     if norm.norm_obs:
@@ -78,7 +78,7 @@ def export(task: str, config: str, run_dir: Path, checkpoint: str) -> Path:
         "output_activation": "tanh" if hasattr(model.policy, "actor") else None,
         "layers": layers,
         "trained_with": {"PPO": "PPO (stable-baselines3)", "TD3": "TD3 (stable-baselines3)", "ARS": "ARS (sb3-contrib)"}[type(model).__name__]
-        + ", scripts/train_expert.py, scripts/expert_config.json",
+        + f", scripts/train_expert.py, scripts/expert_config.json entry {config!r}, seed {seed}",
         "checkpoint_timesteps": int(progress.get("best_timesteps" if checkpoint == "best" else "timesteps", -1)),
     }
     path = EXPERT_DIR / f"{task}.pt"
@@ -106,11 +106,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", nargs="+", required=True, choices=list(ifo_bench.TASKS))
     parser.add_argument("--config", help="entry of expert_config.json (default: the task's name)")
+    parser.add_argument("--seed", type=int, default=0, help="the run's training seed (default: %(default)s)")
     parser.add_argument("--run-dir", type=Path, default=Path("scripts/expert_runs"))
     parser.add_argument("--checkpoint", choices=["best", "last"], default="best")
     args = parser.parse_args()
     for task in args.task:
-        export(task, args.config or task, args.run_dir, args.checkpoint)
+        export(task, args.config or task, args.seed, args.run_dir, args.checkpoint)
 
 
 if __name__ == "__main__":

@@ -6,8 +6,10 @@
     python scripts/train_expert.py --task Hopper --status   # how far it is
     python scripts/train_expert.py --task Hopper --config Hopper-td3   # another config entry
 
-Hyperparameters are in ``scripts/expert_config.json`` (rl-baselines3-zoo's, see there); an
-entry's optional ``seed`` (default 0) seeds the algorithm and the training envs.
+    python scripts/train_expert.py --task Hopper --config Hopper-ppo-2M --seed 1   # another training seed
+
+Hyperparameters are in ``scripts/expert_config.json`` (rl-baselines3-zoo's, see there).
+``--seed`` (default 0) seeds the algorithm and the training envs.
 Every ``--checkpoint-every`` steps the model, the observation-normalization statistics and
 a progress record are written atomically to ``<run-dir>/<task>/`` and the checkpoint is
 evaluated (deterministic episodes, seeds apart from every protocol seed) into
@@ -15,7 +17,8 @@ evaluated (deterministic episodes, seeds apart from every protocol seed) into
 ``best_vecnormalize.pkl``. A run killed at any point resumes from its last checkpoint, in
 this session or a later one; TD3 also checkpoints its replay buffer (``replay_buffer.pkl``,
 too big for git: a resume on another machine starts from an empty buffer).
-The run directory is named after the config entry (``--config``, default: the task).
+The run directory is named after the config entry (``--config``, default: the task) and,
+for a seed other than 0, the seed: ``<run-dir>/<config>-seed<N>/``.
 """
 
 from __future__ import annotations
@@ -107,7 +110,7 @@ def _make_or_resume(task: str, cfg: dict, run_dir: Path, timesteps: int):
     from stable_baselines3.common.vec_env import VecNormalize
 
     cls = algorithm(cfg)
-    seed = cfg.get("seed", TRAIN_SEED)
+    seed = cfg["seed"]
     venv = make_vec_env(ifo_bench.env_id(task), n_envs=cfg["n_envs"], seed=seed + timesteps)
     if timesteps and (run_dir / "model.zip").exists():
         venv = VecNormalize.load(str(run_dir / "vecnormalize.pkl"), venv)
@@ -136,18 +139,23 @@ def _save_checkpoint(model, venv, run_dir: Path, prefix: str = "") -> None:
         _atomic(run_dir / "replay_buffer.pkl", model.save_replay_buffer)
 
 
-def load_config(name: str, task: str) -> dict:
-    """The config entry ``name`` of ``expert_config.json`` (for ``task``)."""
+def load_config(name: str, task: str, seed: int = TRAIN_SEED) -> dict:
+    """The config entry ``name`` of ``expert_config.json`` (for ``task``, trained with ``seed``)."""
     configs = json.loads(CONFIG_PATH.read_text())
     if name not in configs:
         raise SystemExit(f"no config {name!r} in {CONFIG_PATH}; entries: {', '.join(k for k in configs if not k.startswith('_'))}")
-    return {**configs[name], "task": task}
+    return {**configs[name], "task": task, "seed": seed}
 
 
-def train(task: str, config: str, run_dir: Path, checkpoint_every: int, eval_episodes: int) -> None:
+def run_name(config: str, seed: int) -> str:
+    """The run directory's name: the config entry, and the seed unless it is the default."""
+    return config if seed == TRAIN_SEED else f"{config}-seed{seed}"
+
+
+def train(task: str, config: str, seed: int, run_dir: Path, checkpoint_every: int, eval_episodes: int) -> None:
     from stable_baselines3.common.callbacks import BaseCallback
 
-    cfg = load_config(config, task)
+    cfg = load_config(config, task, seed)
     eval_episodes = cfg.get("eval_episodes", eval_episodes)
     run_dir.mkdir(parents=True, exist_ok=True)
     progress_path = run_dir / "progress.json"
@@ -201,6 +209,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", required=True, choices=list(ifo_bench.TASKS), nargs="+")
     parser.add_argument("--config", help="entry of expert_config.json (default: the task's name)")
+    parser.add_argument("--seed", type=int, default=TRAIN_SEED, help="training seed (default: %(default)s)")
     parser.add_argument("--run-dir", type=Path, default=Path("scripts/expert_runs"))
     parser.add_argument("--checkpoint-every", type=int, default=100_000)
     parser.add_argument("--eval-episodes", type=int, default=10)
@@ -211,10 +220,12 @@ def main() -> None:
     for task in args.task:
         config = args.config or task
         if args.status:
-            path = args.run_dir / config / "progress.json"
-            print(config, path.read_text() if path.exists() else "not started")
+            name = run_name(config, args.seed)
+            path = args.run_dir / name / "progress.json"
+            print(name, path.read_text() if path.exists() else "not started")
             continue
-        train(task, config, args.run_dir / config, args.checkpoint_every, args.eval_episodes)
+        train(task, config, args.seed, args.run_dir / run_name(config, args.seed), args.checkpoint_every,
+              args.eval_episodes)
 
 
 if __name__ == "__main__":
