@@ -9,7 +9,9 @@
     python scripts/train_expert.py --task Hopper --config Hopper-ppo-2M --seed 1   # another training seed
 
 Hyperparameters are in ``scripts/expert_config.json`` (rl-baselines3-zoo's, see there).
-``--seed`` (default 0) seeds the algorithm and the training envs.
+``--seed`` (default 0) seeds the algorithm and the training envs. An entry with
+``"init_from": {"run": "<run directory>"}`` is a second training stage: it starts from that
+run's best checkpoint with its own hyperparameters and a fresh step count.
 Every ``--checkpoint-every`` steps the model, the observation-normalization statistics and
 a progress record are written atomically to ``<run-dir>/<task>/`` and the checkpoint is
 evaluated (deterministic episodes, seeds apart from every protocol seed) into
@@ -50,7 +52,7 @@ def _schedule(value):
 
 def _algo_kwargs(cfg: dict) -> dict:
     skip = ("algo", "policy", "normalize_reward", "normalize_obs", "n_timesteps", "n_envs", "policy_kwargs",
-            "eval_episodes", "action_noise_std", "task", "seed")
+            "eval_episodes", "action_noise_std", "task", "seed", "init_from")
     kwargs = {k: _schedule(v) for k, v in cfg.items() if k not in skip and not k.startswith("_")}
     if "action_noise_std" in cfg:
         from stable_baselines3.common.noise import NormalActionNoise
@@ -127,9 +129,27 @@ def _make_or_resume(task: str, cfg: dict, run_dir: Path, timesteps: int):
             print(f"no replay buffer in {run_dir}: warming up for {cfg.get('learning_starts', 0)} steps", flush=True)
         print(f"resumed {task} at {model.num_timesteps} steps", flush=True)
         return model, venv
+    if "init_from" in cfg:
+        return _fine_tune_start(cls, cfg, venv, run_dir.parent / cfg["init_from"]["run"], seed)
     venv = VecNormalize(venv, norm_obs=cfg.get("normalize_obs", True), norm_reward=cfg.get("normalize_reward", True))
     policy = cfg.get("policy", "MlpPolicy")
     return cls(policy, venv, seed=seed, device="cpu", verbose=0, **_algo_kwargs(cfg)), venv
+
+
+def _fine_tune_start(cls, cfg: dict, venv, source: Path, seed: int):
+    """A new run that starts from another run's best checkpoint (weights, optimizer state and
+    normalization statistics) with this entry's hyperparameters and a fresh step count."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if not (source / "best_model.zip").exists():
+        raise SystemExit(f"init_from: no best_model.zip in {source}; train that run first")
+    venv = VecNormalize.load(str(source / "best_vecnormalize.pkl"), venv)
+    kwargs = {k: v for k, v in _algo_kwargs(cfg).items() if k != "policy_kwargs"}  # the architecture is the source's
+    model = cls.load(source / "best_model.zip", env=venv, device="cpu", **kwargs)
+    model.set_random_seed(seed)
+    model.num_timesteps = 0
+    print(f"fine-tuning from {source / 'best_model.zip'}", flush=True)
+    return model, venv
 
 
 def _save_checkpoint(model, venv, run_dir: Path, prefix: str = "") -> None:
