@@ -12,7 +12,6 @@ from ifo_bench.demos import N_DEMOS, DemoIntegrityError, load_demos, read_manife
 from ifo_bench.experts import expert_sha256
 
 
-@pytest.mark.xfail(strict=True, reason="issue 3: the Hopper expert is still training")
 def test_all_four_tasks_ship_expert_references_and_demos():
     from conftest import SHIPPED_TASKS
 
