@@ -4,8 +4,7 @@ embedding), next to raw env stepping measured in the same run.
 
 Each agent trains for ``--steps`` env steps (default 50,000: ten TRPO iterations of the
 shared core), repeated ``--repeats`` times, interleaved, on one core; the table reports
-medians. Uses Hopper's frozen demos when they ship, else stand-in demos rolled out with
-random actions (throughput does not depend on what the demos show).
+medians. Agents imitate Hopper's frozen demos (10; GAIL with their actions).
 
     python benchmarks/agent_throughput.py
     python benchmarks/agent_throughput.py --agents gaifo bco --steps 20000 --repeats 3
@@ -20,14 +19,12 @@ import statistics
 import sys
 import time
 
-import numpy as np
 from rich.console import Console
 from rich.table import Table
 
 import ifo_bench
 from ifo_bench.agent import TrainContext, resolve_agent
 from ifo_bench.demos import Trajectory, load_demos
-from ifo_bench.rollout import UniformRandomPolicy, run_episode
 
 sys.path.insert(0, os.path.dirname(__file__))
 from env_speed import steps_per_second  # noqa: E402  (the same timing loop as the env benchmark)
@@ -35,26 +32,10 @@ from env_speed import steps_per_second  # noqa: E402  (the same timing loop as t
 ENV_ID = "IfO/Hopper-v0"
 
 
-def stand_in_demos(n: int) -> list[Trajectory]:
-    env, demos = ifo_bench.make(ENV_ID), []
-    for seed in range(n):
-        ep = run_episode(env, UniformRandomPolicy(env.action_space.shape[0], seed), seed, record=True)
-        demos.append(Trajectory(seed, np.array(ep.observations), np.array(ep.rewards), ep.terminated[-1],
-                                ep.truncated[-1], np.array(ep.actions)))
-    return demos
-
-
-class BenchmarkContext(TrainContext):
-    """A TrainContext whose demos (with actions, for GAIL) may be stand-ins."""
-
-    def demos_with_actions(self):
-        return self.demos if self.demos[0].actions is not None else super().demos_with_actions()
-
-
 def time_agent(name: str, steps: int, demos: list[Trajectory]) -> dict[str, float]:
     agent = resolve_agent(name)
-    context = BenchmarkContext(env_id=ENV_ID, task="Hopper", obs_type="state", demos=demos, seed=0, budget=steps,
-                               logger=logging.getLogger("benchmark"), _expert_actions=True)
+    context = TrainContext(env_id=ENV_ID, task="Hopper", obs_type="state", demos=demos, seed=0, budget=steps,
+                           logger=logging.getLogger("benchmark"), _expert_actions=True)
     start = time.perf_counter()
     agent.train(context)
     seconds = time.perf_counter() - start
@@ -72,10 +53,7 @@ def main(argv: list[str] | None = None) -> None:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
     except (AttributeError, OSError):
         pass
-    try:
-        demos, source = load_demos(ENV_ID, n=10, with_actions=True), "frozen demos"
-    except (FileNotFoundError, RuntimeError):
-        demos, source = stand_in_demos(10), "stand-in random-action demos"
+    demos = load_demos(ENV_ID, n=10)
     samples: dict[str, list[dict]] = {name: [] for name in ["raw env", *args.agents]}
     for _ in range(args.repeats):
         samples["raw env"].append({"steps_per_s": steps_per_second(ifo_bench.make(ENV_ID), args.steps, seed=0)})
@@ -83,7 +61,7 @@ def main(argv: list[str] | None = None) -> None:
             samples[name].append(time_agent(name, args.steps, demos))
     raw = statistics.median(s["steps_per_s"] for s in samples["raw env"])
     phases = sorted({k for runs in samples.values() for s in runs for k in s if k.endswith("_share")})
-    table = Table(title=f"Hopper training throughput, {args.steps:,} env steps, median of {args.repeats} ({source}); "
+    table = Table(title=f"Hopper training throughput, {args.steps:,} env steps, median of {args.repeats}; "
                         "time shares by phase")
     for column in ["agent", "env steps/s", "x raw env", *[p[: -len("_share")] for p in phases]]:
         table.add_column(column, justify="left" if column == "agent" else "right", no_wrap=True)
