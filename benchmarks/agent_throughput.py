@@ -67,8 +67,7 @@ def main(argv: list[str] | None = None) -> None:
         table.add_column(column, justify="left" if column == "agent" else "right", no_wrap=True)
     for name, runs in samples.items():
         rate = statistics.median(s["steps_per_s"] for s in runs)
-        shares = [f"{100 * statistics.median(s.get(p, 0.0) for s in runs):.0f}%" if name != "raw env" else ""
-                  for p in phases]
+        shares = [f"{100 * statistics.median(s[p] for s in runs):.0f}%" if p in runs[0] else "" for p in phases]
         table.add_row(name, f"{rate:,.0f}", f"{rate / raw:.2f}", *shares)
     Console(width=200).print(table)
 
