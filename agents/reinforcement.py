@@ -15,7 +15,6 @@ leaderboard; run it by path::
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 from ifo_bench_agents.config import section, task_config
 from ifo_bench_agents.policy_optimization import RLConfig, train_on_learned_reward
@@ -43,7 +42,6 @@ class EnvRewardRL:
     def train(self, context):
         config = task_config(context.task, context.obs_type)
         timer = PhaseTimer()
-        torch.manual_seed(context.seed)
         policy = train_on_learned_reward(context, section(config, "rl", RLConfig, self.variant), EnvReward(), timer)
         context.logger.info("%s done after %d env steps; time split %s", self.name, context.steps_used,
                             timer.summary())

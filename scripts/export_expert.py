@@ -23,6 +23,9 @@ import torch
 import ifo_bench
 from ifo_bench.experts import EXPERT_DIR, load_expert
 
+sys.path.insert(0, str(Path(__file__).parent))
+from train_expert import TRAIN_SEED, algorithm, load_config, run_name  # noqa: E402  (the script beside this one)
+
 
 def _policy_layers(model) -> tuple[list[torch.nn.Linear], str]:
     """The linear layers of a PPO, TD3 or ARS policy, input to output, and its activation."""
@@ -43,9 +46,6 @@ def _policy_layers(model) -> tuple[list[torch.nn.Linear], str]:
 
 def export(task: str, config: str, seed: int, run_dir: Path, checkpoint: str) -> Path:
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
-
-    sys.path.insert(0, str(Path(__file__).parent))
-    from train_expert import algorithm, load_config, run_name
 
     prefix = "best_" if checkpoint == "best" else ""
     run_dir = run_dir / run_name(config, seed)
@@ -106,7 +106,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", nargs="+", required=True, choices=list(ifo_bench.TASKS))
     parser.add_argument("--config", help="entry of expert_config.json (default: the task's name)")
-    parser.add_argument("--seed", type=int, default=0, help="the run's training seed (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=TRAIN_SEED, help="the run's training seed (default: %(default)s)")
     parser.add_argument("--run-dir", type=Path, default=Path("scripts/expert_runs"))
     parser.add_argument("--checkpoint", choices=["best", "last"], default="best")
     args = parser.parse_args()

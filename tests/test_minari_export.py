@@ -78,7 +78,6 @@ def test_cli(tmp_path, capsys):
     assert "exists already" in capsys.readouterr().out
 
 
-
 def test_cli_reports_tampered_demos_without_a_traceback(tmp_path, capsys, monkeypatch):
     demo_dir = tmp_path / "demos"
     shutil.copytree(demo_module.DEMO_DIR, demo_dir)
