@@ -18,9 +18,8 @@ from torch.nn import functional as F
 
 from ifo_bench_agents.config import section, task_config
 from ifo_bench_agents.networks import RunningNorm, mlp
-from ifo_bench_agents.policy_optimization import RLConfig, train_on_learned_reward
+from ifo_bench_agents.policy_optimization import train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
-from ifo_bench_agents.timing import PhaseTimer
 
 
 @dataclass(frozen=True)
@@ -107,15 +106,10 @@ def state_actions(batch: Batch) -> np.ndarray:
 
 
 def train_adversarial(context, expert_inputs: np.ndarray, features, name: str, variant: str | None = None):
-    config = task_config(context.task, context.obs_type)
-    timer = PhaseTimer()
+    config = section(task_config(context.task, context.obs_type), "adversarial", DiscriminatorConfig, variant)
     torch.manual_seed(context.seed)  # the discriminator's initialization
-    reward = AdversarialReward(expert_inputs, features, section(config, "adversarial", DiscriminatorConfig, variant),
-                               context.seed)
-    policy = train_on_learned_reward(context, section(config, "rl", RLConfig, variant), reward, timer,
-                                     reward_phase="discriminator")
-    context.logger.info("%s done after %d env steps; time split %s", name, context.steps_used, timer.summary())
-    return policy
+    reward = AdversarialReward(expert_inputs, features, config, context.seed)
+    return train_on_learned_reward(context, reward, name, variant, reward_phase="discriminator")
 
 
 class GAIfO:

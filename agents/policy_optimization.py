@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from torch.distributions import Normal, kl_divergence
 
+from ifo_bench_agents.config import section, task_config
 from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean, ValueFunction
 from ifo_bench_agents.sampling import Batch, Sampler
 from ifo_bench_agents.timing import PhaseTimer
@@ -215,13 +216,19 @@ class PolicyOptimizer:
         return float(loss.detach())
 
 
-def train_on_learned_reward(context, config: RLConfig, reward_model: RewardModel, timer: PhaseTimer,
+def train_on_learned_reward(context, reward_model: RewardModel, name: str, variant: str | None = None,
+                            timer: PhaseTimer | None = None,
                             reward_phase: str = "reward_model") -> DeterministicPolicy:
-    """Run the core until the env-step budget is spent; return the deterministic policy.
+    """Run the core, configured by the task's ``[rl]`` section (with the options of
+    ``[variants.<variant>]``), until the env-step budget is spent; return the deterministic policy.
 
     Every iteration logs to ``context.logger`` and records the mean env return of the
     training episodes that ended in it (``context.record_progress``): the learning curve.
+    ``timer`` carries phases the agent timed before (e.g. TCN's embedding) into the split
+    that the final log line of ``name`` reports.
     """
+    config = section(task_config(context.task, context.obs_type), "rl", RLConfig, variant)
+    timer = timer if timer is not None else PhaseTimer()
     torch.set_num_threads(1)  # networks this small only lose from intra-op threads
     torch.manual_seed(context.seed)  # network initialization: the run is a function of its seed
     envs = [context.make_env() for _ in range(config.n_envs)]
@@ -246,4 +253,5 @@ def train_on_learned_reward(context, config: RLConfig, reward_model: RewardModel
         if iteration % 10 == 0:
             context.logger.info("iteration %d, %d steps: %s", iteration, context.steps_used,
                                 {k: round(v, 3) for k, v in metrics.items()})
+    context.logger.info("%s done after %d env steps; time split %s", name, context.steps_used, timer.summary())
     return optimizer.deterministic_policy()

@@ -16,10 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ifo_bench_agents.config import section, task_config
-from ifo_bench_agents.policy_optimization import RLConfig, train_on_learned_reward
+from ifo_bench_agents.policy_optimization import train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
-from ifo_bench_agents.timing import PhaseTimer
 
 
 class EnvReward:
@@ -40,12 +38,7 @@ class EnvRewardRL:
     variant: str | None = None
 
     def train(self, context):
-        config = task_config(context.task, context.obs_type)
-        timer = PhaseTimer()
-        policy = train_on_learned_reward(context, section(config, "rl", RLConfig, self.variant), EnvReward(), timer)
-        context.logger.info("%s done after %d env steps; time split %s", self.name, context.steps_used,
-                            timer.summary())
-        return policy
+        return train_on_learned_reward(context, EnvReward(), self.name, self.variant)
 
 
 class EnvRewardPPO(EnvRewardRL):

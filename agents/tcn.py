@@ -21,7 +21,7 @@ from torch.nn import functional as F
 
 from ifo_bench_agents.config import section, task_config
 from ifo_bench_agents.networks import Standardize, mlp
-from ifo_bench_agents.policy_optimization import RLConfig, train_on_learned_reward
+from ifo_bench_agents.policy_optimization import train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
 from ifo_bench_agents.timing import PhaseTimer
 
@@ -129,14 +129,10 @@ class TCN:
     version = "1.0"
 
     def train(self, context):
-        config = task_config(context.task, context.obs_type)
-        cfg = section(config, "tcn", TCNConfig)
+        cfg = section(task_config(context.task, context.obs_type), "tcn", TCNConfig)
         timer = PhaseTimer()
         with timer("embedding"):
             embedding, losses = fit_embedding(context.demos, cfg, context.seed)
         context.logger.info("TCN triplet loss %.4f -> %.4f", np.mean(losses[:50]), np.mean(losses[-50:]))
         reward = TimeAlignedReward(embedding, context.demos, cfg)
-        policy = train_on_learned_reward(context, section(config, "rl", RLConfig), reward, timer,
-                                         reward_phase="embedding")
-        context.logger.info("tcn done after %d env steps; time split %s", context.steps_used, timer.summary())
-        return policy
+        return train_on_learned_reward(context, reward, self.name, timer=timer, reward_phase="embedding")
