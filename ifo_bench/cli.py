@@ -167,7 +167,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         console.print(f"[red]{exc}[/red]")
         return 2
     env_ids = [ifo_bench.env_id(t, args.obs) for t in args.tasks] if args.tasks else None
-    runs = protocol.runs(env_ids, args.demos, args.seeds)
+    try:
+        runs = protocol.runs(env_ids, args.demos, args.seeds)
+    except ValueError as exc:
+        console.print(f"[red]{exc}[/red]")
+        return 2
     output = Path(args.output or f"results/{agent.name}-{protocol.name}.csv")
     todo = pending_runs(output, agent, protocol.name, runs, args.retry_failed)
     console.print(
@@ -240,6 +244,8 @@ def cmd_submit(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from ifo_bench.protocol import PROTOCOLS
+
     parser = argparse.ArgumentParser(
         prog="ifo-bench",
         description="ifo-bench: the benchmark for imitation from observation (GAIfO, Torabi et al., ICML 2019).",
@@ -286,7 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     evaluate = sub.add_parser("evaluate", help="run the protocol for an agent and write one CSV row per run")
     evaluate.add_argument("agent", help="an agent name (see ifo-bench agents), module:Class, or path/to/agent.py")
-    evaluate.add_argument("--protocol", default="quick", choices=["quick", "full"])
+    evaluate.add_argument("--protocol", default="quick", choices=list(PROTOCOLS))
     evaluate.add_argument("--tasks", nargs="+", choices=list(ifo_bench.TASKS), help="restrict to these tasks")
     evaluate.add_argument("--obs", choices=["state", "pixels"], default="state", help="with --tasks: which variant")
     evaluate.add_argument("--demos", nargs="+", type=int, help="restrict to these demo counts")

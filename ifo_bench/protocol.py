@@ -5,6 +5,9 @@
            two hours on a 2-core machine (with 2 workers)
 ``full``   the paper's: all eight tasks, 1/5/10/25 demos, ten trials (seeds 0-9); for a
            cluster
+``long``   a diagnostic, not a leaderboard protocol: quick's Hopper and Walker2D runs with
+           three times the env-step budget (3M), to measure how far the walkers' scores
+           are held back by the budget; ``ifo-bench submit`` refuses its rows
 =========  ==========================================================================
 
 Both evaluate the returned policy on ``eval_episodes`` episodes per run, calling it on each
@@ -39,16 +42,27 @@ class Protocol:
     seeds: tuple[int, ...]
     eval_episodes: int = 10
     pixel_budget_factor: int = 2
+    budget_factor: int = 1  # over STEP_BUDGETS; a protocol with another factor is a diagnostic
+    on_leaderboard: bool = True
 
     def budget(self, env_id_: str) -> int:
         factor = self.pixel_budget_factor if obs_type_of(env_id_) == "pixels" else 1
-        return STEP_BUDGETS[task_of(env_id_)] * factor
+        return STEP_BUDGETS[task_of(env_id_)] * factor * self.budget_factor
 
     def eval_seeds(self, seed: int) -> list[int]:
         return [EVAL_SEED_BASE + 1000 * seed + i for i in range(self.eval_episodes)]
 
     def runs(self, env_ids=None, demo_counts=None, seeds=None) -> list[tuple[str, int, int]]:
-        """``(env_id, n_demos, seed)`` of every run, optionally restricted."""
+        """``(env_id, n_demos, seed)`` of every run, optionally restricted to some of the
+        protocol's tasks, demo counts and seeds (anything else is a ``ValueError``)."""
+        for what, chosen, allowed in (("task", env_ids, self.env_ids), ("demo count", demo_counts, self.demo_counts),
+                                      ("seed", seeds, self.seeds)):
+            outside = [c for c in chosen or () if c not in allowed]
+            if outside:
+                raise ValueError(
+                    f"{what} {', '.join(map(str, outside))} is not part of the {self.name} protocol; "
+                    f"its {what}s are: {', '.join(map(str, allowed))}"
+                )
         return [
             (e, n, s)
             for e in (env_ids or self.env_ids)
@@ -65,6 +79,14 @@ PROTOCOLS = {
         env_ids=LOW_DIM + tuple(env_id(t, "pixels") for t in TASKS),
         demo_counts=(1, 5, 10, 25),
         seeds=tuple(range(10)),
+    ),
+    "long": Protocol(
+        "long",
+        env_ids=(env_id("Hopper"), env_id("Walker2D")),
+        demo_counts=(10,),
+        seeds=(0, 1, 2),
+        budget_factor=3,
+        on_leaderboard=False,
     ),
 }
 

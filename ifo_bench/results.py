@@ -95,6 +95,11 @@ def validate(frame: pd.DataFrame, source: str) -> None:
         if row["protocol"] not in PROTOCOLS:
             raise ResultsError(f"{where}: unknown protocol {row['protocol']!r}")
         protocol = PROTOCOLS[row["protocol"]]
+        if not protocol.on_leaderboard:
+            raise ResultsError(
+                f"{where}: the {protocol.name} protocol is a diagnostic ({protocol.budget_factor}x the step "
+                "budget), not comparable with leaderboard rows; keep its results apart (e.g. leaderboard/diagnostics.csv)"
+            )
         if (row["env_id"], int(row["n_demos"]), int(row["seed"])) not in protocol.runs():
             raise ResultsError(f"{where}: not a run of the {row['protocol']} protocol")
         if task_of(row["env_id"]) != row["task"] or obs_type_of(row["env_id"]) != row["obs_type"]:

@@ -50,6 +50,26 @@ def test_protocols_are_fixed():
         get_protocol("nope")
 
 
+def test_the_long_protocol_triples_the_walkers_budget_and_stays_off_the_leaderboard():
+    quick, full, long = PROTOCOLS["quick"], PROTOCOLS["full"], PROTOCOLS["long"]
+    assert long.env_ids == (ifo_bench.env_id("Hopper"), ifo_bench.env_id("Walker2D"))
+    assert long.demo_counts == quick.demo_counts and long.seeds == quick.seeds
+    for env_id in long.env_ids:
+        assert long.budget(env_id) == 3 * quick.budget(env_id) == 3_000_000
+        assert long.eval_seeds(0) == quick.eval_seeds(0)
+    assert quick.on_leaderboard and full.on_leaderboard and not long.on_leaderboard
+
+
+def test_a_selection_outside_the_protocol_is_refused(capsys):
+    with pytest.raises(ValueError, match="demo count 3 is not part of the quick protocol; its demo counts are: 10"):
+        PROTOCOLS["quick"].runs(demo_counts=[3])
+    with pytest.raises(ValueError, match="seed 10 is not part of the full protocol"):
+        PROTOCOLS["full"].runs(seeds=[0, 10])
+    assert len(PROTOCOLS["full"].runs(demo_counts=[1, 25], seeds=[9])) == 2 * len(PROTOCOLS["full"].env_ids)
+    assert main(["evaluate", "random", "--protocol", "long", "--tasks", CHEAP_TASK]) == 2
+    assert f"task {TASK} is not part of the long protocol" in capsys.readouterr().out
+
+
 # ---------------------------------------------------------------- agents
 def test_agent_resolution_three_ways():
     assert resolve_agent("random").name == "random"
