@@ -7,7 +7,9 @@
   demo manifests);
 - ``leaderboard``: leaderboard/leaderboard.md, made by ``ifo-bench leaderboard``;
 - ``efficiency``: leaderboard/efficiency.csv (env steps and seconds to 0.9 of expert), made
-  by ``ifo-bench leaderboard`` from the runs' learning curves.
+  by ``ifo-bench leaderboard`` from the runs' learning curves;
+- ``diagnostics``: leaderboard/diagnostics.csv (runs that are not leaderboard rows: the
+  env-reward diagnostic, the ``long`` protocol), per agent, protocol, budget and task.
 """
 
 from __future__ import annotations
@@ -84,9 +86,27 @@ def efficiency_table() -> str:
     return "\n".join(lines) + "\n\n![learning curves](leaderboard/learning_curves.png)"
 
 
+def diagnostics_table() -> str:
+    from ifo_bench.results import read_results
+
+    path = README.parent / "leaderboard" / "diagnostics.csv"
+    if not path.exists():
+        return "No diagnostic runs yet."
+    ok = read_results(path).query("status == 'ok'")
+    lines = ["| agent | protocol | budget | task | demos | per seed | mean ± std |", "|---|---|---:|---|---:|---|---:|"]
+    for (agent, protocol, budget, task, n_demos), group in ok.groupby(["agent", "protocol", "budget", "task", "n_demos"]):
+        scores = group.sort_values("seed")["normalized_score"]
+        per_seed = " / ".join(f"{v:.2f}" for v in scores)
+        spread = f" ± {scores.std():.2f}" if len(scores) > 1 else " (1 seed)"
+        lines.append(f"| {agent} | {protocol} | {int(budget) / 1e6:g}M | {task} | {n_demos} | {per_seed} | "
+                     f"{scores.mean():.2f}{spread} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     text = README.read_text()
-    blocks = (("references", references_table), ("leaderboard", leaderboard_table), ("efficiency", efficiency_table))
+    blocks = (("references", references_table), ("leaderboard", leaderboard_table), ("efficiency", efficiency_table),
+              ("diagnostics", diagnostics_table))
     for name, make in blocks:
         pattern = re.compile(rf"(<!-- {name} -->\n)(?:.*?\n)?(<!-- /{name} -->)", re.S)
         if not pattern.search(text):
