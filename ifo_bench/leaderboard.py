@@ -17,6 +17,8 @@ from ifo_bench.results import KEY, ResultsError, read_results, validate, write_r
 LEADERBOARD_DIR = Path("leaderboard")
 LEADERBOARD_CSV = LEADERBOARD_DIR / "leaderboard.csv"
 EFFICIENCY_THRESHOLD = 0.9  # the issue's "0.9 of expert"
+#: The methods of the paper's Figure 3, in its order (random and expert are its 0 and 1 lines).
+PAPER_AGENTS = ("tcn", "bco", "gail", "gaifo")
 
 
 def board_curves_dir(leaderboard: Path) -> Path:
@@ -76,7 +78,9 @@ def markdown_table(frame: pd.DataFrame) -> str:
 
 def plot(frame: pd.DataFrame, directory: Path) -> list[Path]:
     """Normalized score against demo count per task (the paper's Figures 3 and 4: bars with
-    std error bars), and the across-task IQM with 95% CIs. Returns the written files."""
+    std error bars): every agent (``scores_<obs>.png``) and the paper's four alone
+    (``figure3_<obs>.png``, its layout: random and expert are the lines at 0 and 1); and the
+    across-task IQM with 95% CIs. Returns the written files."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -86,28 +90,13 @@ def plot(frame: pd.DataFrame, directory: Path) -> list[Path]:
     stats, agg = per_task(frame), across_tasks(frame)
     written = []
     for obs_type, group in stats.groupby("obs_type"):
-        tasks = [t for t in TASKS if t in set(group["task"])]
         agents = sorted(group["agent"].unique())
-        fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.4), squeeze=False)
-        for ax, task in zip(axes[0], tasks):
-            rows = group[group["task"] == task]
-            counts = sorted(rows["n_demos"].unique())
-            width = 0.8 / len(agents)
-            for k, agent in enumerate(agents):
-                sub = rows[rows["agent"] == agent].set_index("n_demos").reindex(counts)
-                x = np.arange(len(counts)) + (k - (len(agents) - 1) / 2) * width
-                ax.bar(x, sub["mean"], width, yerr=sub["std"], capsize=2, label=agent, color=_agent_color(k))
-            ax.set_xticks(np.arange(len(counts)), [str(c) for c in counts])
-            ax.set_title(task)
-            ax.set_xlabel("number of demonstrated trajectories")
-            ax.axhline(1.0, color="k", lw=0.8)
-            ax.axhline(0.0, color="k", lw=0.5, ls=":")
-        axes[0][0].set_ylabel("normalized score")
-        axes[0][-1].legend(fontsize=7)
-        fig.tight_layout()
-        path = Path(directory) / f"scores_{obs_type}.png"
-        written.append(_save(fig, path))
-        plt.close(fig)
+        colors = {agent: _agent_color(k) for k, agent in enumerate(agents)}  # one colour per agent in both plots
+        written.append(_score_bars(group, agents, colors, Path(directory) / f"scores_{obs_type}.png"))
+        paper = [a for a in PAPER_AGENTS if a in colors]
+        if paper:
+            written.append(_score_bars(group[group["agent"].isin(paper)], paper, colors,
+                                       Path(directory) / f"figure3_{obs_type}.png"))
     if not agg.empty:
         fig, ax = plt.subplots(figsize=(6, 0.5 + 0.35 * len(agg)))
         labels = [f"{r.agent} ({r.obs_type}, {r.n_demos} demos)" for r in agg.itertuples()]
@@ -121,6 +110,34 @@ def plot(frame: pd.DataFrame, directory: Path) -> list[Path]:
         written.append(_save(fig, Path(directory) / "iqm.png"))
         plt.close(fig)
     return written
+
+
+def _score_bars(stats: pd.DataFrame, agents: list[str], colors: dict, path: Path) -> Path:
+    """One panel per task: per demo count, a bar per agent (mean over seeds, std error bar)."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    tasks = [t for t in TASKS if t in set(stats["task"])]
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.4), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        rows = stats[stats["task"] == task]
+        counts = sorted(rows["n_demos"].unique())
+        width = 0.8 / len(agents)
+        for k, agent in enumerate(agents):
+            sub = rows[rows["agent"] == agent].set_index("n_demos").reindex(counts)
+            x = np.arange(len(counts)) + (k - (len(agents) - 1) / 2) * width
+            ax.bar(x, sub["mean"], width, yerr=sub["std"], capsize=2, label=agent, color=colors[agent])
+        ax.set_xticks(np.arange(len(counts)), [str(c) for c in counts])
+        ax.set_title(task)
+        ax.set_xlabel("number of demonstrated trajectories")
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.axhline(0.0, color="k", lw=0.5, ls=":")
+    axes[0][0].set_ylabel("normalized score")
+    axes[0][-1].legend(fontsize=7)
+    fig.tight_layout()
+    path = _save(fig, path)
+    plt.close(fig)
+    return path
 
 
 def _agent_color(k: int):

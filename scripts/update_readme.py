@@ -60,7 +60,11 @@ def leaderboard_table() -> str:
     path = README.parent / "leaderboard" / "leaderboard.md"
     if not path.exists():
         return "No rows yet."
-    return path.read_text().strip() + "\n\n![Figure 3 layout](leaderboard/scores_state.png)"
+    figure3 = README.parent / "leaderboard" / "figure3_state.png"
+    paper = ("\n\nThe paper's Figure 3 (its four methods; random and expert are the lines at 0 and 1):"
+             "\n\n![Figure 3](leaderboard/figure3_state.png)") if figure3.exists() else ""
+    return (path.read_text().strip() + paper +
+            "\n\nEvery agent on the board:\n\n![every agent, Figure 3 layout](leaderboard/scores_state.png)")
 
 
 def efficiency_table() -> str:

@@ -110,6 +110,17 @@ def test_leaderboard_outputs(tmp_path, results_file):
     assert abs(stats.loc["random", "mean"]) < 0.1 and abs(stats.loc["expert", "mean"] - 1) < 0.05
 
 
+def test_figure3_plot_is_written_once_a_papers_agent_is_on_the_board(tmp_path, results_file):
+    from ifo_bench.leaderboard import plot
+
+    frame = read_results(results_file)
+    assert "figure3_state.png" not in {p.name for p in plot(frame, tmp_path)}, "no paper agent, no Figure 3"
+    as_paper_agents = frame.assign(agent=frame["agent"].map({"random": "bco", "expert": "gaifo"}))
+    written = {p.name for p in plot(pd.concat([frame, as_paper_agents]), tmp_path)}
+    assert {"scores_state.png", "figure3_state.png", "iqm.png"} <= written
+    assert (tmp_path / "figure3_state.png").stat().st_size > 0
+
+
 def test_markdown_table_marks_a_single_seed(results_file):
     from ifo_bench.leaderboard import markdown_table
 
