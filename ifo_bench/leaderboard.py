@@ -128,11 +128,22 @@ def _score_bars(stats: pd.DataFrame, agents: list[str], colors: dict, path: Path
             x = np.arange(len(counts)) + (k - (len(agents) - 1) / 2) * width
             ax.bar(x, sub["mean"], width, yerr=sub["std"], capsize=2, label=agent, color=colors[agent])
         ax.set_xticks(np.arange(len(counts)), [str(c) for c in counts])
-        ax.set_title(task)
-        ax.set_xlabel("number of demonstrated trajectories")
-        ax.axhline(1.0, color="k", lw=0.8)
-        ax.axhline(0.0, color="k", lw=0.5, ls=":")
-    axes[0][0].set_ylabel("normalized score")
+        _mark_panel(ax, task, "number of demonstrated trajectories")
+    return _save_panels(fig, axes, "normalized score", path)
+
+
+def _mark_panel(ax, task: str, xlabel: str) -> None:
+    """A task panel's title, x label, and the expert (1) and random (0) lines."""
+    ax.set_title(task)
+    ax.set_xlabel(xlabel)
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.axhline(0.0, color="k", lw=0.5, ls=":")
+
+
+def _save_panels(fig, axes, ylabel: str, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    axes[0][0].set_ylabel(ylabel)
     axes[0][-1].legend(fontsize=7)
     fig.tight_layout()
     path = _save(fig, path)
@@ -182,17 +193,9 @@ def plot_learning_curves(curves: pd.DataFrame, path: Path) -> Path:
             runs = np.array(runs)
             ax.plot(grid, runs.mean(0), label=f"{agent} ({n_demos} demos)")
             ax.fill_between(grid, runs.min(0), runs.max(0), alpha=0.2)
-        ax.set_title(task)
-        ax.set_xlabel("env steps")
-        ax.axhline(1.0, color="k", lw=0.8)
+        _mark_panel(ax, task, "env steps")
         ax.axhline(EFFICIENCY_THRESHOLD, color="k", lw=0.5, ls="--")
-        ax.axhline(0.0, color="k", lw=0.5, ls=":")
-    axes[0][0].set_ylabel("normalized score of training episodes")
-    axes[0][-1].legend(fontsize=7)
-    fig.tight_layout()
-    path = _save(fig, path)
-    plt.close(fig)
-    return path
+    return _save_panels(fig, axes, "normalized score of training episodes", path)
 
 
 def write_outputs(frame: pd.DataFrame, directory: Path = LEADERBOARD_DIR) -> list[Path]:
