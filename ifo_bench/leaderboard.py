@@ -70,7 +70,8 @@ def markdown_table(frame: pd.DataFrame) -> str:
                 hit = rows[rows["task"] == task]
                 cells.append(_mean_std_cell(hit.iloc[0]) if len(hit) else "-")
             a = agg[(agg["agent"] == agent) & (agg["obs_type"] == obs_type) & (agg["n_demos"] == n_demos)].iloc[0]
-            cells.append(f"{a['iqm']:.2f} [{a['ci_low']:.2f}, {a['ci_high']:.2f}]")
+            covered = "" if a["tasks"] == len(tasks) else f" ({a['tasks']} of {len(tasks)} tasks)"  # not comparable
+            cells.append(f"{a['iqm']:.2f} [{a['ci_low']:.2f}, {a['ci_high']:.2f}]{covered}")
             lines.append(f"| {agent} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)

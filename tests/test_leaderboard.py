@@ -121,6 +121,17 @@ def test_figure3_plot_is_written_once_a_papers_agent_is_on_the_board(tmp_path, r
     assert (tmp_path / "figure3_state.png").stat().st_size > 0
 
 
+def test_markdown_table_says_when_an_iqm_covers_fewer_tasks(results_file):
+    from ifo_bench.leaderboard import markdown_table
+
+    frame = read_results(results_file)
+    expert_elsewhere = frame[frame["agent"] == "expert"].assign(task="Hopper")  # a second task for the expert only
+    table = markdown_table(pd.concat([frame, expert_elsewhere]))
+    random_line = next(line for line in table.splitlines() if line.startswith("| random |"))
+    expert_line = next(line for line in table.splitlines() if line.startswith("| expert |"))
+    assert random_line.endswith("(1 of 2 tasks) |") and "tasks)" not in expert_line
+
+
 def test_markdown_table_marks_a_single_seed(results_file):
     from ifo_bench.leaderboard import markdown_table
 
