@@ -48,7 +48,7 @@ def rich_tables(frame: pd.DataFrame) -> list[Table]:
     return tables
 
 
-def _mean_std_cell(stats: pd.Series) -> str:
+def mean_std_cell(stats: pd.Series) -> str:
     """``mean ± std`` over seeds; a single seed has no spread, so it says so instead."""
     if stats["seeds"] == 1:
         return f"{stats['mean']:.2f} (1 seed)"
@@ -68,7 +68,7 @@ def markdown_table(frame: pd.DataFrame) -> str:
             cells = []
             for task in tasks:
                 hit = rows[rows["task"] == task]
-                cells.append(_mean_std_cell(hit.iloc[0]) if len(hit) else "-")
+                cells.append(mean_std_cell(hit.iloc[0]) if len(hit) else "-")
             a = agg[(agg["agent"] == agent) & (agg["obs_type"] == obs_type) & (agg["n_demos"] == n_demos)].iloc[0]
             covered = "" if a["tasks"] == len(tasks) else f" ({a['tasks']} of {len(tasks)} tasks)"  # not comparable
             cells.append(f"{a['iqm']:.2f} [{a['ci_low']:.2f}, {a['ci_high']:.2f}]{covered}")

@@ -19,7 +19,7 @@ the first ``n_demos`` frozen demonstrations of its task, the same for every seed
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ifo_bench.envs.registration import TASKS, env_id, obs_type_of, task_of
 
@@ -42,8 +42,8 @@ class Protocol:
     seeds: tuple[int, ...]
     eval_episodes: int = 10
     pixel_budget_factor: int = 2
-    budget_factor: int = 1  # over STEP_BUDGETS; a protocol with another factor is a diagnostic
-    on_leaderboard: bool = True
+    budget_factor: int = 1  # over STEP_BUDGETS
+    on_leaderboard: bool = True  # False: a diagnostic whose rows submit refuses
 
     def budget(self, env_id_: str) -> int:
         factor = self.pixel_budget_factor if obs_type_of(env_id_) == "pixels" else 1
@@ -72,22 +72,18 @@ class Protocol:
 
 
 LOW_DIM = tuple(env_id(t) for t in TASKS)
+QUICK = Protocol("quick", env_ids=LOW_DIM, demo_counts=(10,), seeds=(0, 1, 2))
 PROTOCOLS = {
-    "quick": Protocol("quick", env_ids=LOW_DIM, demo_counts=(10,), seeds=(0, 1, 2)),
+    "quick": QUICK,
     "full": Protocol(
         "full",
         env_ids=LOW_DIM + tuple(env_id(t, "pixels") for t in TASKS),
         demo_counts=(1, 5, 10, 25),
         seeds=tuple(range(10)),
     ),
-    "long": Protocol(
-        "long",
-        env_ids=(env_id("Hopper"), env_id("Walker2D")),
-        demo_counts=(10,),
-        seeds=(0, 1, 2),
-        budget_factor=3,
-        on_leaderboard=False,
-    ),
+    # quick's walker runs, derived from it so that demos, seeds and evaluation stay the same
+    "long": replace(QUICK, name="long", env_ids=(env_id("Hopper"), env_id("Walker2D")), budget_factor=3,
+                    on_leaderboard=False),
 }
 
 

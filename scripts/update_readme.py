@@ -91,6 +91,9 @@ def efficiency_table() -> str:
 
 
 def diagnostics_table() -> str:
+    import pandas as pd
+
+    from ifo_bench.leaderboard import mean_std_cell
     from ifo_bench.results import read_results
 
     path = README.parent / "leaderboard" / "diagnostics.csv"
@@ -101,9 +104,8 @@ def diagnostics_table() -> str:
     for (agent, protocol, budget, task, n_demos), group in ok.groupby(["agent", "protocol", "budget", "task", "n_demos"]):
         scores = group.sort_values("seed")["normalized_score"]
         per_seed = " / ".join(f"{v:.2f}" for v in scores)
-        spread = f" ± {scores.std():.2f}" if len(scores) > 1 else " (1 seed)"
-        lines.append(f"| {agent} | {protocol} | {int(budget) / 1e6:g}M | {task} | {n_demos} | {per_seed} | "
-                     f"{scores.mean():.2f}{spread} |")
+        cell = mean_std_cell(pd.Series({"mean": scores.mean(), "std": scores.std(), "seeds": len(scores)}))
+        lines.append(f"| {agent} | {protocol} | {int(budget) / 1e6:g}M | {task} | {n_demos} | {per_seed} | {cell} |")
     return "\n".join(lines)
 
 
