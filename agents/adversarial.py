@@ -27,10 +27,13 @@ class DiscriminatorConfig:
     hidden: Sequence[int]
     activation: str
     learning_rate: float
-    updates_per_iteration: int  # Adam steps per policy iteration
+    updates_per_iteration: int  # Adam steps per discriminator update
     batch_size: int  # expert and imitator samples per Adam step, each
+    update_every: int = 1  # policy iterations per discriminator update (OpenAI baselines' GAIL: 3)
     # Options beyond the paper (off by default in the paper's setting):
-    normalize_inputs: bool = False  # standardize D's inputs with the expert data's statistics
+    # standardize D's inputs with running statistics of the expert and imitator data that D
+    # trains on (equal parts of each), as baselines' GAIL does
+    normalize_inputs: bool = False
     gradient_penalty: float = 0.0  # weight of a zero-centred gradient penalty on expert inputs (R1)
     entropy_coef: float = 0.0  # bonus on the entropy of D's output (GAIL's implementation uses 1e-3)
 
@@ -38,10 +41,9 @@ class DiscriminatorConfig:
 class Discriminator(nn.Module):
     """D(x) = sigmoid(logit(x)): near 0 for expert data, near 1 for the imitator's."""
 
-    def __init__(self, in_dim: int, config: DiscriminatorConfig, expert_inputs: np.ndarray):
+    def __init__(self, in_dim: int, config: DiscriminatorConfig):
         super().__init__()
         self.norm = RunningNorm(in_dim, clip=10.0, enabled=config.normalize_inputs)
-        self.norm.update(expert_inputs)
         self.net = mlp(in_dim, 1, config.hidden, config.activation)
 
     def logits(self, x: torch.Tensor) -> torch.Tensor:
@@ -75,21 +77,32 @@ class AdversarialReward:
         self.features = features  # Batch -> [T * n, in_dim] array
         self.config = config
         self.expert = torch.as_tensor(expert_inputs, dtype=torch.float32)
-        self.model = Discriminator(self.expert.shape[1], config, expert_inputs)
+        self.model = Discriminator(self.expert.shape[1], config)
         self.optimizer = torch.optim.Adam(self.model.net.parameters(), lr=config.learning_rate)
         self.generator = torch.Generator().manual_seed(seed + 2)
+        self.iterations = 0
 
     def update(self, batch: Batch) -> dict[str, float]:
+        """Update D on the fresh batch every ``update_every`` iterations; logs D's mean
+        score of that batch (and of as many expert samples) before any update on it
+        (``d_imitator_before`` near 1: D already tells the imitator apart)."""
         imitator = torch.as_tensor(self.features(batch), dtype=torch.float32)
-        logs: dict[str, float] = {}
+        expert = self.expert[torch.randint(len(self.expert), (len(imitator),), generator=self.generator)]
+        with torch.no_grad():
+            logs = {"d_imitator_before": float(torch.sigmoid(self.model.logits(imitator)).mean()),
+                    "d_expert_before": float(torch.sigmoid(self.model.logits(expert)).mean())}
+        self.iterations += 1
+        if (self.iterations - 1) % self.config.update_every:
+            return logs
+        self.model.norm.update(torch.cat([expert, imitator]).numpy())
         for _ in range(self.config.updates_per_iteration):
             e = torch.randint(len(self.expert), (self.config.batch_size,), generator=self.generator)
             i = torch.randint(len(imitator), (self.config.batch_size,), generator=self.generator)
-            loss, logs = discriminator_loss(self.model, self.expert[e], imitator[i], self.config)
+            loss, step_logs = discriminator_loss(self.model, self.expert[e], imitator[i], self.config)
             self.optimizer.zero_grad()
             loss.backward()
             self.optimizer.step()
-        return logs
+        return {**logs, **step_logs}
 
     @torch.no_grad()
     def rewards(self, batch: Batch) -> np.ndarray:

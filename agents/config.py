@@ -9,13 +9,29 @@ where the values come from.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import tomllib
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Iterator, TypeVar
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 T = TypeVar("T")
+_OVERRIDES: dict[str, dict[str, Any]] = {}  # section -> {key: value}, set only by ``overridden``
+
+
+@contextmanager
+def overridden(options: dict[str, dict[str, Any]]) -> Iterator[None]:
+    """Within the block, every task's config has ``options`` (``{section: {key: value}}``)
+    over its file's values: how tuning runs (``scripts/tune.py``) try settings without
+    editing the shipped files. Unknown sections or keys fail when the section is built."""
+    global _OVERRIDES
+    previous, _OVERRIDES = _OVERRIDES, copy.deepcopy(options)
+    try:
+        yield
+    finally:
+        _OVERRIDES = previous
 
 
 def task_config(task: str, obs_type: str = "state") -> dict[str, Any]:
@@ -31,7 +47,12 @@ def task_config(task: str, obs_type: str = "state") -> dict[str, Any]:
         known = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.toml")))
         raise FileNotFoundError(f"no agent config for task {task!r} ({path}); configured tasks: {known}")
     with path.open("rb") as handle:
-        return tomllib.load(handle)
+        config = tomllib.load(handle)
+    for name, options in _OVERRIDES.items():
+        if name not in config:
+            raise ValueError(f"override of unknown config section [{name}]; sections: {sorted(config)}")
+        config[name] = {**config[name], **options}
+    return config
 
 
 def section(config: dict[str, Any], name: str, cls: type[T], variant: str | None = None, **overrides: Any) -> T:

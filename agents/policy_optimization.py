@@ -18,7 +18,7 @@ import torch
 from torch.distributions import Normal, kl_divergence
 
 from ifo_bench_agents.config import section, task_config
-from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean, ValueFunction
+from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean, RunningNorm, ValueFunction
 from ifo_bench_agents.sampling import Batch, Sampler
 from ifo_bench_agents.timing import PhaseTimer
 
@@ -41,6 +41,11 @@ class RLConfig:
     value_lr: float
     value_epochs: int
     minibatch_size: int
+    # Scale the learning reward by the running std of the discounted return (as the RL
+    # Zoo's VecNormalize), clipped at +-reward_clip; no mean is subtracted, so a positive
+    # reward (e.g. -log D) stays positive.
+    normalize_rewards: bool = False
+    reward_clip: float = 10.0
     # TRPO
     max_kl: float = 0.01
     cg_iters: int = 10
@@ -50,6 +55,7 @@ class RLConfig:
     ppo_lr: float = 3e-4
     ppo_epochs: int = 10
     ppo_clip: float = 0.2
+    ppo_max_grad_norm: float = 0.5  # gradient-norm clip of each PPO minibatch step
 
     def __post_init__(self):
         if self.algorithm not in ("trpo", "ppo"):
@@ -66,6 +72,26 @@ class RewardModel(Protocol):
 
     def rewards(self, batch: Batch) -> np.ndarray:
         """The learning reward of every transition, shaped ``[T, n_envs]``."""
+
+
+class ReturnScaler:
+    """Divides rewards by the running standard deviation of each env's discounted return,
+    then clips them at ``+-clip`` (the reward half of the RL Zoo's VecNormalize)."""
+
+    def __init__(self, n_envs: int, gamma: float, clip: float):
+        self.gamma, self.clip = gamma, clip
+        self.returns = np.zeros(n_envs)
+        self.stats = RunningNorm(1)
+
+    def __call__(self, rewards: np.ndarray, episode_ends: np.ndarray) -> np.ndarray:
+        discounted = np.empty(rewards.shape, dtype=np.float64)
+        for t in range(len(rewards)):
+            self.returns = self.returns * self.gamma + rewards[t]
+            discounted[t] = self.returns
+            self.returns[episode_ends[t]] = 0.0
+        self.stats.update(discounted.reshape(-1, 1))
+        std = float(np.sqrt(float(self.stats.var[0]) + 1e-8))
+        return np.clip(rewards / std, -self.clip, self.clip).astype(np.float32)
 
 
 def gae(rewards, values, next_values, terminated, done, gamma: float, lam: float) -> np.ndarray:
@@ -198,7 +224,7 @@ class PolicyOptimizer:
                 loss = loss - cfg.entropy_coef * dist.entropy().sum(-1).mean()
                 self.policy_optimizer.zero_grad()
                 loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.policy.parameters(), 0.5)
+                torch.nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.ppo_max_grad_norm)
                 self.policy_optimizer.step()
         with torch.no_grad():
             log_ratio = self.policy.log_prob(obs, actions) - old_log_probs
@@ -236,6 +262,7 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
     optimizer = PolicyOptimizer(obs_dim, act_dim, config)
     sampler = Sampler(envs, context.seed, timer)
     generator = torch.Generator().manual_seed(context.seed + 1)
+    scaler = ReturnScaler(config.n_envs, config.gamma, config.reward_clip) if config.normalize_rewards else None
     steps_per_env = config.steps_per_iteration // config.n_envs
     iteration = 0
     while context.steps_left >= config.steps_per_iteration:
@@ -243,10 +270,13 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
         with timer(reward_phase):
             reward_logs = reward_model.update(batch)
             rewards = reward_model.rewards(batch)
+        learned_reward = float(rewards.mean())
+        if scaler is not None:
+            rewards = scaler(rewards, batch.episode_ends)
         with timer("policy"):
             policy_logs = optimizer.update(batch, rewards, generator)
         iteration += 1
-        metrics = {**reward_logs, **policy_logs, "learned_reward": float(rewards.mean())}
+        metrics = {**reward_logs, **policy_logs, "learned_reward": learned_reward}
         if batch.finished_returns:
             metrics["train_return"] = float(np.mean(batch.finished_returns))
         context.record_progress(**metrics, **timer.summary())

@@ -20,7 +20,8 @@ from ifo_bench_agents.timing import PhaseTimer
 @dataclass
 class Batch:
     """Arrays shaped ``[T, n_envs, ...]``; ``done = terminated | truncated``, where
-    ``truncated`` also marks the last step collected for an unfinished episode."""
+    ``truncated`` also marks the last step collected for an unfinished episode
+    (``cut``, shaped ``[n_envs]``, says which envs' last step was such a cut)."""
 
     obs: np.ndarray
     actions: np.ndarray
@@ -30,10 +31,19 @@ class Batch:
     truncated: np.ndarray
     timesteps: np.ndarray
     finished_returns: list[float] = field(default_factory=list)
+    cut: np.ndarray | None = None
 
     @property
     def done(self) -> np.ndarray:
         return self.terminated | self.truncated
+
+    @property
+    def episode_ends(self) -> np.ndarray:
+        """Where an episode really ended (``done`` without the batch's own cut)."""
+        ends = self.done.copy()
+        if self.cut is not None:
+            ends[-1] &= ~self.cut
+        return ends
 
     def flat(self, name: str) -> np.ndarray:
         value = getattr(self, name)
@@ -87,5 +97,6 @@ class Sampler:
                         self.running_return[i], self.t[i] = 0.0, 0
                         next_obs, _ = env.reset()
                     self.obs[i] = next_obs
-        out["truncated"][-1] |= ~out["terminated"][-1]  # the batch cuts running episodes here
-        return Batch(**out, finished_returns=finished)
+        cut = ~(out["terminated"][-1] | out["truncated"][-1])
+        out["truncated"][-1] |= cut  # the batch cuts running episodes here
+        return Batch(**out, finished_returns=finished, cut=cut)

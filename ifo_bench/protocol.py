@@ -8,6 +8,9 @@
 ``long``   a diagnostic, not a leaderboard protocol: quick's Hopper and Walker2D runs with
            three times the env-step budget (3M), to measure how far the walkers' scores
            are held back by the budget; ``ifo-bench submit`` refuses its rows
+``tune``   not a leaderboard protocol either: the four low-dim tasks at 10 demos with the
+           tuning seeds 100-104, which no other protocol uses; hyperparameters are chosen
+           on these runs (``scripts/tune.py``), never on protocol seeds
 =========  ==========================================================================
 
 Both evaluate the returned policy on ``eval_episodes`` episodes per run, calling it on each
@@ -72,6 +75,8 @@ class Protocol:
 
 
 LOW_DIM = tuple(env_id(t) for t in TASKS)
+#: Seeds for choosing hyperparameters; no leaderboard protocol uses them.
+TUNING_SEEDS = (100, 101, 102, 103, 104)
 QUICK = Protocol("quick", env_ids=LOW_DIM, demo_counts=(10,), seeds=(0, 1, 2))
 PROTOCOLS = {
     "quick": QUICK,
@@ -84,6 +89,7 @@ PROTOCOLS = {
     # quick's walker runs, derived from it so that demos, seeds and evaluation stay the same
     "long": replace(QUICK, name="long", env_ids=(env_id("Hopper"), env_id("Walker2D")), budget_factor=3,
                     on_leaderboard=False),
+    "tune": replace(QUICK, name="tune", seeds=TUNING_SEEDS, on_leaderboard=False),
 }
 
 

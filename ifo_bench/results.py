@@ -97,8 +97,8 @@ def validate(frame: pd.DataFrame, source: str) -> None:
         protocol = PROTOCOLS[row["protocol"]]
         if not protocol.on_leaderboard:
             raise ResultsError(
-                f"{where}: the {protocol.name} protocol is a diagnostic ({protocol.budget_factor}x the step "
-                "budget), not comparable with leaderboard rows; keep its results apart (e.g. leaderboard/diagnostics.csv)"
+                f"{where}: the {protocol.name} protocol is a diagnostic or tuning protocol, not comparable "
+                "with leaderboard rows; keep its results apart (e.g. leaderboard/diagnostics.csv)"
             )
         if (row["env_id"], int(row["n_demos"]), int(row["seed"])) not in protocol.runs():
             raise ResultsError(f"{where}: not a run of the {row['protocol']} protocol")

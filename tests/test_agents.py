@@ -14,11 +14,11 @@ from ifo_bench.agent import TrainContext, resolve_agent
 from ifo_bench.demos import load_demos
 from ifo_bench.envs.registration import task_of
 from ifo_bench.rollout import policy_returns
-from ifo_bench_agents.adversarial import Discriminator, DiscriminatorConfig, discriminator_loss
+from ifo_bench_agents.adversarial import AdversarialReward, Discriminator, DiscriminatorConfig, discriminator_loss
 from ifo_bench_agents.bco import BCOConfig
-from ifo_bench_agents.config import section, task_config
+from ifo_bench_agents.config import overridden, section, task_config
 from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean
-from ifo_bench_agents.policy_optimization import PolicyOptimizer, RLConfig, conjugate_gradient, gae
+from ifo_bench_agents.policy_optimization import PolicyOptimizer, ReturnScaler, RLConfig, conjugate_gradient, gae
 from ifo_bench_agents.sampling import Sampler
 from ifo_bench_agents.supervised import ClippedOutput, Regressor
 from ifo_bench_agents.tcn import TCNConfig, TimeAlignedReward, fit_embedding, sample_triplets
@@ -76,6 +76,29 @@ def test_config_errors_are_clear():
         rl_config(algorithm="sgd")
 
 
+def test_config_overrides_apply_within_the_block_only():
+    shipped = rl_config()
+    with overridden({"rl": {"max_kl": 0.123, "normalize_rewards": True}}):
+        tuned = rl_config()
+        assert (tuned.max_kl, tuned.normalize_rewards, tuned.gamma) == (0.123, True, shipped.gamma)
+        with overridden({"nope": {"x": 1}}), pytest.raises(ValueError, match="unknown config section"):
+            task_config(TASK)
+    assert rl_config() == shipped
+
+
+def test_return_scaler_divides_by_the_std_of_the_discounted_return_and_resets_at_episode_ends():
+    rewards = np.ones((4, 2), np.float32)
+    ends = np.zeros((4, 2), bool)
+    ends[1, 0] = True  # env 0's episode ends after its second step
+    scaler = ReturnScaler(2, gamma=0.5, clip=10.0)
+    scaled = scaler(rewards, ends)
+    discounted = np.array([[1, 1], [1.5, 1.5], [1, 1.75], [1.5, 1.875]])  # env 0 restarts at step 2
+    assert np.allclose(scaler.stats.mean[0], discounted.mean(), atol=1e-4)
+    assert np.allclose(scaled, rewards / discounted.std(), rtol=1e-3)
+    assert np.array_equal(scaler.returns, [1.5, 1.875])  # carried into the next batch
+    assert np.all(ReturnScaler(1, 0.9, clip=2.0)(np.array([[1.0], [-1e6]], np.float32), np.zeros((2, 1), bool)) >= -2.0)
+
+
 def test_gaussian_policy_shapes_and_deterministic_policy():
     policy = GaussianPolicy(5, 2, [16, 16], "tanh", log_std_init=-0.5, normalize_obs=True)
     obs = torch.randn(7, 5)
@@ -123,6 +146,9 @@ def test_sampler_keeps_true_next_states_and_time_indices():
     assert np.all(batch.timesteps[1:][cont] == batch.timesteps[:-1][cont] + 1)
     assert np.all(batch.timesteps[1:][batch.done[:-1]] == 0)  # a new episode starts at t = 0
     assert batch.done[-1].all()  # the batch end cuts running episodes
+    assert np.array_equal(batch.episode_ends[:-1], batch.done[:-1])
+    assert np.array_equal(batch.episode_ends[-1], batch.done[-1] & ~batch.cut)
+    assert batch.cut.any()  # some episode was running when the batch ended
 
 
 @pytest.mark.parametrize("algorithm", ["trpo", "ppo"])
@@ -144,7 +170,7 @@ def test_discriminator_learns_expert_toward_0_and_rewards_expert_like_data():
                               batch_size=64)
     gen = torch.Generator().manual_seed(0)
     expert, imitator = torch.randn(256, 4, generator=gen) + 2.0, torch.randn(256, 4, generator=gen) - 2.0
-    model = Discriminator(4, cfg, expert.numpy())
+    model = Discriminator(4, cfg)
     optimizer = torch.optim.Adam(model.net.parameters(), lr=cfg.learning_rate)
     first, _ = discriminator_loss(model, expert, imitator, cfg)
     for _ in range(100):
@@ -158,6 +184,39 @@ def test_discriminator_learns_expert_toward_0_and_rewards_expert_like_data():
     assert reward[:5].min() > reward[5:].max()
     penalized, _ = discriminator_loss(model, expert, imitator, DiscriminatorConfig(**{**cfg.__dict__, "gradient_penalty": 10.0}))
     assert float(penalized) > float(loss)
+
+
+def test_discriminator_normalization_counts_expert_and_imitator_data_alike():
+    cfg = DiscriminatorConfig(hidden=[8], activation="tanh", learning_rate=1e-3, updates_per_iteration=1,
+                              batch_size=32, normalize_inputs=True)
+    batch, _ = _batch(steps=100)
+    features = lambda b: np.hstack([b.flat("obs"), b.flat("next_obs")])  # noqa: E731
+    imitator = features(batch)
+    expert = imitator + 50.0  # far from the imitator's data in every feature
+    reward = AdversarialReward(expert, features, cfg, seed=0)
+    assert torch.equal(reward.model.norm.mean, torch.zeros_like(reward.model.norm.mean))  # nothing seen yet
+    logs = reward.update(batch)
+    mean = reward.model.norm.mean.numpy()
+    # equal parts of both: the mean lies halfway, not at the expert's (as expert-only statistics would)
+    assert np.allclose(mean, (imitator.mean(0) + expert.mean(0)) / 2, atol=1.0)
+    assert float(reward.model.norm.count) == pytest.approx(2 * len(imitator), rel=1e-6)
+    assert 0.0 <= logs["d_imitator_before"] <= 1.0 and "d_loss" in logs
+
+
+def test_discriminator_updates_every_kth_iteration_and_always_reports_its_score_before():
+    cfg = DiscriminatorConfig(hidden=[8], activation="tanh", learning_rate=1e-2, updates_per_iteration=2,
+                              batch_size=32, update_every=3)
+    batch, _ = _batch(steps=50)
+    features = lambda b: np.hstack([b.flat("obs"), b.flat("next_obs")])  # noqa: E731
+    reward = AdversarialReward(features(batch) + 1.0, features, cfg, seed=0)
+    updated = []
+    for _ in range(6):
+        before = [p.clone() for p in reward.model.parameters()]
+        logs = reward.update(batch)
+        updated.append(any(not torch.equal(a, b) for a, b in zip(before, reward.model.parameters())))
+        assert "d_imitator_before" in logs and "d_expert_before" in logs
+        assert ("d_loss" in logs) == updated[-1]
+    assert updated == [True, False, False, True, False, False]
 
 
 def test_triplets_respect_the_windows():

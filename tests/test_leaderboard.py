@@ -65,7 +65,8 @@ def test_submit_merges_and_is_idempotent(tmp_path, results_file):
     [
         ("env_id", "IfO/Nope-v0", "unknown task"),
         ("protocol", "weekly", "unknown protocol"),
-        ("protocol", "long", "the long protocol is a diagnostic"),
+        ("protocol", "long", "the long protocol is a diagnostic or tuning protocol"),
+        ("protocol", "tune", "the tune protocol is a diagnostic or tuning protocol"),
         ("seed", 77, "not a run of the quick protocol"),
         ("normalized_score", 0.5, "does not match its mean_return"),
         ("mean_return", 1e6, "does not match its mean_return"),

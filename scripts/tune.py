@@ -1,0 +1,85 @@
+"""One tuning run: an agent on a task with a tuning seed, with config options over the shipped files.
+
+Hyperparameters are chosen on these runs (the ``tune`` protocol's seeds, 100-104, which no
+leaderboard protocol uses) and on their learning curves, never on protocol seeds::
+
+    python scripts/tune.py ifo_bench_agents.reinforcement:EnvRewardRL --task Hopper --seed 100 \\
+        --label hopper-env-zoo --set rl.normalize_obs=true --set rl.max_kl=0.03
+
+Each label is one setting: its rows go to ``scripts/tuning_runs/<label>.csv`` (curves in
+``<label>.curves/``) and its options to ``<label>.json``; a run already in the file is skipped,
+so a queue of these commands resumes where it stopped. ``--set SECTION.KEY=VALUE`` takes a TOML
+value (``true``, ``0.03``, ``[64, 64]``, ``"ppo"``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import tomllib
+from pathlib import Path
+
+from ifo_bench.curves import write_curve
+from ifo_bench.envs.registration import env_id
+from ifo_bench.evaluate import run_one
+from ifo_bench.protocol import TUNING_SEEDS, get_protocol
+from ifo_bench.results import append_row, read_results
+from ifo_bench_agents.config import overridden
+
+TUNING_DIR = Path(__file__).parent / "tuning_runs"
+
+
+def parse_options(settings: list[str]) -> dict[str, dict]:
+    """``["rl.max_kl=0.03", ...]`` -> ``{"rl": {"max_kl": 0.03}}`` (values parsed as TOML)."""
+    options: dict[str, dict] = {}
+    for setting in settings:
+        name, sep, value = setting.partition("=")
+        section, dot, key = name.partition(".")
+        if not (sep and dot and section and key):
+            raise SystemExit(f"--set takes SECTION.KEY=VALUE, not {setting!r}")
+        try:
+            options.setdefault(section, {})[key] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            raise SystemExit(f"--set {setting!r}: {value!r} is not a TOML value (strings need quotes)") from None
+    return options
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("agent", help="a registered agent name or module:Class")
+    parser.add_argument("--task", required=True, help="a low-dim task, e.g. Hopper")
+    parser.add_argument("--seed", type=int, required=True, choices=TUNING_SEEDS, help="a tuning seed")
+    parser.add_argument("--label", required=True, help="the setting's name: its file in scripts/tuning_runs/")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help="a config option over the task's shipped file (repeatable)")
+    args = parser.parse_args(argv)
+    options = parse_options(args.set)
+
+    output = TUNING_DIR / f"{args.label}.csv"
+    settings = TUNING_DIR / f"{args.label}.json"
+    if settings.exists() and json.loads(settings.read_text()) != options:
+        raise SystemExit(f"{settings} records other options for label {args.label!r}: {settings.read_text()}")
+    TUNING_DIR.mkdir(exist_ok=True)
+    settings.write_text(json.dumps(options, indent=1, sort_keys=True) + "\n")
+
+    task_env = env_id(args.task)
+    done = read_results(output)
+    if ((done["env_id"] == task_env) & (done["seed"] == args.seed) & (done["status"] == "ok")).any():
+        print(f"{args.label}: {args.task} seed {args.seed} already in {output}")
+        return 0
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s", stream=sys.stdout)
+    (run,) = get_protocol("tune").runs([task_env], seeds=[args.seed])  # refuses what the protocol lacks
+    with overridden(options):
+        row = run_one(args.agent, "tune", *run)
+    progress = row.pop("_progress")
+    write_curve(output, row, progress)
+    append_row(output, row)
+    print(f"{args.label}: {args.task} seed {args.seed}: {row['status']} score {row.get('normalized_score')} "
+          f"({row['wall_time_s']:.0f} s) {row['error']}")
+    return 0 if row["status"] == "ok" else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
