@@ -19,17 +19,42 @@ def iqm(scores: np.ndarray) -> float:
     return float(values[cut : len(values) - cut].mean())
 
 
+def stratified_resamples(rng: np.random.Generator, sizes: list[int], reps: int) -> np.ndarray:
+    """``[reps, sum(sizes)]`` indices: row ``r`` holds, task after task, ``rng.integers(0, n, n)``
+    for each task's run count ``n``, exactly as ``reps`` rounds of those calls would draw them.
+
+    Drawn in one call: numpy's bounded integers are Lemire's method on the generator's 32-bit
+    stream, so the raw words are drawn at once and mapped the same way (a task of one run
+    draws no word); in the rare case that Lemire would have rejected a word (probability below
+    ``n / 2**32`` per draw), the calls are replayed one by one from the same generator state.
+    """
+    bounds = np.repeat(np.asarray(sizes, dtype=np.uint64), sizes)
+    drawn = bounds > 1
+    state = rng.bit_generator.state
+    words = rng.integers(0, 2**32 - 1, size=(reps, int(drawn.sum())), dtype=np.uint32, endpoint=True)
+    products = words.astype(np.uint64) * bounds[drawn]
+    if np.any((products & np.uint64(0xFFFFFFFF)) < (np.uint64(2**32) - bounds[drawn]) % bounds[drawn]):
+        rng.bit_generator.state = state
+        return np.array([np.concatenate([rng.integers(0, n, n) for n in sizes]) for _ in range(reps)]).reshape(reps, -1)
+    indices = np.zeros((reps, len(bounds)), dtype=np.int64)
+    indices[:, drawn] = products >> np.uint64(32)
+    return indices
+
+
 def stratified_bootstrap_ci(
     scores_by_task: list[np.ndarray], reps: int = 2000, confidence: float = 0.95, seed: int = 0
 ) -> tuple[float, float, float]:
     """``(IQM, low, high)``; the interval is the bootstrap percentile interval, widened to
-    contain the point estimate should resampling ever leave it outside."""
+    contain the point estimate should resampling ever leave it outside. Each resample draws
+    every task's runs with replacement from that task alone (all ``reps`` at once)."""
     tasks = [np.asarray(s, dtype=np.float64) for s in scores_by_task if len(s)]
-    point = iqm(np.concatenate(tasks))
-    rng = np.random.default_rng(seed)
-    stats = np.empty(reps)
-    for r in range(reps):
-        stats[r] = iqm(np.concatenate([s[rng.integers(0, len(s), len(s))] for s in tasks]))
+    pooled = np.concatenate(tasks)
+    point = iqm(pooled)
+    sizes = [len(s) for s in tasks]
+    starts = np.repeat(np.cumsum([0] + sizes[:-1]), sizes)  # where each position's task begins in pooled
+    samples = np.sort(pooled[stratified_resamples(np.random.default_rng(seed), sizes, reps) + starts], axis=1)
+    cut = int(0.25 * samples.shape[1])
+    stats = samples[:, cut: samples.shape[1] - cut].mean(axis=1)
     alpha = (1 - confidence) / 2
     low, high = np.quantile(stats, [alpha, 1 - alpha])
     return point, float(min(low, point)), float(max(high, point))
@@ -43,14 +68,19 @@ def per_task(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def across_tasks(frame: pd.DataFrame, reps: int = 2000) -> pd.DataFrame:
-    """IQM and 95% CI across tasks, per agent, observation type and demo count."""
+    """IQM and 95% CI across tasks, per agent, observation type and demo count (each
+    group's tasks in name order: the order in which the bootstrap draws them)."""
+    columns = ["agent", "obs_type", "n_demos", "tasks", "runs", "iqm", "ci_low", "ci_high"]
     ok = frame[frame["status"] == "ok"]
+    scores = ok["normalized_score"].to_numpy(dtype=np.float64)
+    by_task: dict[tuple, list[np.ndarray]] = {}
+    # one pass over the sorted (agent, obs_type, n_demos, task) groups, row positions only
+    for (agent, obs_type, n_demos, _task), positions in sorted(
+            ok.groupby(["agent", "obs_type", "n_demos", "task"]).indices.items()):
+        by_task.setdefault((agent, obs_type, n_demos), []).append(scores[positions])
     rows = []
-    for (agent, obs_type, n_demos), group in ok.groupby(["agent", "obs_type", "n_demos"]):
-        by_task = [g["normalized_score"].to_numpy() for _, g in group.groupby("task")]
-        point, low, high = stratified_bootstrap_ci(by_task, reps=reps)
-        rows.append(
-            {"agent": agent, "obs_type": obs_type, "n_demos": n_demos, "tasks": len(by_task),
-             "runs": len(group), "iqm": point, "ci_low": low, "ci_high": high}
-        )
-    return pd.DataFrame(rows, columns=["agent", "obs_type", "n_demos", "tasks", "runs", "iqm", "ci_low", "ci_high"])
+    for (agent, obs_type, n_demos), tasks in by_task.items():
+        point, low, high = stratified_bootstrap_ci(tasks, reps=reps)
+        rows.append({"agent": agent, "obs_type": obs_type, "n_demos": n_demos, "tasks": len(tasks),
+                     "runs": sum(len(t) for t in tasks), "iqm": point, "ci_low": low, "ci_high": high})
+    return pd.DataFrame(rows, columns=columns)

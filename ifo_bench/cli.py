@@ -223,7 +223,7 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
         return 0
     for table in rich_tables(frame):
         console.print(table)
-    for path in write_outputs(frame, Path(args.file).parent):
+    for path in write_outputs(frame, Path(args.file).parent, args.plot_agents):
         console.print(f"wrote {path}")
     return 0
 
@@ -306,6 +306,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     board = sub.add_parser("leaderboard", help="print the leaderboard and write its tables and plots")
     board.add_argument("--file", default="leaderboard/leaderboard.csv")
+    board.add_argument("--plot-agents", nargs="+", metavar="AGENT",
+                       help="agents the plots show besides the paper's four (default: all of a board of at most "
+                            "12 agents, else the shipped reference agents)")
     board.set_defaults(func=cmd_leaderboard)
 
     submit = sub.add_parser("submit", help="validate a results CSV and merge it into the leaderboard")

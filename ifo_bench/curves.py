@@ -18,6 +18,7 @@ import pandas as pd
 
 from ifo_bench.fileio import atomic_write_bytes
 from ifo_bench.references import normalized_score
+from ifo_bench.results import read_results
 
 
 def curves_dir(results_path: Path) -> Path:
@@ -55,7 +56,7 @@ def read_curves(results_path: Path, directory: Path | None = None) -> pd.DataFra
     if not results_path.exists():
         return pd.DataFrame()
     directory = curves_dir(results_path) if directory is None else Path(directory)
-    for row in pd.read_csv(results_path, keep_default_na=False).to_dict("records"):
+    for row in read_results(results_path).to_dict("records"):
         path = directory / curve_name(row)
         if path.exists():
             curve = pd.read_csv(path)

@@ -19,6 +19,20 @@ LEADERBOARD_CSV = LEADERBOARD_DIR / "leaderboard.csv"
 EFFICIENCY_THRESHOLD = 0.9  # the issue's "0.9 of expert"
 #: The methods of the paper's Figure 3, in its order (random and expert are its 0 and 1 lines).
 PAPER_AGENTS = ("tcn", "bco", "gail", "gaifo")
+#: What the plots of a board of more than MAX_PLOTTED agents show unless asked for others: the
+#: paper's methods, the named variants that ship with them and the reference agents random and
+#: expert, so that a board of any number of agents keeps readable plots.
+PLOT_AGENTS = PAPER_AGENTS + ("bco-alpha", "gaifo-ppo", "gaifo-norm", "gail-ppo", "random", "expert")
+MAX_PLOTTED = 12  # bars per demo count that a task panel still shows legibly
+
+
+def plotted_agents(frame: pd.DataFrame, requested: list[str] | None = None) -> set[str]:
+    """The agents the plots show: the paper's four plus ``requested``; by default every agent
+    of a board of at most :data:`MAX_PLOTTED`, else :data:`PLOT_AGENTS`."""
+    if requested is not None:
+        return set(PAPER_AGENTS) | set(requested)
+    agents = set(frame["agent"])
+    return agents if len(agents) <= MAX_PLOTTED else set(PLOT_AGENTS)
 
 
 def board_curves_dir(leaderboard: Path) -> Path:
@@ -26,74 +40,85 @@ def board_curves_dir(leaderboard: Path) -> Path:
     return Path(leaderboard).parent / "curves"
 
 
-def rich_tables(frame: pd.DataFrame) -> list[Table]:
-    """The paper's layout: agents × tasks, one table per observation type and demo count."""
-    stats = per_task(frame)
-    tables = []
+def cell_grids(stats: pd.DataFrame, cell) -> list[tuple[str, int, pd.DataFrame]]:
+    """Per observation type and demo count: ``(obs_type, n_demos, grid)`` where ``grid`` is
+    agents (sorted) × that group's tasks (in :data:`TASKS` order) of ``cell(stats row)``
+    strings, ``"-"`` where an agent has no run of a task."""
+    grids = []
     for (obs_type, n_demos), group in stats.groupby(["obs_type", "n_demos"]):
+        tasks = [t for t in TASKS if t in set(group["task"])]
+        cells = group.assign(cell=[cell(row) for row in group.to_dict("records")])
+        grid = cells.pivot(index="agent", columns="task", values="cell").reindex(columns=tasks).fillna("-")
+        grids.append((obs_type, n_demos, grid.sort_index()))
+    return grids
+
+
+def rich_tables(frame: pd.DataFrame, stats: pd.DataFrame | None = None) -> list[Table]:
+    """The paper's layout: agents × tasks, one table per observation type and demo count
+    (``stats``: :func:`per_task` of ``frame``, where the caller has it already)."""
+    stats = per_task(frame) if stats is None else stats
+    tables = []
+    for obs_type, n_demos, grid in cell_grids(stats, lambda r: f"{r['mean']:.2f} ± {r['std']:.2f} ({r['seeds']})"):
         table = Table(title=f"normalized score ({obs_type}, {n_demos} demos): mean ± std over seeds")
         table.add_column("agent", no_wrap=True)
-        tasks = [t for t in TASKS if t in set(group["task"])]
-        for task in tasks:
+        for task in grid.columns:
             table.add_column(task, justify="right", no_wrap=True)
-        for agent, rows in group.groupby("agent"):
-            cells = []
-            for task in tasks:
-                hit = rows[rows["task"] == task]
-                cells.append(
-                    f"{hit['mean'].iloc[0]:.2f} ± {hit['std'].iloc[0]:.2f} ({hit['seeds'].iloc[0]})" if len(hit) else "-"
-                )
+        for agent, cells in zip(grid.index, grid.itertuples(index=False)):
             table.add_row(agent, *cells)
         tables.append(table)
     return tables
 
 
-def mean_std_cell(stats: pd.Series) -> str:
+def mean_std_cell(stats) -> str:
     """``mean ± std`` over seeds; a single seed has no spread, so it says so instead."""
     if stats["seeds"] == 1:
         return f"{stats['mean']:.2f} (1 seed)"
     return f"{stats['mean']:.2f} ± {stats['std']:.2f}"
 
 
-def markdown_table(frame: pd.DataFrame) -> str:
-    """Agents × tasks per demo count, plus the across-task IQM [95% CI], as Markdown."""
-    stats, agg = per_task(frame), across_tasks(frame)
+def markdown_table(frame: pd.DataFrame, stats: pd.DataFrame | None = None, agg: pd.DataFrame | None = None) -> str:
+    """Agents × tasks per demo count, plus the across-task IQM [95% CI], as Markdown
+    (``stats``, ``agg``: :func:`per_task` and :func:`across_tasks` of ``frame``, if computed)."""
+    stats = per_task(frame) if stats is None else stats
+    agg = across_tasks(frame) if agg is None else agg
+    iqms = {(a["agent"], a["obs_type"], a["n_demos"]): a for a in agg.to_dict("records")}
     lines = []
-    for (obs_type, n_demos), group in stats.groupby(["obs_type", "n_demos"]):
-        tasks = [t for t in TASKS if t in set(group["task"])]
+    for obs_type, n_demos, grid in cell_grids(stats, mean_std_cell):
+        tasks = list(grid.columns)
         lines.append(f"**{obs_type}, {n_demos} demos** (normalized score, mean ± std over seeds; IQM across tasks with 95% CI)\n")
         lines.append("| agent | " + " | ".join(tasks) + " | IQM [95% CI] |")
         lines.append("|---|" + "---:|" * (len(tasks) + 1))
-        for agent, rows in group.groupby("agent"):
-            cells = []
-            for task in tasks:
-                hit = rows[rows["task"] == task]
-                cells.append(mean_std_cell(hit.iloc[0]) if len(hit) else "-")
-            a = agg[(agg["agent"] == agent) & (agg["obs_type"] == obs_type) & (agg["n_demos"] == n_demos)].iloc[0]
+        for agent, cells in zip(grid.index, grid.itertuples(index=False)):
+            a = iqms[(agent, obs_type, n_demos)]
             covered = "" if a["tasks"] == len(tasks) else f" ({a['tasks']} of {len(tasks)} tasks)"  # not comparable
-            cells.append(f"{a['iqm']:.2f} [{a['ci_low']:.2f}, {a['ci_high']:.2f}]{covered}")
-            lines.append(f"| {agent} | " + " | ".join(cells) + " |")
+            iqm_cell = f"{a['iqm']:.2f} [{a['ci_low']:.2f}, {a['ci_high']:.2f}]{covered}"
+            lines.append(f"| {agent} | " + " | ".join([*cells, iqm_cell]) + " |")
         lines.append("")
     return "\n".join(lines)
 
 
-def plot(frame: pd.DataFrame, directory: Path) -> list[Path]:
+def plot(frame: pd.DataFrame, directory: Path, stats: pd.DataFrame | None = None,
+         agg: pd.DataFrame | None = None, agents: list[str] | None = None) -> list[Path]:
     """Normalized score against demo count per task (the paper's Figures 3 and 4: bars with
-    std error bars): every agent (``scores_<obs>.png``) and the paper's four alone
+    std error bars): the plotted agents (``scores_<obs>.png``) and the paper's four alone
     (``figure3_<obs>.png``, its layout: random and expert are the lines at 0 and 1); and the
-    across-task IQM with 95% CIs. Returns the written files."""
+    across-task IQM with 95% CIs of the plotted agents. ``agents``: which to plot besides the
+    paper's four (default: see :func:`plotted_agents`). Returns the written files."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
-    stats, agg = per_task(frame), across_tasks(frame)
+    stats = per_task(frame) if stats is None else stats
+    agg = across_tasks(frame) if agg is None else agg
+    shown = plotted_agents(frame, agents)
+    stats, agg = stats[stats["agent"].isin(shown)], agg[agg["agent"].isin(shown)]
     written = []
     for obs_type, group in stats.groupby("obs_type"):
-        agents = sorted(group["agent"].unique())
-        colors = {agent: _agent_color(k) for k, agent in enumerate(agents)}  # one colour per agent in both plots
-        written.append(_score_bars(group, agents, colors, Path(directory) / f"scores_{obs_type}.png"))
+        plotted = sorted(group["agent"].unique())
+        colors = {agent: _agent_color(k) for k, agent in enumerate(plotted)}  # one colour per agent in both plots
+        written.append(_score_bars(group, plotted, colors, Path(directory) / f"scores_{obs_type}.png"))
         paper = [a for a in PAPER_AGENTS if a in colors]
         if paper:
             written.append(_score_bars(group[group["agent"].isin(paper)], paper, colors,
@@ -199,24 +224,30 @@ def plot_learning_curves(curves: pd.DataFrame, path: Path) -> Path:
     return _save_panels(fig, axes, "normalized score of training episodes", path)
 
 
-def write_outputs(frame: pd.DataFrame, directory: Path = LEADERBOARD_DIR) -> list[Path]:
+def write_outputs(frame: pd.DataFrame, directory: Path = LEADERBOARD_DIR,
+                  plot_agents: list[str] | None = None) -> list[Path]:
     """The aggregate tables (CSV and Markdown) and the plots, next to the record; with the
-    runs' learning curves (``curves/``), the sample-efficiency table and plot too."""
+    runs' learning curves (``curves/``), the sample-efficiency table and plot too.
+    ``plot_agents``: the agents the plots show besides the paper's (see :func:`plot`)."""
     directory = Path(directory)
     written = []
     curves = read_curves(directory / "leaderboard.csv", board_curves_dir(directory / "leaderboard.csv"))
     if "train_score" in curves:
         eff_path = directory / "efficiency.csv"
         atomic_write_bytes(eff_path, efficiency(curves, EFFICIENCY_THRESHOLD).to_csv(index=False).encode())
-        written += [eff_path, plot_learning_curves(curves, directory / "learning_curves.png")]
+        written.append(eff_path)
+        shown = curves[curves["agent"].isin(plotted_agents(frame, plot_agents))]
+        if not shown.empty:
+            written.append(plot_learning_curves(shown, directory / "learning_curves.png"))
+    stats, agg = per_task(frame), across_tasks(frame)  # once: every table and plot reads them
     agg_path = directory / "aggregate.csv"
-    atomic_write_bytes(agg_path, across_tasks(frame).to_csv(index=False).encode())
+    atomic_write_bytes(agg_path, agg.to_csv(index=False).encode())
     per_task_path = directory / "per_task.csv"
-    atomic_write_bytes(per_task_path, per_task(frame).to_csv(index=False).encode())
+    atomic_write_bytes(per_task_path, stats.to_csv(index=False).encode())
     md_path = directory / "leaderboard.md"
-    atomic_write_bytes(md_path, markdown_table(frame).encode())
+    atomic_write_bytes(md_path, markdown_table(frame, stats, agg).encode())
     written += [agg_path, per_task_path, md_path]
-    written += plot(frame, directory)
+    written += plot(frame, directory, stats, agg, plot_agents)
     return written
 
 

@@ -7,7 +7,7 @@ import pytest
 import ifo_bench
 from conftest import CHEAP_ENV_ID as TASK
 
-from ifo_bench.aggregate import iqm, per_task, stratified_bootstrap_ci
+from ifo_bench.aggregate import iqm, per_task, stratified_bootstrap_ci, stratified_resamples
 from ifo_bench.cli import main
 from ifo_bench.leaderboard import submit
 from ifo_bench.results import ResultsError, read_results, write_results
@@ -44,6 +44,22 @@ def results_file(tmp_path_factory):
     frame = pd.concat([rows("random"), rows("expert")], ignore_index=True)
     write_results(path, frame)
     return path
+
+
+def test_bootstrap_resamples_within_each_task():
+    # one task all 0, one all 1: every stratified resample holds three of each, so its IQM is
+    # 0.5 and the interval is a point; pooled resampling would spread it over [0, 1]
+    point, low, high = stratified_bootstrap_ci([np.zeros(3), np.ones(3)])
+    assert (point, low, high) == (0.5, 0.5, 0.5)
+    point, low, high = stratified_bootstrap_ci([np.zeros(1), np.ones(10)])  # 1 of 11 runs is 0
+    assert point == low == high == 1.0
+
+
+@pytest.mark.parametrize("sizes", [[3, 3, 3, 3], [10, 3, 10, 3], [1], [25, 1, 3], [2, 7, 1, 1, 5]])
+def test_vectorized_resamples_draw_exactly_what_per_task_calls_would(sizes):
+    rng = np.random.default_rng(7)
+    looped = np.array([np.concatenate([rng.integers(0, n, n) for n in sizes]) for _ in range(300)])
+    assert np.array_equal(stratified_resamples(np.random.default_rng(7), sizes, 300), looped)
 
 
 def test_submit_merges_and_is_idempotent(tmp_path, results_file):
@@ -143,3 +159,13 @@ def test_markdown_table_marks_a_single_seed(results_file):
     random_line = next(line for line in table.splitlines() if line.startswith("| random |"))
     assert "(1 seed)" in expert_line and "±" not in expert_line.split("|")[2]
     assert "±" in random_line.split("|")[2]
+
+
+def test_plots_of_a_large_board_keep_to_the_reference_agents_unless_asked():
+    from ifo_bench.leaderboard import MAX_PLOTTED, PAPER_AGENTS, PLOT_AGENTS, plotted_agents
+
+    small = pd.DataFrame({"agent": ["gaifo", "mine", "random"]})
+    assert plotted_agents(small) == {"gaifo", "mine", "random"}
+    large = pd.DataFrame({"agent": [f"agent-{k}" for k in range(MAX_PLOTTED)] + ["gaifo"]})
+    assert plotted_agents(large) == set(PLOT_AGENTS)
+    assert plotted_agents(large, ["agent-3"]) == set(PAPER_AGENTS) | {"agent-3"}
