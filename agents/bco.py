@@ -67,6 +67,16 @@ def _explore(env, act, steps: int, seed: int, experience: _Experience, timer: Ph
     return returns
 
 
+def transition_inputs(states: np.ndarray, next_states: np.ndarray) -> np.ndarray:
+    """The inverse model's input ``(s, s')``, for fitting and inference alike."""
+    return np.hstack([states, next_states])
+
+
+def infer_actions(inverse: Regressor, states: np.ndarray, next_states: np.ndarray) -> np.ndarray:
+    """The demonstrator's actions as ``M(s_t, s_{t+1})`` infers them, clipped to the action bounds."""
+    return np.clip(inverse.predict(transition_inputs(states, next_states)), -1.0, 1.0)
+
+
 class BCO:
     """BCO(0): one exploration phase, then behavioural cloning on inferred actions."""
 
@@ -96,13 +106,13 @@ class BCO:
 
         def refit(round_: int) -> None:
             states, actions, next_states = experience.arrays()
-            x = np.hstack([states, next_states])
+            x = transition_inputs(states, next_states)
             with timer("inverse_model"):
                 if round_ == 0:
                     inverse.set_input_statistics(x)
                 epochs = cfg.inverse_epochs if round_ == 0 else cfg.inverse_refit_epochs
                 inverse_loss = inverse.fit(x, actions, epochs, cfg.batch_size, cfg.learning_rate, generator)
-                inferred = np.clip(inverse.predict(np.hstack([demo_s, demo_next])), -1.0, 1.0)
+                inferred = infer_actions(inverse, demo_s, demo_next)
             with timer("policy"):
                 epochs = cfg.policy_epochs if round_ == 0 else cfg.policy_refit_epochs
                 policy_loss = policy.fit(demo_s, inferred, epochs, cfg.batch_size, cfg.learning_rate, generator)

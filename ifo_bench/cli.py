@@ -174,11 +174,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         return 2
     output = Path(args.output or f"results/{agent.name}-{protocol.name}.csv")
     todo = pending_runs(output, agent, protocol.name, runs, args.retry_failed)
+    recorded_failed = len(pending_runs(output, agent, protocol.name, runs, retry_failed=True)) - len(todo)
     console.print(
         f"{agent.name} {agent.version}: {len(runs)} runs of the {protocol.name} protocol, "
         f"{len(runs) - len(todo)} already in {output}, {len(todo)} to run "
         f"({args.backend}, {args.workers} worker{'s' if args.workers != 1 else ''})"
     )
+    if recorded_failed:
+        console.print(f"[yellow]{recorded_failed} of the recorded runs failed; re-run them with --retry-failed[/yellow]")
     failed = 0
     with Progress(
         TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console

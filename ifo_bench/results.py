@@ -75,9 +75,15 @@ def _exclusive(path: Path):
 
 def append_row(path: Path, row: dict) -> None:
     """Add one row (re-writing the file atomically, so a kill loses nothing written before;
-    under a lock, so that concurrent ``ifo-bench evaluate`` runs can share one file)."""
+    under a lock, so that concurrent ``ifo-bench evaluate`` runs can share one file). A
+    ``failed`` row of the same run (a re-run with ``--retry-failed``) is replaced."""
     with _exclusive(Path(path)):
         frame = read_results(path)
+        if not frame.empty:
+            same_run = np.ones(len(frame), dtype=bool)
+            for column in KEY:
+                same_run &= (frame[column].astype(str) == str(row.get(column))).to_numpy()
+            frame = frame[~(same_run & (frame["status"] != "ok").to_numpy())]
         new = pd.DataFrame([{c: row.get(c) for c in COLUMNS}])
         frame = new if frame.empty else pd.concat([frame, new], ignore_index=True)
         write_results(path, frame)

@@ -15,11 +15,11 @@ from ifo_bench.demos import load_demos
 from ifo_bench.envs.registration import task_of
 from ifo_bench.rollout import policy_returns
 from ifo_bench_agents.adversarial import AdversarialReward, Discriminator, DiscriminatorConfig, discriminator_loss
-from ifo_bench_agents.bco import BCOConfig
+from ifo_bench_agents.bco import BCOConfig, _Experience, _explore, infer_actions, transition_inputs
 from ifo_bench_agents.config import overridden, section, task_config
 from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean
 from ifo_bench_agents.policy_optimization import PolicyOptimizer, ReturnScaler, RLConfig, conjugate_gradient, gae
-from ifo_bench_agents.sampling import Sampler
+from ifo_bench_agents.sampling import Batch, Sampler
 from ifo_bench_agents.supervised import ClippedOutput, Regressor
 from ifo_bench_agents.tcn import TCNConfig, TimeAlignedReward, fit_embedding, sample_triplets
 from ifo_bench_agents.timing import PhaseTimer
@@ -219,6 +219,67 @@ def test_discriminator_updates_every_kth_iteration_and_always_reports_its_score_
     assert updated == [True, False, False, True, False, False]
 
 
+def _transitions_batch(obs: np.ndarray, next_obs: np.ndarray) -> Batch:
+    """A one-env batch holding the given transitions (for reward models that read s and s')."""
+    t = len(obs)
+    return Batch(obs=obs[:, None], actions=np.zeros((t, 1, 1), np.float32), next_obs=next_obs[:, None],
+                 env_rewards=np.zeros((t, 1), np.float32), terminated=np.zeros((t, 1), bool),
+                 truncated=np.zeros((t, 1), bool), timesteps=np.zeros((t, 1), np.int64))
+
+
+def test_the_adversarial_reward_is_positive_and_ranks_expert_like_transitions_first():
+    # the paper's reward is -log D(s, s') with D = P(imitator): positive, and highest where the
+    # discriminator takes the data for the expert's (log D would be negative and reversed)
+    cfg = DiscriminatorConfig(hidden=[32], activation="tanh", learning_rate=1e-2, updates_per_iteration=5,
+                              batch_size=128)
+    rng = np.random.default_rng(0)
+    expert_s = rng.normal(1.0, 0.3, (512, 3)).astype(np.float32)
+    imitator_s = rng.normal(-1.0, 0.3, (512, 3)).astype(np.float32)
+    from ifo_bench_agents.adversarial import transitions
+
+    reward = AdversarialReward(np.hstack([expert_s, expert_s + 0.1]), transitions, cfg, seed=0)
+    imitator = _transitions_batch(imitator_s, imitator_s + 0.1)
+    for _ in range(20):
+        reward.update(imitator)
+    expert_like = reward.rewards(_transitions_batch(expert_s[:64], expert_s[:64] + 0.1))
+    imitator_like = reward.rewards(_transitions_batch(imitator_s[:64], imitator_s[:64] + 0.1))
+    assert expert_like.shape == (64, 1)
+    assert (expert_like > 0).all() and (imitator_like > 0).all()
+    assert expert_like.min() > imitator_like.max()
+
+
+def test_a_trpo_step_that_would_overshoot_the_kl_limit_is_cut_back():
+    batch, _ = _batch()
+    # a large limit: the quadratic model of the KL under-estimates the real one (the std's
+    # KL grows faster than quadratically), so the full step overshoots and must be halved
+    cfg = rl_config(policy_hidden=[16], value_hidden=[16], n_envs=2, steps_per_iteration=400, max_kl=2.0)
+    optimizer = PolicyOptimizer(OBS_DIM, 1, cfg)
+    rewards = -np.abs(batch.flat("actions")[:, 0]).reshape(batch.env_rewards.shape)  # prefer small actions
+    logs = optimizer.update(batch, rewards, torch.Generator().manual_seed(0))
+    assert 0 < logs["step_fraction"] < 1
+    assert logs["kl"] <= 1.5 * cfg.max_kl
+
+
+def test_bco_infers_the_recorded_expert_actions_from_state_transitions():
+    # the swing-up: random exploration covers the demos' states and the expert's forces vary
+    env_id = "IfO/InvertedPendulumSwingup-v0"
+    env = ifo_bench.make(env_id)
+    experience = _Experience()
+    rng = np.random.default_rng(0)
+    _explore(env, lambda obs: rng.uniform(-1, 1, 1).astype(np.float32), 20_000, 0, experience, PhaseTimer())
+    states, actions, next_states = experience.arrays()
+    torch.manual_seed(0)
+    inverse = Regressor(2 * states.shape[1], 1, [64, 64], "relu")
+    x = transition_inputs(states, next_states)
+    inverse.set_input_statistics(x)
+    inverse.fit(x, actions, 30, 256, 1e-3, torch.Generator().manual_seed(0))
+    demo = load_demos(env_id, n=1, with_actions=True)[0]
+    inferred = infer_actions(inverse, demo.observations[:-1], demo.observations[1:])
+    recorded = np.clip(demo.actions, -1, 1)
+    # measured: 0.84 (inferring from (s', s) instead gives about -0.4)
+    assert np.corrcoef(inferred[:, 0], recorded[:, 0])[0, 1] > 0.6
+
+
 def test_triplets_respect_the_windows():
     cfg = section(task_config(TASK), "tcn", TCNConfig)
     lengths = np.array([100, 60, 1000])
@@ -301,6 +362,8 @@ LEARNING = [
     ("bco", "IfO/InvertedDoublePendulum-v0", 50_000),
     ("bco-alpha", "IfO/InvertedDoublePendulum-v0", 100_000),
     ("tcn", "IfO/InvertedPendulumSwingup-v0", 150_000),  # TCN fails on the double pendulum, as in the paper
+    # the shared core on the true reward: the optimizer itself learns
+    ("ifo_bench_agents.reinforcement:EnvRewardRL", "IfO/InvertedDoublePendulum-v0", 100_000),
 ]
 
 

@@ -226,3 +226,16 @@ def test_bad_action_raises_and_leaves_env_usable(bad_action, message):
 def test_unknown_obs_type():
     with pytest.raises(ValueError, match="obs_type"):
         gym.make("IfO/Hopper-v0", obs_type="depth")
+
+
+@pytest.mark.parametrize("task", ifo_bench.TASKS)
+def test_pixel_reset_frames_match_the_golden_checksums(task):
+    import json
+
+    from golden_frames import GOLDEN, frame_digests
+
+    expected = json.loads(GOLDEN.read_text())[task]
+    assert frame_digests(task) == expected, (
+        f"{task}'s reset frame (seed 0) differs from tests/golden_frames.json: the camera, lighting or "
+        "rendering changed. If on purpose: python tests/golden_frames.py --update, and say why in the commit"
+    )

@@ -183,6 +183,38 @@ def test_resume_skips_finished_runs(tmp_path):
     pd.testing.assert_series_equal(second.iloc[0], first.iloc[0], check_names=False)
 
 
+def test_retry_failed_reruns_the_failed_runs_and_only_those(tmp_path, capsys):
+    marker = tmp_path / "fail-seed-1"
+    marker.touch()
+    agent = write_agent(tmp_path, f"""
+        import pathlib
+        import numpy as np
+
+        class Flaky:
+            name = "flaky"
+            version = "0"
+
+            def train(self, context):
+                if context.seed == 1 and pathlib.Path({str(marker)!r}).exists():
+                    raise RuntimeError("seed 1 fails while the marker exists")
+                return lambda obs: np.zeros(1, dtype=np.float32)
+        """, name="flaky")
+    out = tmp_path / "r.csv"
+    command = ["evaluate", str(agent), "--tasks", CHEAP_TASK, "--seeds", "0", "1", "--output", str(out)]
+    assert main(command) == 1
+    first = read_results(out).set_index("seed")
+    assert list(first["status"]) == ["ok", "failed"]
+    marker.unlink()  # the agent is fixed
+    capsys.readouterr()
+    assert main(command) == 0, "without --retry-failed nothing runs"
+    assert "1 of the recorded runs failed; re-run them with --retry-failed" in capsys.readouterr().out
+    assert read_results(out).set_index("seed")["status"].to_dict() == {0: "ok", 1: "failed"}
+    assert main(command + ["--retry-failed"]) == 0
+    retried = read_results(out).set_index("seed")
+    assert retried["status"].to_dict() == {0: "ok", 1: "ok"}, "the failed row is replaced, not kept beside"
+    assert retried.loc[0, "date"] == first.loc[0, "date"], "the finished run is not re-run"
+
+
 def test_kill_9_loses_no_row_and_leaves_none_half_written(tmp_path):
     slow = write_agent(tmp_path, """
         import time
