@@ -1,0 +1,174 @@
+"""Planted-bug (mutation) check: does the default test suite catch the bugs that would corrupt results?
+
+Each mutant below is one realistic bug in a module where a silent error would change scores:
+the envs, the demos, the references, aggregation, the protocol runner, and the reference
+agents' core (policy optimization, the discriminator, BCO). For each, the script copies the
+checked-out tree (tracked files) into a temporary folder, plants the bug, runs the README's
+test command there (``python -m pytest -x -q``, which stops at the first failing test) and
+records whether the suite caught it. Not part of the default test run: about 20-40 minutes
+on this machine::
+
+    python scripts/mutation_check.py              # all mutants; prints the table and the score
+    python scripts/mutation_check.py --only 3 7   # some of them (numbers as in the table)
+    python scripts/mutation_check.py --list
+
+A mutant whose snippet no longer occurs in the file is reported as "stale" (the code moved):
+update its snippet rather than dropping it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+@dataclass(frozen=True)
+class Mutant:
+    path: str
+    original: str
+    mutated: str
+    bug: str
+
+
+MUTANTS = [
+    # --- envs
+    Mutant("ifo_bench/envs/locomotion.py", "electricity_cost: ClassVar[float] = -2.0",
+           "electricity_cost: ClassVar[float] = -0.2", "walkers: electricity cost 10x too small"),
+    Mutant("ifo_bench/envs/locomotion.py", "alive = 1.0 if height > 0.8 and abs(self._pitch) < 1.0 else -1.0",
+           "alive = 1.0 if height > 0.6 and abs(self._pitch) < 1.0 else -1.0", "walkers: fall height threshold"),
+    Mutant("ifo_bench/envs/locomotion.py", "return np.clip(np.concatenate([more, joints, self._feet_contact]), -5, +5)",
+           "return np.clip(np.concatenate([more, joints, self._feet_contact]), -50, +50)", "walkers: observation clip"),
+    Mutant("ifo_bench/envs/pendulum.py", "upright = math.cos(self._theta)", "upright = math.sin(self._theta)",
+           "swing-up: reward sin instead of cos"),
+    Mutant("ifo_bench/envs/bullet_env.py", "self._frames = np.concatenate([self._frames[1:], frame[None]])",
+           "self._frames = np.concatenate([frame[None], self._frames[:-1]])", "pixels: newest frame first"),
+    Mutant("ifo_bench/envs/camera.py", "cameraTargetPosition=(x, y, z),", "cameraTargetPosition=(x, y, z + 0.1),",
+           "pixels: camera moved by 10 cm"),
+    Mutant("ifo_bench/envs/camera.py", "return ((weighted + 500) // 1000).astype(np.uint8)",
+           "return (weighted // 1000).astype(np.uint8)", "pixels: grayscale rounding"),
+    # --- demos and references
+    Mutant("ifo_bench/demos.py", "    if actual != expected:\n        raise DemoIntegrityError(",
+           "    if False:\n        raise DemoIntegrityError(", "demos: sha256 never checked"),
+    Mutant("ifo_bench/demos.py", "        if e >= n:", "        if e >= n - 1:", "demos: one demo too few"),
+    Mutant("ifo_bench/references.py", "scores = (values - random) / (expert - random)",
+           "scores = (values - random) / (expert - random + 1.0)", "score: wrong denominator"),
+    # --- aggregation
+    Mutant("ifo_bench/aggregate.py", "    cut = int(0.25 * len(values))", "    cut = int(0.2 * len(values))",
+           "IQM: trims 20% instead of 25%"),
+    Mutant("ifo_bench/aggregate.py", "sizes = [len(s) for s in tasks]", "sizes = [len(pooled)]",
+           "bootstrap: pools all runs instead of resampling within tasks"),
+    Mutant("ifo_bench/aggregate.py", 'grouped.agg(mean="mean", std="std", seeds="count")',
+           'grouped.agg(mean="median", std="std", seeds="count")', "per-task: median instead of mean"),
+    # --- the protocol runner
+    Mutant("ifo_bench/evaluate.py", "returns = policy_returns(env_id, policy, protocol.eval_seeds(seed))",
+           "returns = policy_returns(env_id, policy, protocol.eval_seeds(0))", "evaluation: every run on seed 0's episodes"),
+    Mutant("ifo_bench/evaluate.py", "    if not retry_failed:\n", "    if retry_failed:\n", "--retry-failed inverted"),
+    Mutant("ifo_bench/evaluate.py", "if unaccounted > 0:", "if unaccounted > 1000:", "budget: 1,000 free steps outside the budget"),
+    # --- policy optimization
+    Mutant("agents/policy_optimization.py", "deltas = rewards + gamma * next_values * (1.0 - terminated) - values",
+           "deltas = rewards + gamma * next_values - values", "GAE bootstraps through terminations"),
+    Mutant("agents/policy_optimization.py", "running = deltas[t] + gamma * lam * (1.0 - done[t]) * running",
+           "running = deltas[t] + gamma * lam * running", "GAE leaks across episode ends"),
+    Mutant("agents/policy_optimization.py", "if divergence <= 1.5 * cfg.max_kl and improvement > 0:",
+           "if improvement > 0:", "TRPO line search ignores the KL limit"),
+    Mutant("agents/policy_optimization.py", "            self.returns[episode_ends[t]] = 0.0\n", "",
+           "reward scaler: discounted return never reset"),
+    Mutant("agents/policy_optimization.py", "        adv = (adv - adv.mean()) / (adv.std() + 1e-8)",
+           "        adv = (adv.mean() - adv) / (adv.std() + 1e-8)", "advantages negated"),
+    # --- the discriminator
+    Mutant("agents/adversarial.py", "return F.softplus(-logits).numpy()", "return -F.softplus(-logits).numpy()",
+           "policy reward log D instead of -log D"),
+    Mutant("agents/adversarial.py", "F.binary_cross_entropy_with_logits(expert_logits, torch.zeros_like(expert_logits))",
+           "F.binary_cross_entropy_with_logits(expert_logits, torch.ones_like(expert_logits))",
+           "D: expert labelled as imitator"),
+    Mutant("agents/adversarial.py", "self.model.norm.update(torch.cat([expert, imitator]).numpy())",
+           "self.model.norm.update(expert.numpy())", "D normalization from expert data only"),
+    Mutant("agents/adversarial.py", "if (self.iterations - 1) % self.config.update_every:",
+           "if self.iterations % self.config.update_every:", "D update schedule off by one"),
+    # --- BCO
+    Mutant("agents/bco.py", "return np.clip(inverse.predict(transition_inputs(states, next_states)), -1.0, 1.0)",
+           "return np.clip(inverse.predict(transition_inputs(next_states, states)), -1.0, 1.0)",
+           "BCO infers actions from (s', s)"),
+    Mutant("agents/bco.py", "policy_loss = policy.fit(demo_s, inferred, epochs",
+           "policy_loss = policy.fit(demo_next, inferred, epochs", "BCO clones on s' instead of s"),
+]
+
+
+def copy_tree(destination: Path) -> None:
+    """The tracked files of the checkout (with their working-tree content) into ``destination``;
+    ``ifo_bench_agents`` points at ``agents/`` so that the copy's own code is imported."""
+    files = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, capture_output=True, check=True).stdout.split(b"\0")
+    for name in filter(None, files):
+        source = REPO / name.decode()
+        if source.is_file():
+            target = destination / name.decode()
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, target)
+    (destination / "ifo_bench_agents").symlink_to("agents")
+
+
+def run_suite(tree: Path, timeout: float) -> tuple[bool, str]:
+    """``(passed, last line)`` of the default suite in ``tree`` (its own code on the path first)."""
+    env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONDONTWRITEBYTECODE": "1"}
+    try:
+        done = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider"], cwd=tree,
+                              env=env, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return False, f"timed out after {timeout:.0f} s"
+    lines = [line for line in done.stdout.splitlines() if line.strip()]
+    return done.returncode == 0, lines[-1] if lines else done.stderr.strip()[-200:]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--only", nargs="+", type=int, metavar="N", help="run these mutants (1-based)")
+    parser.add_argument("--list", action="store_true", help="list the mutants and exit")
+    parser.add_argument("--timeout", type=float, default=900, help="seconds per suite run")
+    args = parser.parse_args()
+    chosen = [(k, m) for k, m in enumerate(MUTANTS, 1) if not args.only or k in args.only]
+    if args.list:
+        for k, m in chosen:
+            print(f"{k:2d}. {m.path}: {m.bug}")
+        return 0
+    with tempfile.TemporaryDirectory(prefix="ifo-mutants-") as scratch:
+        clean = Path(scratch) / "clean"
+        copy_tree(clean)
+        ok, line = run_suite(clean, args.timeout)
+        if not ok:
+            print(f"the unmutated suite fails in the copy ({line}); fix that first")
+            return 2
+        print(f"| # | module | planted bug | caught | suite's last line | time (s) |\n|---|---|---|---|---|---:|")
+        caught = stale = 0
+        for k, mutant in chosen:
+            tree = Path(scratch) / f"m{k}"
+            shutil.copytree(clean, tree, symlinks=True)
+            target = tree / mutant.path
+            text = target.read_text()
+            if text.count(mutant.original) != 1:
+                print(f"| {k} | {mutant.path} | {mutant.bug} | stale | snippet found {text.count(mutant.original)} times | |")
+                stale += 1
+                continue
+            target.write_text(text.replace(mutant.original, mutant.mutated))
+            start = time.perf_counter()
+            passed, line = run_suite(tree, args.timeout)
+            caught += not passed
+            print(f"| {k} | {mutant.path} | {mutant.bug} | {'no' if passed else 'yes'} | {line} | "
+                  f"{time.perf_counter() - start:.0f} |", flush=True)
+            shutil.rmtree(tree)
+    live = len(chosen) - stale
+    print(f"\ncaught {caught} of {live} planted bugs ({100 * caught / max(live, 1):.0f}%)"
+          + (f"; {stale} stale" if stale else ""))
+    return 0 if caught == live else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
