@@ -52,18 +52,20 @@ def cmd_tasks(args: argparse.Namespace) -> int:
 
 def cmd_demos_verify(args: argparse.Namespace) -> int:
     from ifo_bench.demos import DemoIntegrityError, read_manifest, verify_task
+    from ifo_bench.experts import ExpertIntegrityError, verify_expert
 
-    table = Table(title="ifo-bench demos")
+    table = Table(title="ifo-bench demos (and the experts they were recorded with)")
     for column in ("task", "episodes", "mean return", "sha256", "status"):
         table.add_column(column, no_wrap=True)
     failures = 0
     for task in args.task or list(ifo_bench.TASKS):
         try:
             arrays = verify_task(task)
+            verify_expert(ifo_bench.env_id(task))
             manifest = read_manifest(task)
             (digest,) = manifest["files"].values()
             row = [task, str(len(arrays["episode_lengths"])), f"{np.mean(manifest['returns']):.1f}", digest[:16], "ok"]
-        except DemoIntegrityError as exc:
+        except (DemoIntegrityError, ExpertIntegrityError) as exc:
             failures += 1
             row = [task, "-", "-", "-", "FAILED"]
             console.print(f"[red]{task}: {exc}[/red]")

@@ -184,7 +184,7 @@ def record_demos(task: str, n_episodes: int = N_DEMOS) -> tuple[dict[str, np.nda
     from ifo_bench.experts import load_expert
 
     env = gym.make(env_id(task))
-    expert = load_expert(env_id(task))
+    expert = load_expert(env_id(task), verify=False)  # the demos' manifest is what records its hash
     episodes = [run_episode(env, expert, DEMO_SEED_BASE + i, record=True) for i in range(n_episodes)]
     env.close()
     arrays = {

@@ -63,8 +63,31 @@ def expert_sha256(env_id: str) -> str:
     return hashlib.sha256(expert_path(env_id).read_bytes()).hexdigest()
 
 
-def load_expert(env_id: str) -> ExpertPolicy:
-    """The frozen expert of ``env_id``'s task (a pixel id gives its task's expert)."""
+class ExpertIntegrityError(RuntimeError):
+    """A frozen expert file that is not the one the task's demos were recorded with."""
+
+
+def verify_expert(env_id: str) -> None:
+    """Check the expert file against the sha256 that the task's demo manifest records
+    (the demos and the expert references came from exactly that file)."""
+    from ifo_bench.demos import read_manifest
+
+    task = task_of(env_id)
+    expected = read_manifest(task)["expert"]["sha256"]
+    actual = expert_sha256(env_id)
+    if actual != expected:
+        raise ExpertIntegrityError(
+            f"expert file {expert_path(env_id)} is corrupt or was modified: expected sha256 {expected} (from the "
+            f"demo manifest), got {actual}; restore it with: git checkout -- ifo_bench/data/experts/{task}.pt "
+            f"(or reinstall ifo-bench). If you exported a new expert on purpose, record its demos first: "
+            f"ifo-bench demos regenerate --task {task} --write"
+        )
+
+
+def load_expert(env_id: str, *, verify: bool = True) -> ExpertPolicy:
+    """The frozen expert of ``env_id``'s task (a pixel id gives its task's expert), after
+    checking its sha256 against the demo manifest (:func:`verify_expert`). ``verify=False``
+    is for the steps that make a new expert's manifest: exporting it and recording its demos."""
     path = expert_path(env_id)
     if not path.exists():
         raise FileNotFoundError(
@@ -72,6 +95,8 @@ def load_expert(env_id: str) -> ExpertPolicy:
             f"one: python scripts/train_expert.py --task {task_of(env_id)} && "
             f"python scripts/export_expert.py --task {task_of(env_id)}"
         )
+    if verify:
+        verify_expert(env_id)
     blob = torch.load(path, map_location="cpu", weights_only=True)
     policy = ExpertPolicy(
         blob["obs_mean"], blob["obs_var"], blob["clip_obs"], blob["epsilon"], blob["sizes"], blob["activation"],

@@ -42,6 +42,21 @@ def test_missing_expert_says_how_to_get_one(monkeypatch, tmp_path):
         ifo_bench.load_expert("IfO/Hopper-v0")
 
 
+def test_a_tampered_expert_is_refused_naming_the_file_and_the_fix(monkeypatch, tmp_path, capsys):
+    from ifo_bench.cli import main
+
+    blob = torch.load(experts.expert_path("IfO/Hopper-v0"), weights_only=True)
+    first = next(iter(blob["layers"]))
+    blob["layers"][first] = torch.zeros_like(blob["layers"][first])  # a zeroed layer
+    monkeypatch.setattr(experts, "EXPERT_DIR", tmp_path)
+    torch.save(blob, tmp_path / "Hopper.pt")
+    with pytest.raises(experts.ExpertIntegrityError, match="Hopper.pt is corrupt or was modified.*git checkout"):
+        ifo_bench.load_expert("IfO/Hopper-v0")
+    assert ifo_bench.load_expert("IfO/Hopper-v0", verify=False) is not None  # what export and regenerate use
+    assert main(["demos", "verify", "--task", "Hopper"]) == 1
+    assert "FAILED" in capsys.readouterr().out
+
+
 def test_frozen_references_meet_targets(shipped_task):
     refs = references.load_references()[shipped_task]
     for kind in ("random", "expert"):
