@@ -17,6 +17,7 @@ import importlib
 import importlib.util
 import inspect
 import logging
+import re
 import time
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
@@ -29,6 +30,22 @@ from ifo_bench.demos import Trajectory, load_demos
 from ifo_bench.rollout import Policy
 
 ENTRY_POINT_GROUP = "ifo_bench.agents"
+#: What an agent's name and version may be: they name result files and go into CSV cells,
+#: Markdown tables and the terminal, so letters, digits and ``. _ -`` only (and ``+`` in a
+#: version), starting with a letter or digit (no ``=``: spreadsheet formulas), at most 64.
+AGENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+AGENT_VERSION = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,63}")
+
+
+def check_agent_name(name: object, version: object) -> None:
+    """Raise ``ValueError`` unless ``name`` and ``version`` follow :data:`AGENT_NAME` and
+    :data:`AGENT_VERSION`."""
+    for what, value, rule, example in (("name", name, AGENT_NAME, "my-agent"), ("version", version, AGENT_VERSION, "1.0")):
+        if not isinstance(value, str) or not rule.fullmatch(value):
+            raise ValueError(
+                f"agent {what} {value!r} is not allowed: use 1-64 letters, digits, '.', '_' or '-'"
+                f"{' or +' if what == 'version' else ''}, starting with a letter or digit (e.g. {example!r})"
+            )
 
 
 class BudgetExceeded(RuntimeError):
@@ -142,6 +159,7 @@ def _instantiate(obj: Any, origin: str):
             f"{origin} is not an ifo-bench agent: it needs attributes 'name' and 'version' and a method "
             "'train(context) -> policy' (see ifo_bench.agent.Agent)"
         )
+    check_agent_name(agent.name, str(agent.version))  # results keep versions as text (1 -> "1")
     return agent
 
 

@@ -9,6 +9,7 @@ import time
 import gymnasium as gym
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 import ifo_bench
@@ -68,7 +69,7 @@ def cmd_demos_verify(args: argparse.Namespace) -> int:
         except (DemoIntegrityError, ExpertIntegrityError) as exc:
             failures += 1
             row = [task, "-", "-", "-", "FAILED"]
-            console.print(f"[red]{task}: {exc}[/red]")
+            console.print(f"[red]{task}: {escape(str(exc))}[/red]")
         table.add_row(*row)
     console.print(table)
     return 1 if failures else 0
@@ -105,7 +106,7 @@ def cmd_demos_export_minari(args: argparse.Namespace) -> int:
         dataset = export_minari(env_id_, args.dataset_id, Path(args.path) if args.path else None, args.episodes)
     # no extra; the id exists already or a bad --episodes; no frozen references; demos missing or tampered
     except (ImportError, ValueError, LookupError, DemoIntegrityError) as exc:
-        console.print(f"[red]{exc}[/red]")
+        console.print(f"[red]{escape(str(exc))}[/red]")
         return 1
     console.print(
         f"{env_id_}: wrote Minari dataset {dataset.spec.dataset_id} ({dataset.total_episodes} episodes, "
@@ -166,13 +167,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     try:
         agent = resolve_agent(args.agent)
     except (LookupError, FileNotFoundError, TypeError, ValueError, ImportError) as exc:
-        console.print(f"[red]{exc}[/red]")
+        console.print(f"[red]{escape(str(exc))}[/red]")
         return 2
     env_ids = [ifo_bench.env_id(t, args.obs) for t in args.tasks] if args.tasks else None
     try:
         runs = protocol.runs(env_ids, args.demos, args.seeds)
     except ValueError as exc:
-        console.print(f"[red]{exc}[/red]")
+        console.print(f"[red]{escape(str(exc))}[/red]")
         return 2
     output = Path(args.output or f"results/{agent.name}-{protocol.name}.csv")
     todo = pending_runs(output, agent, protocol.name, runs, args.retry_failed)
@@ -194,7 +195,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             nonlocal failed
             if row["status"] != "ok":
                 failed += 1
-                progress.console.print(f"[red]failed[/red] {row['env_id']} demos={row['n_demos']} seed={row['seed']}: {row['error']}")
+                progress.console.print(f"[red]failed[/red] {row['env_id']} demos={row['n_demos']} seed={row['seed']}: "
+                                       f"{escape(str(row['error']))}")
             else:
                 progress.console.print(
                     f"{row['env_id']} demos={row['n_demos']} seed={row['seed']}: return {row['mean_return']:.1f}, "
@@ -219,10 +221,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_leaderboard(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ifo_bench.leaderboard import rich_tables, write_outputs
-    from ifo_bench.results import read_results
+    from ifo_bench.leaderboard import read_record, rich_tables, write_outputs
+    from ifo_bench.results import ResultsError
 
-    frame = read_results(Path(args.file))
+    try:
+        frame = read_record(Path(args.file))
+    except ResultsError as exc:
+        console.print(f"[red]{escape(str(exc))}[/red]")
+        return 2
     if frame.empty:
         console.print(f"{args.file} has no rows yet; add some with: ifo-bench submit results.csv")
         return 0
@@ -242,8 +248,8 @@ def cmd_submit(args: argparse.Namespace) -> int:
     try:
         added, same = submit(Path(args.results), Path(args.leaderboard))
     except ResultsError as exc:
-        console.print(f"[red]refused: {exc}[/red]")
-        return 1
+        console.print(f"[red]refused: {escape(str(exc))}[/red]")
+        return 2
     console.print(f"{added} row(s) added to {args.leaderboard}, {same} already there")
     return 0
 

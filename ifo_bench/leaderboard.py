@@ -17,6 +17,7 @@ from ifo_bench.results import KEY, ResultsError, read_results, validate, write_r
 LEADERBOARD_DIR = Path("leaderboard")
 LEADERBOARD_CSV = LEADERBOARD_DIR / "leaderboard.csv"
 EFFICIENCY_THRESHOLD = 0.9  # the issue's "0.9 of expert"
+MAX_SUBMISSION_BYTES = 32 * 2**20  # about 80,000 rows: larger files are split, not merged at once
 #: The methods of the paper's Figure 3, in its order (random and expert are its 0 and 1 lines).
 PAPER_AGENTS = ("tcn", "bco", "gail", "gaifo")
 #: What the plots of a board of more than MAX_PLOTTED agents show unless asked for others: the
@@ -33,6 +34,18 @@ def plotted_agents(frame: pd.DataFrame, requested: list[str] | None = None) -> s
         return set(PAPER_AGENTS) | set(requested)
     agents = set(frame["agent"])
     return agents if len(agents) <= MAX_PLOTTED else set(PLOT_AGENTS)
+
+
+def read_record(leaderboard: Path = LEADERBOARD_CSV) -> pd.DataFrame:
+    """The leaderboard record, read strictly: a corrupt record (a truncated line, a
+    non-numeric score) is refused with how to restore it, never silently used."""
+    try:
+        return read_results(leaderboard, strict=True)
+    except ResultsError as exc:
+        raise ResultsError(
+            f"the leaderboard record is corrupt: {exc}. It is kept in git: restore it with "
+            f"git checkout -- {leaderboard} (or git log -- {leaderboard} for an older version)"
+        ) from None
 
 
 def board_curves_dir(leaderboard: Path) -> Path:
@@ -257,9 +270,16 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV) -> tuple[int, int
     Nothing is written unless every row is valid. A row whose run is already on the
     leaderboard with a different result is refused.
     """
-    new = read_results(results)
+    results = Path(results)
+    if not results.is_file():
+        raise ResultsError(f"no results file {results}; ifo-bench evaluate AGENT writes one (default results/AGENT-PROTOCOL.csv)")
+    size = results.stat().st_size
+    if size > MAX_SUBMISSION_BYTES:
+        raise ResultsError(f"{results} is {size / 2**20:.0f} MiB, over the {MAX_SUBMISSION_BYTES // 2**20} MiB a "
+                           "submission may have; submit it in parts (e.g. one file per agent)")
+    new = read_results(results, strict=True)
     validate(new, str(results))
-    board = read_results(leaderboard)
+    board = read_record(leaderboard)
     known = board.set_index(KEY)["mean_return"].to_dict() if not board.empty else {}
     added, same = [], 0
     for i, row in new.iterrows():

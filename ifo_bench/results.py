@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import csv
 import io
+import re
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -27,24 +29,74 @@ class ResultsError(ValueError):
     """A results file that cannot be accepted; the message names the row and the reason."""
 
 
-def read_results(path: Path) -> pd.DataFrame:
-    """The rows of a results CSV (an empty frame if the file does not exist)."""
+_INTEGERS = ("n_demos", "seed", "env_steps", "budget", "eval_episodes")
+_FLOATS = ("wall_time_s", "mean_return", "std_return", "normalized_score")
+_INTEGER_TEXT = re.compile(r"-?[0-9]+")
+_BOOLEANS = {"True": True, "False": False}
+
+
+def read_results(path: Path, strict: bool = False) -> pd.DataFrame:
+    """The rows of a results CSV (an empty frame if the file does not exist).
+
+    Every column is read as text and then converted explicitly. ``strict=True`` (the
+    leaderboard record and submitted files) refuses, naming the row and column, what a
+    lenient read would coerce: a non-integer where an integer belongs, a missing or
+    non-finite number in a finished run, a ``uses_expert_actions`` other than True/False.
+    """
     path = Path(path)
     if not path.exists():
         return pd.DataFrame(columns=COLUMNS)
+    if path.is_dir():
+        raise ResultsError(f"{path} is a folder, not a results CSV; pass the file, e.g. results/gaifo-quick.csv")
     try:
-        frame = pd.read_csv(path, keep_default_na=False, dtype={c: str for c in _TEXT})
+        frame = pd.read_csv(path, keep_default_na=False, dtype=str)
+    except pd.errors.EmptyDataError:
+        raise ResultsError(f"{path} is empty: a results CSV starts with its header line ({','.join(COLUMNS)})") from None
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
         raise ResultsError(f"{path} is not a readable results CSV: {exc}") from None
     missing = [c for c in COLUMNS if c not in frame.columns]
     if missing:
         raise ResultsError(f"{path} lacks the columns {missing}; expected the columns {COLUMNS}")
-    frame = frame[COLUMNS]
-    for column in ("n_demos", "seed", "env_steps", "budget", "eval_episodes"):
+    if strict:
+        _check_lines(path, len(frame.columns))
+    frame = frame[COLUMNS].fillna("")  # fields missing from a short line (strict reads refuse those)
+    if strict:
+        _check_cells(frame, path)
+    for column in _INTEGERS:
         frame[column] = pd.to_numeric(frame[column], errors="coerce").fillna(0).astype(int)
-    for column in ("wall_time_s", "mean_return", "std_return", "normalized_score"):
+    for column in _FLOATS:
         frame[column] = pd.to_numeric(frame[column], errors="coerce")
+    frame["uses_expert_actions"] = frame["uses_expert_actions"].map(_BOOLEANS).fillna(False).astype(bool)
     return frame
+
+
+def _check_lines(path: Path, n_fields: int) -> None:
+    """Every line has the header's number of fields and the file ends with a line break (a
+    write cut short leaves neither); our writers always produce both."""
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        raise ResultsError(f"{path} ends in the middle of a line (a truncated write?)")
+    for i, fields in enumerate(csv.reader(io.StringIO(data.decode("utf-8")))):
+        if fields and len(fields) != n_fields:
+            raise ResultsError(f"{path} row {i + 1} has {len(fields)} fields, the header {n_fields}")
+
+
+def _check_cells(frame: pd.DataFrame, path: Path) -> None:
+    finished = (frame["status"] == "ok").to_numpy()
+    for column, kind in [(c, "an integer") for c in _INTEGERS] + [(c, "a finite number") for c in _FLOATS]:
+        text = frame[column]
+        if kind == "an integer":
+            bad = ~text.str.fullmatch(_INTEGER_TEXT.pattern).to_numpy()
+        else:
+            bad = ~np.isfinite(pd.to_numeric(text, errors="coerce").to_numpy(dtype=float)) & finished
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ResultsError(f"{path} row {i + 2}, column {column}: {text.iloc[i]!r} is not {kind}")
+    bad = ~frame["uses_expert_actions"].isin(list(_BOOLEANS)).to_numpy()
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ResultsError(f"{path} row {i + 2}, column uses_expert_actions: "
+                           f"{frame['uses_expert_actions'].iloc[i]!r} is not True or False")
 
 
 def write_results(path: Path, frame: pd.DataFrame) -> None:
@@ -90,12 +142,19 @@ def append_row(path: Path, row: dict) -> None:
 
 
 def validate(frame: pd.DataFrame, source: str) -> None:
-    """Check submitted rows; raise :class:`ResultsError` naming the first bad row and why."""
+    """Check submitted rows (read with ``strict=True``); raise :class:`ResultsError` naming
+    the first bad row and why."""
+    from ifo_bench.agent import check_agent_name
     from ifo_bench.protocol import PROTOCOLS
     from ifo_bench.references import normalized_score
 
-    for i, row in frame.iterrows():
+    runs = {name: set(protocol.runs()) for name, protocol in PROTOCOLS.items()}
+    for i, row in enumerate(frame.to_dict("records")):
         where = f"{source} row {i + 2} ({row['agent']}, {row['env_id']}, n_demos={row['n_demos']}, seed={row['seed']})"
+        try:
+            check_agent_name(row["agent"], row["agent_version"])
+        except ValueError as exc:
+            raise ResultsError(f"{source} row {i + 2}: {exc}") from None
         if row["env_id"] not in ENV_IDS:
             raise ResultsError(f"{where}: unknown task {row['env_id']!r}")
         if row["protocol"] not in PROTOCOLS:
@@ -106,14 +165,22 @@ def validate(frame: pd.DataFrame, source: str) -> None:
                 f"{where}: the {protocol.name} protocol is a diagnostic or tuning protocol, not comparable "
                 "with leaderboard rows; keep its results apart (e.g. leaderboard/diagnostics.csv)"
             )
-        if (row["env_id"], int(row["n_demos"]), int(row["seed"])) not in protocol.runs():
+        if (row["env_id"], int(row["n_demos"]), int(row["seed"])) not in runs[protocol.name]:
             raise ResultsError(f"{where}: not a run of the {row['protocol']} protocol")
+        if (row["budget"], row["eval_episodes"]) != (protocol.budget(row["env_id"]), protocol.eval_episodes):
+            raise ResultsError(
+                f"{where}: budget {row['budget']} and eval_episodes {row['eval_episodes']} are not the protocol's "
+                f"({protocol.budget(row['env_id'])} and {protocol.eval_episodes})"
+            )
         if task_of(row["env_id"]) != row["task"] or obs_type_of(row["env_id"]) != row["obs_type"]:
             raise ResultsError(f"{where}: task/obs_type do not match env_id")
         if row["status"] != "ok":
             raise ResultsError(f"{where}: status is {row['status']!r}; only finished runs go on the leaderboard")
         if int(row["env_steps"]) > protocol.budget(row["env_id"]):
             raise ResultsError(f"{where}: {row['env_steps']} env steps exceed the budget {protocol.budget(row['env_id'])}")
+        for column in ("env_steps", "wall_time_s", "std_return"):
+            if row[column] < 0:
+                raise ResultsError(f"{where}: {column} {row[column]} is negative")
         expected = normalized_score(row["env_id"], float(row["mean_return"]))
         if not np.isclose(float(row["normalized_score"]), expected, rtol=0, atol=1e-6):
             raise ResultsError(

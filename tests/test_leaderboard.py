@@ -111,7 +111,7 @@ def test_duplicates_and_malformed_files_are_refused(tmp_path, results_file, caps
         submit(dup, tmp_path / "board.csv")
     broken = tmp_path / "broken.csv"
     broken.write_text("agent,task\nx,y\n")
-    assert main(["submit", str(broken), "--leaderboard", str(tmp_path / "board.csv")]) == 1
+    assert main(["submit", str(broken), "--leaderboard", str(tmp_path / "board.csv")]) == 2
     assert "lacks the columns" in capsys.readouterr().out
 
 

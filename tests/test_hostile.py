@@ -1,0 +1,165 @@
+"""ifo-bench under hostile or careless input: the promises, one test each.
+
+- Agent names and versions follow one rule (letters, digits, ``. _ -``; ``+`` in versions),
+  checked when the agent is resolved and when rows are submitted, so nothing an agent calls
+  itself can break the terminal, a Markdown table, a CSV cell or a file path.
+- Text from agents (error messages) is printed escaped: rich markup in it is shown, not run.
+- ``submit`` refuses, naming the row and the column, what it once coerced (a seed ``zero``,
+  ``n_demos`` 10.7, ``env_steps`` ``lots``, negative steps or times, ``uses_expert_actions``
+  ``maybe``, an empty name), a missing file and an oversized one; a refusal changes nothing.
+- The record is read strictly: a truncated or corrupt ``leaderboard.csv`` is refused with how
+  to restore it from git; versions such as ``1.10`` stay text (curves still match their rows).
+- A modified frozen expert is refused (``tests/test_experts_and_scores.py``).
+"""
+
+from __future__ import annotations
+
+import textwrap
+
+import pandas as pd
+import pytest
+
+from ifo_bench.agent import resolve_agent
+from ifo_bench.cli import main
+from ifo_bench.curves import read_curves, write_curve
+from ifo_bench.leaderboard import read_record, submit
+from ifo_bench.results import ResultsError, read_results, write_results
+
+from conftest import CHEAP_ENV_ID
+
+CHEAP_TASK = CHEAP_ENV_ID.split("/")[1].removesuffix("-v0")
+
+
+def agent_file(tmp_path, name: str, body: str = "return lambda obs: np.zeros(1, dtype=np.float32)",
+               version: str = "1") -> str:
+    path = tmp_path / "hostile_agent.py"
+    path.write_text(textwrap.dedent(f"""
+        import numpy as np
+
+        class Hostile:
+            name = {name!r}
+            version = {version!r}
+
+            def train(self, context):
+                {body}
+        """))
+    return str(path)
+
+
+# ---------------------------------------------------------------- names and printed text
+@pytest.mark.parametrize("name", ["[/bold]", "[/x]evil", "=HYPERLINK(1)", "a|b", "two\nlines", "../../../tmp/x", "",
+                                  "x" * 65, "spaced name"])
+def test_agent_names_outside_the_rule_are_refused_at_resolution(tmp_path, name, capsys):
+    with pytest.raises(ValueError, match="agent name .* is not allowed"):
+        resolve_agent(agent_file(tmp_path, name))
+    out = tmp_path / "r.csv"
+    assert main(["evaluate", agent_file(tmp_path, name), "--tasks", CHEAP_TASK, "--seeds", "0", "--output", str(out)]) == 2
+    assert "is not allowed" in capsys.readouterr().out
+    assert not out.exists(), "nothing was run or written"
+
+
+def test_a_version_outside_the_rule_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="agent version"):
+        resolve_agent(agent_file(tmp_path, "fine", version="1.0 [red]"))
+    assert resolve_agent(agent_file(tmp_path, "fine", version="2.0+local")).version == "2.0+local"
+
+
+def test_markup_in_an_agents_error_is_printed_not_interpreted(tmp_path, capsys):
+    path = agent_file(tmp_path, "marked", body="raise RuntimeError('[/bold] and [/x]evil')")
+    out = tmp_path / "r.csv"
+    assert main(["evaluate", path, "--tasks", CHEAP_TASK, "--seeds", "0", "--output", str(out)]) == 1
+    assert "[/bold] and [/x]evil" in capsys.readouterr().out
+    assert read_results(out)["status"].tolist() == ["failed"]
+
+
+# ---------------------------------------------------------------- submit refuses, never coerces
+@pytest.fixture(scope="module")
+def good_results(tmp_path_factory):
+    directory = tmp_path_factory.mktemp("hostile")
+    out = directory / "random.csv"
+    assert main(["evaluate", "random", "--tasks", CHEAP_TASK, "--seeds", "0", "1", "--output", str(out)]) == 0
+    return out
+
+
+def _raw(path) -> pd.DataFrame:
+    return pd.read_csv(path, dtype=str, keep_default_na=False)
+
+
+@pytest.mark.parametrize(
+    "column, value, reason",
+    [
+        ("seed", "zero", "column seed: 'zero' is not an integer"),
+        ("n_demos", "10.7", "column n_demos: '10.7' is not an integer"),
+        ("env_steps", "lots", "column env_steps: 'lots' is not an integer"),
+        ("env_steps", "-5", "env_steps -5 is negative"),
+        ("wall_time_s", "-1.0", "wall_time_s -1.0 is negative"),
+        ("mean_return", "", "column mean_return: '' is not a finite number"),
+        ("mean_return", "inf", "column mean_return: 'inf' is not a finite number"),
+        ("normalized_score", "high", "column normalized_score: 'high' is not a finite number"),
+        ("uses_expert_actions", "maybe", "'maybe' is not True or False"),
+        ("agent", "", "agent name '' is not allowed"),
+        ("agent", "=1+1", "agent name '=1\\+1' is not allowed"),
+        ("agent_version", "", "agent version '' is not allowed"),
+        ("budget", "999", "budget 999 and eval_episodes 10 are not the protocol's"),
+    ],
+)
+def test_submit_refuses_bad_cells_naming_row_and_column(tmp_path, good_results, column, value, reason):
+    frame = _raw(good_results)
+    frame.loc[1, column] = value
+    bad = tmp_path / "bad.csv"
+    frame.to_csv(bad, index=False)
+    board = tmp_path / "leaderboard.csv"
+    write_results(board, read_results(good_results).iloc[:1])
+    before = board.read_bytes()
+    with pytest.raises(ResultsError, match=f"row 3.*{reason}"):
+        submit(bad, board)
+    assert board.read_bytes() == before, "a refused submission changes nothing"
+
+
+def test_submit_refuses_a_missing_an_empty_a_folder_and_an_oversized_file(tmp_path, good_results, monkeypatch, capsys):
+    from ifo_bench import leaderboard
+
+    board = tmp_path / "leaderboard.csv"
+    with pytest.raises(ResultsError, match="no results file"):
+        submit(tmp_path / "missing.csv", board)
+    assert main(["submit", str(tmp_path / "missing.csv"), "--leaderboard", str(board)]) == 2
+    assert "no results file" in capsys.readouterr().out
+    (tmp_path / "empty.csv").write_text("")
+    with pytest.raises(ResultsError, match="is empty"):
+        submit(tmp_path / "empty.csv", board)
+    with pytest.raises(ResultsError, match="no results file"):
+        submit(tmp_path, board)
+    monkeypatch.setattr(leaderboard, "MAX_SUBMISSION_BYTES", 100)
+    with pytest.raises(ResultsError, match="over the 0 MiB a submission may have"):
+        submit(good_results, board)
+    assert not board.exists()
+
+
+# ---------------------------------------------------------------- the record, read strictly
+def test_a_truncated_or_corrupt_record_is_refused_with_how_to_restore_it(tmp_path, good_results, capsys):
+    board = tmp_path / "leaderboard.csv"
+    write_results(board, read_results(good_results))
+    text = board.read_text()
+    board.write_text(text[: len(text) - 40])  # a write cut short: half a line
+    with pytest.raises(ResultsError, match="record is corrupt.*git checkout"):
+        read_record(board)
+    assert main(["leaderboard", "--file", str(board)]) == 2
+    assert "git checkout" in capsys.readouterr().out
+    frame = _raw(good_results)
+    frame.loc[0, "normalized_score"] = "n/a"
+    frame.to_csv(board, index=False)
+    with pytest.raises(ResultsError, match="row 2, column normalized_score: 'n/a'"):
+        read_record(board)
+    with pytest.raises(ResultsError, match="is a folder"):
+        read_results(tmp_path)
+
+
+def test_versions_that_look_like_numbers_stay_text_and_keep_their_curves(tmp_path, good_results):
+    frame = read_results(good_results)
+    frame["agent_version"] = "1.10"
+    results = tmp_path / "r.csv"
+    write_results(results, frame)
+    assert read_results(results)["agent_version"].tolist() == ["1.10", "1.10"]
+    row = read_results(results).iloc[0].to_dict()
+    write_curve(results, row, [{"env_steps": 1, "wall_time_s": 0.1, "train_return": 0.0}])
+    assert len(read_curves(results)) == 1, "the curve of version 1.10 is found (not looked up as 1.1)"
