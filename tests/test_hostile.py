@@ -10,6 +10,9 @@
 - The record is read strictly: a truncated or corrupt ``leaderboard.csv`` is refused with how
   to restore it from git; versions such as ``1.10`` stay text (curves still match their rows).
 - A modified frozen expert is refused (``tests/test_experts_and_scores.py``).
+- Envs: a huge action gives a finite reward; stepping a terminated episode or a closed env
+  raises Gymnasium's error with what to do; a deep copy or pickle is a new, independent env;
+  empty frame sizes are refused.
 """
 
 from __future__ import annotations
@@ -163,3 +166,65 @@ def test_versions_that_look_like_numbers_stay_text_and_keep_their_curves(tmp_pat
     row = read_results(results).iloc[0].to_dict()
     write_curve(results, row, [{"env_steps": 1, "wall_time_s": 0.1, "train_return": 0.0}])
     assert len(read_curves(results)) == 1, "the curve of version 1.10 is found (not looked up as 1.1)"
+
+
+# ---------------------------------------------------------------- env edge cases
+def test_a_huge_action_gives_a_finite_reward():
+    import numpy as np
+
+    import ifo_bench
+
+    env = ifo_bench.make("IfO/Hopper-v0")
+    env.reset(seed=0)
+    _, reward, *_ = env.step(np.full(3, 1e30, dtype=np.float32))
+    assert np.isfinite(reward)
+
+
+def test_stepping_after_the_episode_ended_or_after_close_says_what_to_do():
+    import gymnasium as gym
+    import numpy as np
+
+    import ifo_bench
+
+    env = ifo_bench.make("IfO/InvertedDoublePendulum-v0")
+    env.reset(seed=0)
+    terminated = False
+    while not terminated:
+        _, _, terminated, _, _ = env.step(np.ones(1, dtype=np.float32))  # pushes the poles over
+    with pytest.raises(gym.error.ResetNeeded, match="after the episode terminated"):
+        env.step(np.zeros(1, dtype=np.float32))
+    env.reset(seed=1)
+    env.step(np.zeros(1, dtype=np.float32))  # a reset starts a new episode
+    env.close()
+    with pytest.raises(gym.error.ClosedEnvironmentError, match="was closed.*gym.make"):
+        env.reset()
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_a_copied_env_is_independent_of_the_original(how):
+    import copy
+    import pickle
+
+    import numpy as np
+
+    import ifo_bench
+
+    env = ifo_bench.make("IfO/Hopper-v0")
+    env.reset(seed=0)
+    twin = ifo_bench.make("IfO/Hopper-v0")
+    twin.reset(seed=0)
+    clone = copy.deepcopy(env) if how == "deepcopy" else pickle.loads(pickle.dumps(env))
+    clone.reset(seed=5)
+    for _ in range(20):
+        clone.step(np.ones(3, dtype=np.float32))
+    clone.close()
+    action = np.full(3, 0.5, dtype=np.float32)
+    assert np.array_equal(env.step(action)[0], twin.step(action)[0]), "the copy moved the original"
+
+
+@pytest.mark.parametrize("argument", ["frame_size", "frame_stack"])
+def test_empty_frames_are_refused(argument):
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match=f"{argument} must be a positive integer, got 0"):
+        gym.make("IfO/Hopper-pixels-v0", **{argument: 0})

@@ -16,6 +16,8 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
+from gymnasium.utils import EzPickle
+
 from ifo_bench.envs.quiet import c_output_silenced
 
 with c_output_silenced():
@@ -28,7 +30,7 @@ from ifo_bench.envs.robot import MJCFRobot, load_mjcf_robot
 OBS_TYPES = ("state", "pixels")
 
 
-class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
+class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     """A PyBullet task with a low-dimensional (``obs_type="state"``) or pixel observation.
 
     The pixel observation is what the GAIfO paper's visual agents see: the last
@@ -61,8 +63,15 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
         render_width: int = 320,
         render_height: int = 240,
     ) -> None:
+        # A pickled or deep-copied env is a new env made with the same arguments (its own
+        # physics client; reset it before stepping), as Gymnasium's MuJoCo envs do.
+        EzPickle.__init__(self, obs_type, render_mode, frame_size, frame_stack, render_width, render_height)
         if obs_type not in OBS_TYPES:
             raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
+        for name, value in (("frame_size", frame_size), ("frame_stack", frame_stack), ("render_width", render_width),
+                            ("render_height", render_height)):
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
@@ -95,6 +104,8 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
         self._robot: MJCFRobot | None = None
         self._saved_state: int | None = None
         self._frames: np.ndarray | None = None
+        self._episode_over = False  # terminated: reset before stepping again
+        self._closed = False
         # Hot-path PyBullet calls, bound once (BulletClient builds a partial on every lookup).
         cid = {"physicsClientId": self._p._client}
         self._step_simulation = lambda: pybullet.stepSimulation(**cid)
@@ -167,7 +178,9 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        self._refuse_if_closed()
         super().reset(seed=seed)
+        self._episode_over = False
         first_reset = self._robot is None
         if self._saved_state is not None:
             self._p.restoreState(self._saved_state)
@@ -182,8 +195,11 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._observe(state, info, new_episode=True), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self._refuse_if_closed()
         if self._robot is None:
             raise gym.error.ResetNeeded("Call reset() before step().")
+        if self._episode_over:
+            raise gym.error.ResetNeeded("step() after the episode terminated; call reset() first")
         action = self._validate_action(action)
         BulletEnv.steps_in_process += 1
         self._apply_action(action)
@@ -191,6 +207,7 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
         state = self._compute_state()
         reward, terminated, terms = self._reward(state, action)
         info: dict[str, Any] = dict(terms)
+        self._episode_over = terminated
         return self._observe(state, info, new_episode=False), reward, terminated, False, info
 
     def render(self) -> np.ndarray | None:
@@ -203,6 +220,13 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray]):
         if getattr(self, "_p", None) is not None and self._p._client >= 0:
             self._p.disconnect()
         self._robot = None
+        self._closed = True
+
+    def _refuse_if_closed(self) -> None:
+        if self._closed:
+            raise gym.error.ClosedEnvironmentError(
+                f"this {type(self).__name__} was closed (its physics client is gone); make a new one with gym.make"
+            )
 
     # ------------------------------------------------------------------ helpers
     def _validate_action(self, action: Any) -> np.ndarray:

@@ -161,10 +161,17 @@ class WalkerEnv(BulletEnv):
         self._potential = self._calc_potential()
         progress = float(self._potential - potential_old)
         self._update_feet_contact()
-        # float32 sums divided by the count: numpy's float32 mean, as in the reference.
+        # float32 sums divided by the count: numpy's float32 mean, as in the reference; for
+        # actions so large that float32 overflows (1e30), float64, so the cost stays finite
+        # where the reference gives -inf
         n = len(action)
-        electricity = self.electricity_cost * float(np.add.reduce(np.abs(action * self._joint_speeds)) / n)
-        electricity += self.stall_torque_cost * float(np.add.reduce(np.square(action)) / n)
+        if float(np.abs(action).max()) < 1e15:
+            electricity = self.electricity_cost * float(np.add.reduce(np.abs(action * self._joint_speeds)) / n)
+            electricity += self.stall_torque_cost * float(np.add.reduce(np.square(action)) / n)
+        else:
+            wide = action.astype(np.float64)
+            electricity = self.electricity_cost * float(np.mean(np.abs(wide * self._joint_speeds)))
+            electricity += self.stall_torque_cost * float(np.mean(np.square(wide)))
         terms = {
             "reward_alive": alive,
             "reward_progress": progress,
