@@ -142,7 +142,7 @@ class PolicyOptimizer:
         self.policy = GaussianPolicy(obs_dim, act_dim, config.policy_hidden, config.activation,
                                      config.log_std_init, config.normalize_obs)
         self.value = ValueFunction(obs_dim, config.value_hidden, config.activation, self.policy.obs_norm)
-        self.value_optimizer = torch.optim.Adam(self.value.net.parameters(), lr=config.value_lr)
+        self.value_optimizer = torch.optim.Adam(self.value.net.parameters(), lr=config.value_lr, foreach=True)
         if config.algorithm == "ppo":
             self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.ppo_lr)
 
@@ -233,9 +233,11 @@ class PolicyOptimizer:
 
     def _fit_value(self, obs, returns, generator) -> float:
         loss = torch.tensor(0.0)
+        with torch.no_grad():  # normalized once: the statistics stay fixed during the fit
+            inputs = self.value.obs_norm(obs)
         for _ in range(self.config.value_epochs):
             for idx in self._minibatches(len(obs), generator):
-                loss = ((self.value(obs[idx]) - returns[idx]) ** 2).mean()
+                loss = ((self.value.net(inputs[idx]).squeeze(-1) - returns[idx]) ** 2).mean()
                 self.value_optimizer.zero_grad()
                 loss.backward()
                 self.value_optimizer.step()
