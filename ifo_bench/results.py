@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import os
 import re
 from contextlib import contextmanager
 from pathlib import Path
@@ -108,21 +109,23 @@ def write_results(path: Path, frame: pd.DataFrame) -> None:
 
 @contextmanager
 def _exclusive(path: Path):
-    """Hold an exclusive lock on ``<path>.lock`` (POSIX ``flock``; elsewhere no lock), so that
-    two processes appending to one results file cannot drop each other's rows."""
+    """Hold an exclusive lock on the results file's folder (POSIX ``flock``; elsewhere no
+    lock), so that two processes appending to one results file cannot drop each other's rows.
+    The folder, not the file: the file is replaced on every write, and a lock file would be
+    left beside it."""
     try:
         import fcntl
     except ImportError:  # not POSIX: one writer per file, as documented
         yield
         return
-    lock = Path(f"{path}.lock")
-    lock.parent.mkdir(parents=True, exist_ok=True)
-    with open(lock, "a") as handle:
+    folder = path.parent
+    folder.mkdir(parents=True, exist_ok=True)
+    handle = os.open(folder, os.O_RDONLY)
+    try:
         fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+        yield
+    finally:
+        os.close(handle)  # closing releases the lock
 
 
 def append_row(path: Path, row: dict) -> None:

@@ -296,3 +296,4 @@ def test_concurrent_writers_to_one_results_file_lose_no_row(tmp_path):
     assert [w.wait(timeout=120) for w in writers] == [0, 0]
     frame = read_results(output)
     assert sorted(frame.groupby("agent").size().to_dict().items()) == [("a", 40), ("b", 40)]
+    assert sorted(p.name for p in output.parent.iterdir()) == [output.name], "no lock or temporary file is left"
