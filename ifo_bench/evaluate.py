@@ -9,6 +9,7 @@ ones included, are skipped; ``retry_failed`` re-runs the failed ones).
 from __future__ import annotations
 
 import datetime as dt
+import itertools
 import logging
 import os
 import platform
@@ -31,7 +32,7 @@ from ifo_bench.demos import load_demos
 from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.protocol import get_protocol
 from ifo_bench.references import normalized_score
-from ifo_bench.results import KEY, append_row, read_results
+from ifo_bench.results import KEY, append_row, claim_is_live, claim_run, read_results
 from ifo_bench.rollout import policy_returns
 
 
@@ -121,12 +122,14 @@ def run_key(agent_name: str, agent_version: str, protocol: str, env_id: str, n_d
 
 
 def pending_runs(output: Path, agent, protocol_name: str, runs, retry_failed: bool = False) -> list:
+    """The runs of ``runs`` that still need running: not finished (``failed`` counts as
+    finished unless ``retry_failed``) and not claimed by a live process."""
     frame = read_results(output)
+    taken = frame["status"] == "ok"
     if not retry_failed:
-        finished = frame
-    else:
-        finished = frame[frame["status"] == "ok"]
-    done = {run_key(*(r[k] for k in KEY)) for _, r in finished.iterrows()}
+        taken |= frame["status"] == "failed"
+    taken |= (frame["status"] == "running") & frame["error"].map(claim_is_live).astype(bool)
+    done = {run_key(*(r[k] for k in KEY)) for r in frame[taken].to_dict("records")}
     return [r for r in runs if run_key(agent.name, agent.version, protocol_name, *r) not in done]
 
 
@@ -145,8 +148,24 @@ def sweep(
     ``backend="local"`` uses ``workers`` local processes (1: in this process);
     ``backend="ray"`` sends each run to a Ray cluster (``address``, default: a local one).
     Results do not depend on the backend: each run is a pure function of its arguments.
+    Each run is claimed in ``output`` just before it starts (:func:`claim_run`), so that
+    processes sharing ``output`` split the runs between them instead of repeating them.
     """
-    args = [(agent_spec, protocol_name, *run) for run in runs]
+    agent = resolve_agent(agent_spec)
+    log = logging.getLogger("ifo_bench.evaluate")
+
+    def claimed(queue):
+        """The next runs of ``queue`` that this process claims (others are skipped)."""
+        for env_id, n_demos, seed in queue:
+            key_row = {"agent": agent.name, "agent_version": str(agent.version), "protocol": protocol_name,
+                       "env_id": env_id, "task": task_of(env_id), "obs_type": obs_type_of(env_id),
+                       "n_demos": n_demos, "seed": seed, "date": dt.datetime.now(dt.timezone.utc).isoformat(
+                           timespec="seconds"), "machine": _machine()}
+            if claim_run(output, key_row):
+                yield (agent_spec, protocol_name, env_id, n_demos, seed)
+            else:
+                log.warning("%s demos=%s seed=%s: finished or claimed by another process; skipped",
+                            env_id, n_demos, seed)
 
     def record(row):
         progress = row.pop("_progress", [])
@@ -160,17 +179,19 @@ def sweep(
             on_row(row)
 
     if backend == "ray":
-        _sweep_ray(args, address, record)
+        _sweep_ray(list(claimed(runs)), address, record)
     elif workers <= 1:
-        for a in args:
+        for a in claimed(runs):
             record(run_one(*a))
     else:
+        queue = claimed(runs)  # claimed as workers free up, not all at once
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(run_one, *a) for a in args}
+            futures = {pool.submit(run_one, *a) for a in itertools.islice(queue, workers)}
             while futures:
                 done, futures = wait(futures, return_when=FIRST_COMPLETED)
                 for future in done:
                     record(future.result())
+                futures |= {pool.submit(run_one, *a) for a in itertools.islice(queue, len(done))}
     return read_results(output)
 
 

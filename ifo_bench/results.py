@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import os
+import platform
 import re
 from contextlib import contextmanager
 from pathlib import Path
@@ -67,7 +68,7 @@ def read_results(path: Path, strict: bool = False) -> pd.DataFrame:
         frame[column] = pd.to_numeric(frame[column], errors="coerce").fillna(0).astype(int)
     for column in _FLOATS:
         frame[column] = pd.to_numeric(frame[column], errors="coerce")
-    frame["uses_expert_actions"] = frame["uses_expert_actions"].map(_BOOLEANS).fillna(False).astype(bool)
+    frame["uses_expert_actions"] = frame["uses_expert_actions"] == "True"  # (strict reads refuse other values)
     return frame
 
 
@@ -128,17 +129,64 @@ def _exclusive(path: Path):
         os.close(handle)  # closing releases the lock
 
 
+def _same_run(frame: pd.DataFrame, row: dict) -> np.ndarray:
+    same = np.ones(len(frame), dtype=bool)
+    for column in KEY:
+        same &= (frame[column].astype(str) == str(row.get(column))).to_numpy()
+    return same
+
+
+CLAIM = re.compile(r"claimed by pid (\d+) on (.+)")
+
+
+def claim_is_live(error: str) -> bool:
+    """Whether a ``running`` row's claim (``claimed by pid N on HOST``) may still be
+    running: its process exists on this host, or it is another host's (which we cannot see)."""
+    match = CLAIM.fullmatch(error)
+    if match is None:
+        return False
+    pid, host = int(match.group(1)), match.group(2)
+    if host != platform.node():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, another user's
+        return True
+    return True
+
+
+def claim_run(path: Path, row: dict) -> bool:
+    """Claim a run before starting it, so that two ``ifo-bench evaluate`` processes sharing
+    one results file never run it twice: under the file's lock, write a ``running`` row
+    (``error``: ``claimed by pid N on HOST``) unless the run has finished or a live claim.
+    Returns whether this process got it; the finished row replaces the claim."""
+    path = Path(path)
+    with _exclusive(path):
+        frame = read_results(path)
+        same = _same_run(frame, row) if not frame.empty else np.zeros(0, dtype=bool)
+        existing = frame[same]
+        if (existing["status"] == "ok").any():
+            return False
+        if any(claim_is_live(e) for e in existing.loc[existing["status"] == "running", "error"]):
+            return False
+        claim = {**row, "status": "running", "error": f"claimed by pid {os.getpid()} on {platform.node()}"}
+        new = pd.DataFrame([{c: claim.get(c) for c in COLUMNS}])
+        kept = frame[~same]
+        write_results(path, new if kept.empty else pd.concat([kept, new], ignore_index=True))
+        return True
+
+
 def append_row(path: Path, row: dict) -> None:
     """Add one row (re-writing the file atomically, so a kill loses nothing written before;
     under a lock, so that concurrent ``ifo-bench evaluate`` runs can share one file). A
-    ``failed`` row of the same run (a re-run with ``--retry-failed``) is replaced."""
+    ``failed`` row of the same run (a re-run with ``--retry-failed``) or its ``running``
+    claim is replaced."""
     with _exclusive(Path(path)):
         frame = read_results(path)
         if not frame.empty:
-            same_run = np.ones(len(frame), dtype=bool)
-            for column in KEY:
-                same_run &= (frame[column].astype(str) == str(row.get(column))).to_numpy()
-            frame = frame[~(same_run & (frame["status"] != "ok").to_numpy())]
+            frame = frame[~(_same_run(frame, row) & (frame["status"] != "ok").to_numpy())]
         new = pd.DataFrame([{c: row.get(c) for c in COLUMNS}])
         frame = new if frame.empty else pd.concat([frame, new], ignore_index=True)
         write_results(path, frame)

@@ -146,7 +146,8 @@ def test_example_agent_runs_and_improves_on_random():
         ("def train(self, context):\n        return lambda obs: np.zeros(5, dtype=np.float32)", "shape"),
         (
             "def train(self, context):\n        env = context.make_env()\n        env.reset(seed=0)\n"
-            "        while True:\n            env.step(env.action_space.sample())",
+            "        while True:\n            if any(env.step(env.action_space.sample())[2:4]):\n"
+            "                env.reset()",
             "BudgetExceeded",
         ),
         (
@@ -233,17 +234,43 @@ def test_kill_9_loses_no_row_and_leaves_none_half_written(tmp_path):
            "--demos", "10", "--output", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 60
-    while time.time() < deadline and (not out.exists() or len(read_results(out)) < 1):
+    while time.time() < deadline and (not out.exists() or (read_results(out)["status"] == "ok").sum() < 1):
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     survived = read_results(out)
-    assert 1 <= len(survived) < 3 and (survived["status"] == "ok").all()
+    finished = survived[survived["status"] == "ok"]
+    assert 1 <= len(finished) < 3
+    # besides them, at most the claim of the run that was going on (its process is gone)
+    assert set(survived["status"]) <= {"ok", "running"} and (survived["status"] == "running").sum() <= 1
     assert not list(tmp_path.glob("*.tmp")), "no temporary file is left behind"
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     final = read_results(out)
-    assert sorted(final["seed"]) == [0, 1, 2]
-    pd.testing.assert_frame_equal(final.iloc[: len(survived)], survived)
+    assert sorted(final["seed"]) == [0, 1, 2] and (final["status"] == "ok").all(), "the stale claim was re-run"
+    pd.testing.assert_frame_equal(final.iloc[: len(finished)], finished.reset_index(drop=True))
+
+
+def test_two_evaluate_processes_sharing_an_output_split_the_runs(tmp_path):
+    slow = write_agent(tmp_path, """
+        import time
+        import numpy as np
+
+        class Slow:
+            name = "slow"
+            version = "1"
+
+            def train(self, context):
+                time.sleep(1.0)
+                return lambda obs: np.zeros(1, dtype=np.float32)
+    """, name="slow")
+    out = tmp_path / "shared.csv"
+    cmd = [sys.executable, "-m", "ifo_bench", "evaluate", str(slow), "--protocol", "full", "--tasks", CHEAP_TASK,
+           "--demos", "10", "--seeds", "0", "1", "2", "3", "4", "5", "--output", str(out)]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for _ in range(2)]
+    assert [p.wait(timeout=120) for p in procs] == [0, 0]
+    final = read_results(out)
+    assert sorted(final["seed"]) == [0, 1, 2, 3, 4, 5], "every run once: none repeated, none lost"
+    assert (final["status"] == "ok").all()
 
 
 def test_workers_give_the_same_results(tmp_path):
