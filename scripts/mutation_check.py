@@ -5,8 +5,10 @@ the envs, the demos, the references, aggregation, the protocol runner, and the r
 agents' core (policy optimization, the discriminator, BCO). For each, the script copies the
 checked-out tree (tracked files) into a temporary folder, plants the bug, runs the README's
 test command there (``python -m pytest -x -q``, which stops at the first failing test) and
-records whether the suite caught it. Not part of the default test run: about 20-40 minutes
-on this machine::
+records whether the suite caught it. To be quick, each mutant first meets the test files
+of its module (:data:`RELEVANT_TESTS`); only a mutant that survives them meets the whole
+default suite, so "caught" always means "caught by the default suite". Not part of the
+default test run: about 15-30 minutes on an idle machine::
 
     python scripts/mutation_check.py              # all mutants; prints the table and the score
     python scripts/mutation_check.py --only 3 7   # some of them (numbers as in the table)
@@ -38,6 +40,16 @@ class Mutant:
     mutated: str
     bug: str
 
+
+#: The test files that exercise each module (a first, quick pass; survivors meet the whole suite).
+RELEVANT_TESTS = {
+    "ifo_bench/envs/": ["tests/test_envs.py", "tests/test_differential.py", "tests/test_hostile.py"],
+    "ifo_bench/demos.py": ["tests/test_demos.py"],
+    "ifo_bench/references.py": ["tests/test_experts_and_scores.py", "tests/test_leaderboard.py"],
+    "ifo_bench/aggregate.py": ["tests/test_leaderboard.py"],
+    "ifo_bench/evaluate.py": ["tests/test_evaluate.py", "tests/test_hostile.py"],
+    "agents/": ["tests/test_agents.py"],
+}
 
 MUTANTS = [
     # --- envs
@@ -116,12 +128,17 @@ def copy_tree(destination: Path) -> None:
     (destination / "ifo_bench_agents").symlink_to("agents")
 
 
-def run_suite(tree: Path, timeout: float) -> tuple[bool, str]:
-    """``(passed, last line)`` of the default suite in ``tree`` (its own code on the path first)."""
+def relevant_tests(path: str) -> list[str]:
+    return next(tests for prefix, tests in RELEVANT_TESTS.items() if path.startswith(prefix))
+
+
+def run_suite(tree: Path, timeout: float, tests: list[str] | None = None) -> tuple[bool, str]:
+    """``(passed, last line)`` of the default suite (or of ``tests`` in it, with the default
+    options) in ``tree``, its own code first on the path."""
     env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONDONTWRITEBYTECODE": "1"}
     try:
-        done = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider"], cwd=tree,
-                              env=env, capture_output=True, text=True, timeout=timeout)
+        done = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *(tests or [])],
+                              cwd=tree, env=env, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
         return False, f"timed out after {timeout:.0f} s"
     lines = [line for line in done.stdout.splitlines() if line.strip()]
@@ -159,7 +176,9 @@ def main() -> int:
                 continue
             target.write_text(text.replace(mutant.original, mutant.mutated))
             start = time.perf_counter()
-            passed, line = run_suite(tree, args.timeout)
+            passed, line = run_suite(tree, args.timeout, relevant_tests(mutant.path))
+            if passed:  # the module's own tests missed it: does anything in the suite catch it?
+                passed, line = run_suite(tree, args.timeout)
             caught += not passed
             print(f"| {k} | {mutant.path} | {mutant.bug} | {'no' if passed else 'yes'} | {line} | "
                   f"{time.perf_counter() - start:.0f} |", flush=True)
