@@ -24,6 +24,8 @@ from ifo_bench_agents.sampling import Batch
 
 @dataclass(frozen=True)
 class DiscriminatorConfig:
+    """Hyperparameters of the discriminator (each task's values: ``configs/<Task>.toml``)."""
+
     hidden: Sequence[int]
     activation: str
     learning_rate: float

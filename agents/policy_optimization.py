@@ -61,7 +61,8 @@ class RLConfig:
         if self.algorithm not in ("trpo", "ppo"):
             raise ValueError(f"algorithm must be 'trpo' or 'ppo', not {self.algorithm!r}")
         if self.steps_per_iteration % self.n_envs:
-            raise ValueError("steps_per_iteration must be a multiple of n_envs")
+            raise ValueError(f"steps_per_iteration ({self.steps_per_iteration}) must be a multiple of n_envs "
+                             f"({self.n_envs})")
 
 
 class RewardModel(Protocol):
@@ -264,6 +265,11 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
     optimizer = PolicyOptimizer(obs_dim, act_dim, config)
     sampler = Sampler(envs, context.seed, timer)
     generator = torch.Generator().manual_seed(context.seed + 1)
+    if context.steps_left < config.steps_per_iteration:
+        raise ValueError(
+            f"{name} needs at least one iteration of {config.steps_per_iteration:,} env steps "
+            f"(steps_per_iteration), but only {context.steps_left:,} of the budget are left"
+        )
     scaler = ReturnScaler(config.n_envs, config.gamma, config.reward_clip) if config.normalize_rewards else None
     steps_per_env = config.steps_per_iteration // config.n_envs
     iteration = 0

@@ -74,6 +74,8 @@ def test_config_errors_are_clear():
         task_config("Hopper", "pixels")
     with pytest.raises(ValueError, match="trpo"):
         rl_config(algorithm="sgd")
+    with pytest.raises(ValueError, match=r"steps_per_iteration \(1001\) must be a multiple of n_envs \(5\)"):
+        rl_config(steps_per_iteration=1001, n_envs=5)
 
 
 def test_config_overrides_apply_within_the_block_only():
@@ -378,6 +380,13 @@ def untrained_policy(name: str, env_id: str) -> DeterministicPolicy:
         network.set_input_statistics(np.concatenate([d.observations for d in load_demos(env_id, n=10)]))
         return DeterministicPolicy(ClippedOutput(network))
     return PolicyOptimizer(obs_dim, act_dim, section(config, "rl", RLConfig)).deterministic_policy()
+
+
+@pytest.mark.parametrize("name", ["gaifo", "tcn"])
+def test_the_core_refuses_a_budget_below_one_iteration_with_the_numbers(name):
+    steps = rl_config().steps_per_iteration
+    with pytest.raises(ValueError, match=f"at least one iteration of {steps:,} env steps.*only {steps - 1:,}"):
+        resolve_agent(name).train(context_for(ENV_ID, budget=steps - 1))
 
 
 def test_bco_refuses_a_budget_too_small_to_explore():
