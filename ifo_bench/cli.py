@@ -15,6 +15,24 @@ from rich.table import Table
 import ifo_bench
 
 # Wide enough for the tables when output goes to a file or a pipe.
+def task_name(spelling: str) -> str:
+    """The task that ``spelling`` names: any case, with or without the ``IfO/`` id around it
+    (``hopper``, ``IfO/Hopper-v0``), or an unambiguous start of a name (``walker``)."""
+    text = spelling.strip()
+    if text.lower().endswith("-pixels-v0"):
+        raise argparse.ArgumentTypeError(
+            f"{spelling} is a pixel id: name the task and choose the variant, e.g. --tasks "
+            f"{text.split('/')[-1][: -len('-pixels-v0')]} --obs pixels"
+        )
+    text = text.split("/")[-1].removesuffix("-v0").lower()
+    exact = [t for t in ifo_bench.TASKS if t.lower() == text]
+    matches = exact or [t for t in ifo_bench.TASKS if t.lower().startswith(text)] if text else []
+    if len(matches) != 1:
+        what = "names no task" if not matches else f"could be {', '.join(matches)}"
+        raise argparse.ArgumentTypeError(f"{spelling!r} {what}; the tasks are: {', '.join(ifo_bench.TASKS)}")
+    return matches[0]
+
+
 console = Console(width=None if sys.stdout.isatty() else 140)
 
 
@@ -271,13 +289,14 @@ def build_parser() -> argparse.ArgumentParser:
     demos = sub.add_parser("demos", help="check or rebuild the frozen demonstrations")
     demos_sub = demos.add_subparsers(dest="demos_command", metavar="ACTION", required=True)
     verify = demos_sub.add_parser("verify", help="check every demo file against its manifest (sha256)")
-    verify.add_argument("--task", nargs="+", choices=list(ifo_bench.TASKS))
+    verify.add_argument("--tasks", "--task", dest="task", nargs="+", type=task_name, metavar="TASK",
+                        help="tasks to check (default: all)")
     verify.set_defaults(func=cmd_demos_verify)
     regen = demos_sub.add_parser(
         "regenerate",
         help="re-roll the frozen expert with the recorded seeds and compare with the shipped demos",
     )
-    regen.add_argument("--task", nargs="+", required=True, choices=list(ifo_bench.TASKS))
+    regen.add_argument("--tasks", "--task", dest="task", nargs="+", required=True, type=task_name, metavar="TASK")
     regen.add_argument("--episodes", type=int, help="how many of the recorded seeds (default: all 50)")
     regen.add_argument("--out", help="folder for the new files (default: a temporary folder)")
     regen.add_argument("--write", action="store_true", help="overwrite the shipped files instead of comparing")
@@ -285,7 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
     export = demos_sub.add_parser(
         "export-minari", help="write a task's frozen demos as a Minari dataset (needs the minari extra)"
     )
-    export.add_argument("--task", required=True, choices=list(ifo_bench.TASKS))
+    export.add_argument("--tasks", "--task", dest="task", required=True, type=task_name, metavar="TASK")
     export.add_argument("--obs", choices=["state", "pixels"], default="state")
     export.add_argument("--episodes", type=int, help="the first N demos (default: all 50)")
     export.add_argument("--dataset-id", help="default: ifo_bench/<task>[-pixels]/expert-v0")
@@ -294,7 +313,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     refs = sub.add_parser("references", help="show or recompute the random and expert reference returns")
     refs.add_argument("action", choices=["show", "compute"])
-    refs.add_argument("--task", nargs="+", default=list(ifo_bench.TASKS), choices=list(ifo_bench.TASKS))
+    refs.add_argument("--tasks", "--task", dest="task", nargs="+", default=list(ifo_bench.TASKS), type=task_name,
+                      metavar="TASK")
     refs.add_argument("--which", nargs="+", default=["random", "expert"], choices=["random", "expert"])
     refs.set_defaults(func=cmd_references)
 
@@ -304,7 +324,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate = sub.add_parser("evaluate", help="run the protocol for an agent and write one CSV row per run")
     evaluate.add_argument("agent", help="an agent name (see ifo-bench agents), module:Class, or path/to/agent.py")
     evaluate.add_argument("--protocol", default="quick", choices=list(PROTOCOLS))
-    evaluate.add_argument("--tasks", nargs="+", choices=list(ifo_bench.TASKS), help="restrict to these tasks")
+    evaluate.add_argument("--tasks", "--task", nargs="+", type=task_name, metavar="TASK",
+                          help="restrict to these tasks (any case, the full id, or a unique start: hopper, walker)")
     evaluate.add_argument("--obs", choices=["state", "pixels"], default="state", help="with --tasks: which variant")
     evaluate.add_argument("--demos", nargs="+", type=int, help="restrict to these demo counts")
     evaluate.add_argument("--seeds", nargs="+", type=int, help="restrict to these seeds")

@@ -324,3 +324,23 @@ def test_concurrent_writers_to_one_results_file_lose_no_row(tmp_path):
     frame = read_results(output)
     assert sorted(frame.groupby("agent").size().to_dict().items()) == [("a", 40), ("b", 40)]
     assert sorted(p.name for p in output.parent.iterdir()) == [output.name], "no lock or temporary file is left"
+
+
+@pytest.mark.parametrize("spelling, task", [("hopper", "Hopper"), ("IfO/Hopper-v0", "Hopper"), ("WALKER", "Walker2D"),
+                                            ("Walker2D-v0", "Walker2D"), ("invertedd", "InvertedDoublePendulum")])
+def test_tasks_take_any_spelling_that_names_one_task(spelling, task):
+    from ifo_bench.cli import task_name
+
+    assert task_name(spelling) == task
+
+
+@pytest.mark.parametrize("spelling, message", [("inverted", "could be InvertedPendulumSwingup, InvertedDoublePendulum"),
+                                               ("cheetah", "names no task"),
+                                               ("IfO/Hopper-pixels-v0", "--tasks Hopper --obs pixels")])
+def test_ambiguous_or_unknown_task_spellings_are_refused_with_the_choices(spelling, message):
+    import argparse
+
+    from ifo_bench.cli import task_name
+
+    with pytest.raises(argparse.ArgumentTypeError, match=message):
+        task_name(spelling)
