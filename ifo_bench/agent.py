@@ -91,6 +91,7 @@ class TrainContext:
     #: Learning-curve points from :meth:`record_progress`; saved with the run's result.
     progress: list[dict[str, float]] = field(repr=False, default_factory=list)
     _start: float = field(repr=False, default_factory=time.perf_counter)
+    _space_cache: tuple | None = field(repr=False, default=None)
 
     def __post_init__(self):
         if self._counter is None:
@@ -107,6 +108,23 @@ class TrainContext:
     def make_vec_env(self, num_envs: int, **kwargs: Any) -> gym.vector.VectorEnv:
         """``num_envs`` budgeted envs in one synchronous vector env (each sub-step counts)."""
         return gym.vector.SyncVectorEnv([lambda: self.make_env(**kwargs) for _ in range(num_envs)])
+
+    @property
+    def observation_space(self) -> gym.spaces.Box:
+        """The task's observation space (no env step is taken to get it)."""
+        return self._spaces()[0]
+
+    @property
+    def action_space(self) -> gym.spaces.Box:
+        """The task's action space: ``float32`` in [-1, 1], one entry per actuator."""
+        return self._spaces()[1]
+
+    def _spaces(self) -> tuple[gym.spaces.Box, gym.spaces.Box]:
+        if self._space_cache is None:
+            env = gym.make(self.env_id)
+            self._space_cache = (env.observation_space, env.action_space)
+            env.close()
+        return self._space_cache
 
     @property
     def steps_used(self) -> int:

@@ -120,6 +120,13 @@ def test_budget_is_enforced():
         a.step(a.action_space.sample())
 
 
+def test_the_context_gives_the_tasks_spaces_without_taking_a_step():
+    context = TrainContext(env_id="IfO/Hopper-v0", task="Hopper", obs_type="state", demos=[], seed=0, budget=10,
+                           logger=__import__("logging").getLogger("t"))
+    assert context.observation_space.shape == (15,) and context.action_space.shape == (3,)
+    assert context.action_space.dtype == "float32" and context.steps_used == 0
+
+
 def test_state_only_agents_cannot_read_actions():
     context = TrainContext(env_id=TASK, task=CHEAP_TASK, obs_type="state",
                            demos=ifo_bench.load_demos(TASK, n=1), seed=0, budget=1, logger=None)
