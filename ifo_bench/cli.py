@@ -226,10 +226,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     mine = frame[(frame["agent"] == agent.name) & (frame["protocol"] == protocol.name)]
     stats = per_task(mine)
     summary = Table(title=f"{agent.name}: normalized score, mean ± std over seeds ({output})")
-    for column in ("task", "obs", "demos", "score", "seeds"):
-        summary.add_column(column, justify="right" if column in ("score", "seeds") else "left")
+    for column in ("task", "obs", "demos", "score", "seeds", "on the leaderboard"):
+        summary.add_column(column, justify="left" if column in ("task", "obs", "demos") else "right")
+    board = _board_scores(agent.name)
     for row in stats.itertuples():
-        summary.add_row(row.task, row.obs_type, str(row.n_demos), f"{row.mean:.3f} ± {row.std:.3f}", str(row.seeds))
+        summary.add_row(row.task, row.obs_type, str(row.n_demos), f"{row.mean:.3f} ± {row.std:.3f}", str(row.seeds),
+                        board.get((row.task, row.obs_type, row.n_demos), "-"))
     console.print(summary)
     if failed:
         console.print(f"[red]{failed} run(s) failed; their errors are in {output}[/red]")
@@ -242,19 +244,60 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
     from ifo_bench.leaderboard import read_record, rich_tables, write_outputs
     from ifo_bench.results import ResultsError
 
+    board = _leaderboard_file(args.leaderboard)
+    if board is None:
+        return 2
+
     try:
-        frame = read_record(Path(args.file))
+        frame = read_record(board)
     except ResultsError as exc:
         console.print(f"[red]{escape(str(exc))}[/red]")
         return 2
     if frame.empty:
-        console.print(f"{args.file} has no rows yet; add some with: ifo-bench submit results.csv")
+        console.print(f"{board} has no rows yet; add some with: ifo-bench submit results.csv")
         return 0
     for table in rich_tables(frame):
         console.print(table)
-    for path in write_outputs(frame, Path(args.file).parent, args.plot_agents):
+    for path in write_outputs(frame, board.parent, args.plot_agents):
         console.print(f"wrote {path}")
     return 0
+
+
+def _board_scores(agent_name: str) -> dict:
+    """``(task, obs_type, n_demos) -> "mean ± std (N seeds, version V)"`` of the agent's rows
+    on the checkout's leaderboard, to print next to a fresh result (empty if none)."""
+    from ifo_bench.aggregate import per_task
+    from ifo_bench.leaderboard import find_leaderboard, read_record
+    from ifo_bench.results import ResultsError
+
+    path = find_leaderboard()
+    try:
+        record = read_record(path) if path is not None else None
+    except ResultsError:
+        return {}
+    if record is None or record.empty:
+        return {}
+    mine = record[record["agent"] == agent_name]
+    cells = {}
+    for version, rows in mine.groupby("agent_version"):
+        for r in per_task(rows).itertuples():
+            cells[(r.task, r.obs_type, r.n_demos)] = f"{r.mean:.3f} ± {r.std:.3f} ({r.seeds} seeds, version {version})"
+    return cells
+
+
+def _leaderboard_file(given: str | None):
+    """``--leaderboard`` if given, else the checkout's record; ``None`` (after saying why) outside one."""
+    from pathlib import Path
+
+    from ifo_bench.leaderboard import find_leaderboard
+
+    if given:
+        return Path(given)
+    found = find_leaderboard()
+    if found is None:
+        console.print("[red]no ifo-bench checkout here (no leaderboard/leaderboard.csv beside a pyproject.toml in this "
+                      "folder or above it): run from the checkout, or name the record with --leaderboard PATH[/red]")
+    return found
 
 
 def cmd_submit(args: argparse.Namespace) -> int:
@@ -263,12 +306,15 @@ def cmd_submit(args: argparse.Namespace) -> int:
     from ifo_bench.leaderboard import submit
     from ifo_bench.results import ResultsError
 
+    board = _leaderboard_file(args.leaderboard)
+    if board is None:
+        return 2
     try:
-        added, same = submit(Path(args.results), Path(args.leaderboard))
+        added, same = submit(Path(args.results), board)
     except ResultsError as exc:
         console.print(f"[red]refused: {escape(str(exc))}[/red]")
         return 2
-    console.print(f"{added} row(s) added to {args.leaderboard}, {same} already there")
+    console.print(f"{added} row(s) added to {board}, {same} already there")
     return 0
 
 
@@ -337,7 +383,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.set_defaults(func=cmd_evaluate)
 
     board = sub.add_parser("leaderboard", help="print the leaderboard and write its tables and plots")
-    board.add_argument("--file", default="leaderboard/leaderboard.csv")
+    board.add_argument("--leaderboard", "--file", dest="leaderboard", metavar="CSV",
+                       help="the record (default: the checkout's leaderboard/leaderboard.csv)")
     board.add_argument("--plot-agents", nargs="+", metavar="AGENT",
                        help="agents the plots show besides the paper's four (default: all of a board of at most "
                             "12 agents, else the shipped reference agents)")
@@ -345,7 +392,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     submit = sub.add_parser("submit", help="validate a results CSV and merge it into the leaderboard")
     submit.add_argument("results")
-    submit.add_argument("--leaderboard", default="leaderboard/leaderboard.csv")
+    submit.add_argument("--leaderboard", metavar="CSV", help="the record (default: the checkout's leaderboard/leaderboard.csv)")
     submit.set_defaults(func=cmd_submit)
     return parser
 

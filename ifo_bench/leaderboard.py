@@ -36,6 +36,20 @@ def plotted_agents(frame: pd.DataFrame, requested: list[str] | None = None) -> s
     return agents if len(agents) <= MAX_PLOTTED else set(PLOT_AGENTS)
 
 
+def find_leaderboard(start: Path | None = None) -> Path | None:
+    """The record of the ifo-bench checkout we are in: ``leaderboard/leaderboard.csv`` in the
+    first folder from ``start`` (default: the current one) upwards that has it beside a
+    ``pyproject.toml``; else that of the checkout ifo-bench is installed from (an editable
+    install); ``None`` outside any."""
+    here = Path.cwd() if start is None else Path(start)
+    installed = Path(__file__).resolve().parent.parent
+    for folder in [here.resolve(), *here.resolve().parents, installed]:
+        candidate = folder / LEADERBOARD_CSV
+        if candidate.is_file() and (folder / "pyproject.toml").is_file():
+            return candidate
+    return None
+
+
 def read_record(leaderboard: Path = LEADERBOARD_CSV) -> pd.DataFrame:
     """The leaderboard record, read strictly: a corrupt record (a truncated line, a
     non-numeric score) is refused with how to restore it, never silently used."""

@@ -169,3 +169,19 @@ def test_plots_of_a_large_board_keep_to_the_reference_agents_unless_asked():
     large = pd.DataFrame({"agent": [f"agent-{k}" for k in range(MAX_PLOTTED)] + ["gaifo"]})
     assert plotted_agents(large) == set(PLOT_AGENTS)
     assert plotted_agents(large, ["agent-3"]) == set(PAPER_AGENTS) | {"agent-3"}
+
+
+def test_submit_and_leaderboard_find_the_checkouts_record_from_anywhere_inside_it(tmp_path, monkeypatch):
+    from ifo_bench import leaderboard
+
+    checkout = tmp_path / "checkout"
+    (checkout / "leaderboard").mkdir(parents=True)
+    (checkout / "pyproject.toml").write_text("[project]\nname = 'ifo-bench'\n")
+    (checkout / "leaderboard" / "leaderboard.csv").write_text("")
+    (checkout / "agents" / "deep").mkdir(parents=True)
+    monkeypatch.setattr(leaderboard, "__file__", str(tmp_path / "site" / "ifo_bench" / "leaderboard.py"))
+    assert leaderboard.find_leaderboard(checkout / "agents" / "deep") == checkout / "leaderboard" / "leaderboard.csv"
+    assert leaderboard.find_leaderboard(tmp_path) is None, "outside a checkout (and no editable install): none"
+    monkeypatch.chdir(tmp_path)
+    assert main(["submit", "whatever.csv"]) == 2
+    assert not (tmp_path / "leaderboard").exists(), "no stray one-row record is made"
