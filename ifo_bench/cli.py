@@ -222,7 +222,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                 )
             progress.advance(bar)
 
-        frame = sweep(args.agent, protocol.name, todo, output, args.workers, args.backend, args.address, on_row)
+        frame = sweep(args.agent, protocol.name, todo, output, workers=args.workers, backend=args.backend,
+                      address=args.address, on_row=on_row, time_limit_s=args.time_limit)
     mine = frame[(frame["agent"] == agent.name) & (frame["protocol"] == protocol.name)]
     stats = per_task(mine)
     summary = Table(title=f"{agent.name}: normalized score, mean ± std over seeds ({output})")
@@ -380,6 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--backend", choices=["local", "ray"], default="local")
     evaluate.add_argument("--address", help="Ray cluster address (with --backend ray; default: start a local one)")
     evaluate.add_argument("--retry-failed", action="store_true", help="re-run runs recorded as failed")
+    evaluate.add_argument("--time-limit", type=float, metavar="SECONDS",
+                          help="wall-clock limit per run (default: the protocol's, 10 min + 1 s per 100 budgeted steps)")
     evaluate.set_defaults(func=cmd_evaluate)
 
     board = sub.add_parser("leaderboard", help="print the leaderboard and write its tables and plots")

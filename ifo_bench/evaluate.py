@@ -17,7 +17,6 @@ import random
 import subprocess
 import time
 import traceback
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Callable
 
@@ -65,20 +64,26 @@ def _seed_everything(seed: int) -> None:
         pass
 
 
-def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed: int) -> dict:
-    """Train and evaluate one run; never raises: a failure is a row with ``status="failed"``.
-
-    The row's ``_progress`` holds the agent's learning-curve points (not a CSV column).
-    """
+def _base_row(agent: str, version: str, protocol_name: str, env_id: str, n_demos: int, seed: int) -> dict:
+    """A run's row before it runs: its key, the protocol's budget, provenance."""
     protocol = get_protocol(protocol_name)
-    row = {
-        "agent": agent_spec, "agent_version": "", "protocol": protocol_name, "env_id": env_id,
+    return {
+        "agent": agent, "agent_version": version, "protocol": protocol_name, "env_id": env_id,
         "task": task_of(env_id), "obs_type": obs_type_of(env_id), "n_demos": n_demos, "seed": seed,
         "budget": protocol.budget(env_id), "eval_episodes": protocol.eval_episodes,
         "ifo_bench_version": ifo_bench.__version__, "git_commit": _git_commit(),
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"), "machine": _machine(),
         "env_steps": 0, "error": "",
     }
+
+
+def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed: int) -> dict:
+    """Train and evaluate one run; never raises: a failure is a row with ``status="failed"``.
+
+    The row's ``_progress`` holds the agent's learning-curve points (not a CSV column).
+    """
+    protocol = get_protocol(protocol_name)
+    row = _base_row(agent_spec, "", protocol_name, env_id, n_demos, seed)
     start = time.perf_counter()
     context = None
     try:
@@ -138,14 +143,19 @@ def sweep(
     protocol_name: str,
     runs: list[tuple[str, int, int]],
     output: Path,
+    *,
     workers: int = 1,
     backend: str = "local",
     address: str | None = None,
     on_row: Callable[[dict], None] | None = None,
+    time_limit_s: float | None = None,
 ) -> pd.DataFrame:
     """Run every ``(env_id, n_demos, seed)`` in ``runs`` and write each row to ``output``.
 
-    ``backend="local"`` uses ``workers`` local processes (1: in this process);
+    ``backend="local"``: each run in a process of its own, ``workers`` at a time, stopped
+    after ``time_limit_s`` (default: the protocol's :meth:`~ifo_bench.protocol.Protocol.time_limit_s`);
+    a run that crashes its process (``os._exit``, a segfault, the OOM killer), hangs or
+    overruns becomes a ``failed`` row saying so, and the sweep goes on.
     ``backend="ray"`` sends each run to a Ray cluster (``address``, default: a local one).
     Results do not depend on the backend: each run is a pure function of its arguments.
     Each run is claimed in ``output`` just before it starts (:func:`claim_run`), so that
@@ -157,11 +167,7 @@ def sweep(
     def claimed(queue):
         """The next runs of ``queue`` that this process claims (others are skipped)."""
         for env_id, n_demos, seed in queue:
-            key_row = {"agent": agent.name, "agent_version": str(agent.version), "protocol": protocol_name,
-                       "env_id": env_id, "task": task_of(env_id), "obs_type": obs_type_of(env_id),
-                       "n_demos": n_demos, "seed": seed, "date": dt.datetime.now(dt.timezone.utc).isoformat(
-                           timespec="seconds"), "machine": _machine()}
-            if claim_run(output, key_row):
+            if claim_run(output, _base_row(agent.name, str(agent.version), protocol_name, env_id, n_demos, seed)):
                 yield (agent_spec, protocol_name, env_id, n_demos, seed)
             else:
                 log.warning("%s demos=%s seed=%s: finished or claimed by another process; skipped",
@@ -172,27 +178,94 @@ def sweep(
         try:
             write_curve(output, row, progress)  # before the row: a row implies its curve
         except Exception as exc:  # a curve that cannot be written must not cost the run's result
-            logging.getLogger("ifo_bench.evaluate").warning("no learning curve for %s seed %s: %s",
-                                                            row["env_id"], row["seed"], exc)
+            log.warning("no learning curve for %s seed %s: %s", row["env_id"], row["seed"], exc)
         append_row(output, row)
         if on_row is not None:
             on_row(row)
 
     if backend == "ray":
         _sweep_ray(list(claimed(runs)), address, record)
-    elif workers <= 1:
-        for a in claimed(runs):
-            record(run_one(*a))
     else:
-        queue = claimed(runs)  # claimed as workers free up, not all at once
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(run_one, *a) for a in itertools.islice(queue, workers)}
-            while futures:
-                done, futures = wait(futures, return_when=FIRST_COMPLETED)
-                for future in done:
-                    record(future.result())
-                futures |= {pool.submit(run_one, *a) for a in itertools.islice(queue, len(done))}
+        protocol = get_protocol(protocol_name)
+
+        def failed(args, error: str, started: float) -> dict:
+            row = _base_row(agent.name, str(agent.version), *args[1:])
+            return {**row, "uses_expert_actions": bool(getattr(agent, "uses_expert_actions", False)),
+                    "status": "failed", "error": error, "wall_time_s": round(time.monotonic() - started, 2)}
+
+        _run_isolated(claimed(runs), max(1, workers), lambda env_id: time_limit_s or protocol.time_limit_s(env_id),
+                      record, failed)
     return read_results(output)
+
+
+def _child(connection, args) -> None:
+    _die_with_parent()
+    connection.send(run_one(*args))
+    connection.close()
+
+
+def _die_with_parent() -> None:
+    """Linux: have the kernel kill this run's process when the sweep's process dies (say by
+    kill -9), so no orphaned run trains on unseen; elsewhere a no-op."""
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _run_isolated(queue, workers: int, limit_of, record, failed) -> None:
+    """Run each ``run_one`` argument tuple of ``queue`` in a fresh process, ``workers`` at a
+    time; ``record`` each row, or ``failed(args, why, started)`` for a process that died,
+    hung past ``limit_of(env_id)`` seconds or sent nothing."""
+    import multiprocessing
+    from multiprocessing.connection import wait as wait_for
+
+    # fork (as ProcessPoolExecutor did here before): a child starts at once, with the modules and
+    # settings of this process; spawn where the platform has no fork
+    context = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
+    running: dict = {}  # sentinel -> (process, receiving end, args, started)
+
+    def start(args) -> None:
+        receive, send = context.Pipe(duplex=False)
+        process = context.Process(target=_child, args=(send, args), name=f"ifo-bench run {args[2]} seed {args[4]}")
+        process.start()
+        send.close()
+        running[process.sentinel] = (process, receive, args, time.monotonic())
+
+    for args in itertools.islice(queue, workers):
+        start(args)
+    while running:
+        now = time.monotonic()
+        deadline = min(started + limit_of(args[2]) for _, _, args, started in running.values())
+        ready = set(wait_for([*running, *(r for _, r, _, _ in running.values())], timeout=max(0.0, deadline - now)))
+        for sentinel, (process, receive, args, started) in list(running.items()):
+            row = None
+            if receive in ready or sentinel in ready:
+                try:
+                    row = receive.recv() if receive.poll() else None
+                except (EOFError, OSError):
+                    row = None
+                process.join(timeout=30)
+                if row is None:
+                    code = process.exitcode
+                    why = (f"killed by signal {-code} (out of memory, or killed from outside)" if code is not None and code < 0
+                           else f"exit code {code}")
+                    row = failed(args, f"the run's process ended without a result ({why})", started)
+            elif time.monotonic() - started >= limit_of(args[2]):
+                process.kill()
+                process.join()
+                row = failed(args, f"timed out after {limit_of(args[2]):.0f} s (the run's wall-clock limit; "
+                                   "raise it with --time-limit)", started)
+            else:
+                continue
+            receive.close()
+            del running[sentinel]
+            record(row)
+            for args in itertools.islice(queue, 1):
+                start(args)
 
 
 def _sweep_ray(args, address, record) -> None:

@@ -52,6 +52,13 @@ class Protocol:
         factor = self.pixel_budget_factor if obs_type_of(env_id_) == "pixels" else 1
         return STEP_BUDGETS[task_of(env_id_)] * factor * self.budget_factor
 
+    def time_limit_s(self, env_id_: str) -> float:
+        """A run's wall-clock limit: generous (10 minutes plus one second per 100 budgeted
+        env steps: 2.9 hours for 1M steps, about 20x what the reference agents need on one
+        core), so that only a hung or runaway run meets it; ``ifo-bench evaluate
+        --time-limit`` overrides it."""
+        return 600.0 + self.budget(env_id_) / 100
+
     def eval_seeds(self, seed: int) -> list[int]:
         return [EVAL_SEED_BASE + 1000 * seed + i for i in range(self.eval_episodes)]
 

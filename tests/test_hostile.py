@@ -228,3 +228,54 @@ def test_empty_frames_are_refused(argument):
 
     with pytest.raises(ValueError, match=f"{argument} must be a positive integer, got 0"):
         gym.make("IfO/Hopper-pixels-v0", **{argument: 0})
+
+
+# ---------------------------------------------------------------- runs that crash or hang
+def _agent_module(tmp_path, body: str) -> str:
+    path = tmp_path / "runaway.py"
+    path.write_text(textwrap.dedent(f"""
+        import os
+        import time
+        import numpy as np
+
+        class Runaway:
+            name = "runaway"
+            version = "1"
+
+            def train(self, context):
+                if context.seed == 0:
+                    {body}
+                return lambda obs: np.zeros(1, dtype=np.float32)
+        """))
+    return str(path)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_run_that_kills_its_process_is_a_failed_row_and_the_sweep_goes_on(tmp_path, workers):
+    from ifo_bench.evaluate import sweep
+
+    out = tmp_path / "r.csv"
+    frame = sweep(_agent_module(tmp_path, "os._exit(3)"), "quick", [(CHEAP_ENV_ID, 10, 0), (CHEAP_ENV_ID, 10, 1)], out,
+                  workers=workers).set_index("seed")
+    assert frame.loc[0, "status"] == "failed" and "ended without a result (exit code 3)" in frame.loc[0, "error"]
+    assert frame.loc[1, "status"] == "ok", "the run beside it keeps its result"
+
+
+def test_a_run_that_hangs_is_stopped_at_its_time_limit(tmp_path):
+    from ifo_bench.evaluate import sweep
+
+    out = tmp_path / "r.csv"
+    frame = sweep(_agent_module(tmp_path, "time.sleep(3600)"), "quick", [(CHEAP_ENV_ID, 10, 0), (CHEAP_ENV_ID, 10, 1)],
+                  out, time_limit_s=3).set_index("seed")
+    assert frame.loc[0, "status"] == "failed" and "timed out after 3 s" in frame.loc[0, "error"]
+    assert 3 <= frame.loc[0, "wall_time_s"] < 30
+    assert frame.loc[1, "status"] == "ok"
+
+
+def test_every_protocol_gives_each_run_a_generous_time_limit():
+    from ifo_bench.protocol import PROTOCOLS
+
+    # the reference agents take about 10 minutes per million steps on one core
+    for protocol in PROTOCOLS.values():
+        for env_id in protocol.env_ids:
+            assert protocol.time_limit_s(env_id) >= max(600, 10 * 600 * protocol.budget(env_id) / 1e6)
