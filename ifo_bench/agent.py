@@ -92,6 +92,8 @@ class TrainContext:
     progress: list[dict[str, float]] = field(repr=False, default_factory=list)
     _start: float = field(repr=False, default_factory=time.perf_counter)
     _space_cache: tuple | None = field(repr=False, default=None)
+    #: Called with each learning-curve point as it is recorded (the evaluator streams them).
+    _on_progress: Any = field(repr=False, default=None)
 
     def __post_init__(self):
         if self._counter is None:
@@ -141,7 +143,10 @@ class TrainContext:
         the evaluator saves the points as the run's curve, adding its normalized score.
         """
         point = {"env_steps": self.steps_used, "wall_time_s": round(time.perf_counter() - self._start, 3)}
-        self.progress.append({**point, **{k: float(v) for k, v in metrics.items()}})
+        point.update({k: float(v) for k, v in metrics.items()})
+        self.progress.append(point)
+        if self._on_progress is not None:
+            self._on_progress(point)
 
     def demos_with_actions(self) -> list[Trajectory]:
         """The demos with the expert's actions: only for agents that declare

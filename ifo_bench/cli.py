@@ -171,10 +171,69 @@ def cmd_agents(args: argparse.Namespace) -> int:
     return 0
 
 
+class RunProgress:
+    """What a sweep shows while it runs. In a terminal (rich): a bar per running run (env
+    steps against the budget, the latest training score, elapsed and estimated time left)
+    under one for the sweep (runs done, failed, left). Elsewhere (CI, logs): a line per run
+    each time it passes another tenth of its budget, and a line per finished run."""
+
+    def __init__(self, console: Console, protocol, total: int):
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+        self.console, self.protocol, self.total = console, protocol, total
+        self.done = self.failed = 0
+        self.live = console.is_terminal
+        self.bars = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[detail]}"),
+                             TimeElapsedColumn(), TimeRemainingColumn(), console=console, disable=not self.live)
+        self.sweep_bar = self.bars.add_task(self._sweep_text(), total=max(total, 1), detail="")
+        self.runs: dict = {}  # (env_id, n_demos, seed) -> bar id, or the last tenth printed
+
+    def __enter__(self):
+        self.bars.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self.bars.__exit__(*exc)
+
+    def _sweep_text(self) -> str:
+        return f"runs: {self.done} done, {self.failed} failed, {self.total - self.done - self.failed} left"
+
+    def point(self, run: tuple, point: dict) -> None:
+        env_id, n_demos, seed = run
+        budget = self.protocol.budget(env_id)
+        score = point.get("train_return")
+        detail = f"{int(point['env_steps']):,}/{budget:,} steps"
+        if score is not None and np.isfinite(score):
+            detail += f", training score {float(ifo_bench.normalized_score(env_id, score)):.2f}"
+        if self.live:
+            if run not in self.runs:
+                self.runs[run] = self.bars.add_task(f"{env_id} demos={n_demos} seed={seed}", total=budget, detail="")
+            self.bars.update(self.runs[run], completed=point["env_steps"], detail=detail)
+            return
+        tenth = int(10 * point["env_steps"] / budget)
+        if tenth > self.runs.get(run, 0):
+            self.runs[run] = tenth
+            self.console.print(f"{env_id} demos={n_demos} seed={seed}: {10 * tenth}% ({detail}), "
+                               f"{point['wall_time_s']:.0f} s elapsed", highlight=False)
+
+    def finished(self, row: dict) -> None:
+        run = (row["env_id"], row["n_demos"], row["seed"])
+        if self.live and run in self.runs:
+            self.bars.remove_task(self.runs.pop(run))
+        where = f"{row['env_id']} demos={row['n_demos']} seed={row['seed']}"
+        if row["status"] != "ok":
+            self.failed += 1
+            self.bars.console.print(f"[red]failed[/red] {where}: {escape(str(row['error']))}")
+        else:
+            self.done += 1
+            self.bars.console.print(
+                f"{where}: return {row['mean_return']:.1f}, score {row['normalized_score']:.3f} "
+                f"({row['env_steps']:,} env steps, {row['wall_time_s']:.0f} s)")
+        self.bars.update(self.sweep_bar, completed=self.done + self.failed, description=self._sweep_text())
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from pathlib import Path
-
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from ifo_bench.agent import resolve_agent
     from ifo_bench.aggregate import per_task
@@ -203,27 +262,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     )
     if recorded_failed:
         console.print(f"[yellow]{recorded_failed} of the recorded runs failed; re-run them with --retry-failed[/yellow]")
-    failed = 0
-    with Progress(
-        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console
-    ) as progress:
-        bar = progress.add_task("runs", total=len(todo))
-
-        def on_row(row):
-            nonlocal failed
-            if row["status"] != "ok":
-                failed += 1
-                progress.console.print(f"[red]failed[/red] {row['env_id']} demos={row['n_demos']} seed={row['seed']}: "
-                                       f"{escape(str(row['error']))}")
-            else:
-                progress.console.print(
-                    f"{row['env_id']} demos={row['n_demos']} seed={row['seed']}: return {row['mean_return']:.1f}, "
-                    f"score {row['normalized_score']:.3f} ({row['env_steps']:,} env steps, {row['wall_time_s']:.0f} s)"
-                )
-            progress.advance(bar)
-
+    watch = RunProgress(console, protocol, len(todo))
+    with watch:
         frame = sweep(args.agent, protocol.name, todo, output, workers=args.workers, backend=args.backend,
-                      address=args.address, on_row=on_row, time_limit_s=args.time_limit)
+                      address=args.address, on_row=watch.finished, time_limit_s=args.time_limit,
+                      on_progress=watch.point)
+    failed = watch.failed
     mine = frame[(frame["agent"] == agent.name) & (frame["protocol"] == protocol.name)]
     stats = per_task(mine)
     summary = Table(title=f"{agent.name}: normalized score, mean ± std over seeds ({output})")

@@ -10,6 +10,7 @@ env steps and seconds an agent needed to reach a score (the issue's 0.9 of exper
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
@@ -31,6 +32,19 @@ def curve_name(row: dict) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", key) + ".csv"
 
 
+def partial_curve_path(results_path: Path, row: dict) -> Path:
+    """Where a running run's points are appended as they come (JSON lines), so that a run
+    that is killed keeps its curve so far; replaced by the CSV when the run ends."""
+    return curves_dir(results_path) / (curve_name(row).removesuffix(".csv") + ".partial.jsonl")
+
+
+def append_point(results_path: Path, row: dict, point: dict) -> None:
+    path = partial_curve_path(results_path, row)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("a") as handle:
+        handle.write(json.dumps(point) + "\n")
+
+
 def write_curve(results_path: Path, row: dict, points: list[dict]) -> Path | None:
     """Write one run's curve atomically (nothing if the agent recorded no points)."""
     if not points:
@@ -45,6 +59,7 @@ def write_curve(results_path: Path, row: dict, points: list[dict]) -> Path | Non
         frame["train_score"] = scores
     path = curves_dir(results_path) / curve_name(row)
     atomic_write_bytes(path, frame.to_csv(index=False).encode())
+    partial_curve_path(results_path, row).unlink(missing_ok=True)
     return path
 
 

@@ -26,7 +26,7 @@ import pandas as pd
 import ifo_bench
 from ifo_bench.agent import BudgetExceeded, TrainContext, resolve_agent
 from ifo_bench.envs.bullet_env import BulletEnv
-from ifo_bench.curves import write_curve
+from ifo_bench.curves import append_point, write_curve
 from ifo_bench.demos import load_demos
 from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.protocol import get_protocol
@@ -77,10 +77,12 @@ def _base_row(agent: str, version: str, protocol_name: str, env_id: str, n_demos
     }
 
 
-def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed: int) -> dict:
+def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed: int,
+            on_progress: Callable[[dict], None] | None = None) -> dict:
     """Train and evaluate one run; never raises: a failure is a row with ``status="failed"``.
 
-    The row's ``_progress`` holds the agent's learning-curve points (not a CSV column).
+    The row's ``_progress`` holds the agent's learning-curve points (not a CSV column);
+    ``on_progress`` gets each point as the agent records it.
     """
     protocol = get_protocol(protocol_name)
     row = _base_row(agent_spec, "", protocol_name, env_id, n_demos, seed)
@@ -96,7 +98,7 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
             env_id=env_id, task=task_of(env_id), obs_type=obs_type_of(env_id),
             demos=load_demos(env_id, n=n_demos), seed=seed, budget=protocol.budget(env_id),
             logger=logging.getLogger(f"ifo_bench.run.{agent.name}.{task_of(env_id)}.{seed}"),
-            _expert_actions=uses_actions,
+            _expert_actions=uses_actions, _on_progress=on_progress,
         )
         steps_before = BulletEnv.steps_in_process
         policy = agent.train(context)
@@ -149,6 +151,7 @@ def sweep(
     address: str | None = None,
     on_row: Callable[[dict], None] | None = None,
     time_limit_s: float | None = None,
+    on_progress: Callable[[tuple, dict], None] | None = None,
 ) -> pd.DataFrame:
     """Run every ``(env_id, n_demos, seed)`` in ``runs`` and write each row to ``output``.
 
@@ -160,6 +163,9 @@ def sweep(
     Results do not depend on the backend: each run is a pure function of its arguments.
     Each run is claimed in ``output`` just before it starts (:func:`claim_run`), so that
     processes sharing ``output`` split the runs between them instead of repeating them.
+    Local runs stream their learning-curve points: appended to the run's partial curve
+    as they come (a killed run keeps its curve so far) and passed to
+    ``on_progress((env_id, n_demos, seed), point)``.
     """
     agent = resolve_agent(agent_spec)
     log = logging.getLogger("ifo_bench.evaluate")
@@ -193,14 +199,22 @@ def sweep(
             return {**row, "uses_expert_actions": bool(getattr(agent, "uses_expert_actions", False)),
                     "status": "failed", "error": error, "wall_time_s": round(time.monotonic() - started, 2)}
 
+        def on_point(args, point) -> None:
+            key = dict(zip(("agent", "agent_version", "protocol", "env_id", "n_demos", "seed"),
+                           (agent.name, str(agent.version), *args[1:])))
+            append_point(output, key, point)
+            if on_progress is not None:
+                on_progress(tuple(args[2:]), point)
+
         _run_isolated(claimed(runs), max(1, workers), lambda env_id: time_limit_s or protocol.time_limit_s(env_id),
-                      record, failed)
+                      record, failed, on_point)
     return read_results(output)
 
 
 def _child(connection, args) -> None:
     _die_with_parent()
-    connection.send(run_one(*args))
+    row = run_one(*args, on_progress=lambda point: connection.send(("point", point)))
+    connection.send(("row", row))
     connection.close()
 
 
@@ -216,10 +230,11 @@ def _die_with_parent() -> None:
         pass
 
 
-def _run_isolated(queue, workers: int, limit_of, record, failed) -> None:
+def _run_isolated(queue, workers: int, limit_of, record, failed, on_point=None) -> None:
     """Run each ``run_one`` argument tuple of ``queue`` in a fresh process, ``workers`` at a
     time; ``record`` each row, or ``failed(args, why, started)`` for a process that died,
-    hung past ``limit_of(env_id)`` seconds or sent nothing."""
+    hung past ``limit_of(env_id)`` seconds or sent nothing; ``on_point(args, point)`` gets
+    the learning-curve points as they come."""
     import multiprocessing
     from multiprocessing.connection import wait as wait_for
 
@@ -242,12 +257,18 @@ def _run_isolated(queue, workers: int, limit_of, record, failed) -> None:
         deadline = min(started + limit_of(args[2]) for _, _, args, started in running.values())
         ready = set(wait_for([*running, *(r for _, r, _, _ in running.values())], timeout=max(0.0, deadline - now)))
         for sentinel, (process, receive, args, started) in list(running.items()):
-            row = None
-            if receive in ready or sentinel in ready:
+            row, ended = None, sentinel in ready
+            if receive in ready:
                 try:
-                    row = receive.recv() if receive.poll() else None
-                except (EOFError, OSError):
-                    row = None
+                    while row is None and receive.poll():
+                        kind, payload = receive.recv()
+                        if kind == "row":
+                            row = payload
+                        elif on_point is not None:
+                            on_point(args, payload)
+                except (EOFError, OSError):  # the process is gone without (the rest of) its message
+                    ended = True
+            if row is not None or ended:
                 process.join(timeout=30)
                 if row is None:
                     code = process.exitcode

@@ -87,3 +87,46 @@ def test_curves_go_from_a_sweep_to_the_leaderboard_and_its_efficiency_table(tmp_
     assert (row["agent"], row["task"], row["runs"], row["reached"]) == ("curve-agent", TASK, 1, 1)
     assert row["median_env_steps"] == 300  # the 5-point running mean first reaches 0.9 at step 300
     assert (board.parent / "learning_curves.png").stat().st_size > 0
+
+
+STEPPING_AGENT = """
+import os
+import numpy as np
+
+
+class Stepper:
+    name = "stepper"
+    version = "1"
+
+    def train(self, context):
+        env = context.make_env()
+        env.reset(seed=0)
+        while context.steps_left:
+            if any(env.step(np.zeros(1, dtype=np.float32))[2:4]):
+                env.reset()
+            if context.steps_used % 200 == 0:
+                context.record_progress(train_return=0.0)
+        if context.seed == 1:
+            os._exit(1)  # dies after recording its whole curve
+        return lambda obs: np.zeros(1, dtype=np.float32)
+"""
+
+
+def test_progress_is_shown_as_the_run_goes_and_a_dead_runs_curve_is_kept(tmp_path, monkeypatch, capsys):
+    from ifo_bench import protocol
+    from ifo_bench.cli import main
+    from ifo_bench.curves import partial_curve_path
+
+    monkeypatch.setitem(protocol.STEP_BUDGETS, task_of(CHEAP_ENV_ID), 2000)
+    agent = tmp_path / "stepper.py"
+    agent.write_text(STEPPING_AGENT)
+    out = tmp_path / "r.csv"
+    assert main(["evaluate", str(agent), "--tasks", task_of(CHEAP_ENV_ID), "--seeds", "0", "1", "--output", str(out)]) == 1
+    printed = capsys.readouterr().out
+    for tenth in (10, 50, 100):  # not a terminal: a line per tenth of the budget
+        assert f"{CHEAP_ENV_ID} demos=10 seed=0: {tenth}% (" in printed
+    assert "2,000/2,000 steps" in printed
+    key = {"agent": "stepper", "agent_version": "1", "protocol": "quick", "env_id": CHEAP_ENV_ID, "n_demos": 10}
+    assert not partial_curve_path(out, {**key, "seed": 0}).exists(), "a finished run's curve is its CSV"
+    kept = partial_curve_path(out, {**key, "seed": 1}).read_text().splitlines()
+    assert len(kept) == 10, "the run that died keeps the points it recorded"
