@@ -132,7 +132,7 @@ class GAIfO:
     Algorithm 1: D(s, s') on state transitions only, TRPO on -log D(s, s')."""
 
     name = "gaifo"
-    version = "1.0"
+    version = "2.0"  # 2.0: the tuned core (agents/configs/README.md); 1.0 rows are archived
     variant: str | None = None  # the paper's setting
 
     def train(self, context):
@@ -145,7 +145,7 @@ class GAIL:
     demonstrator's actions (the paper's upper reference, not an IfO method)."""
 
     name = "gail"
-    version = "1.0"
+    version = "2.0"
     uses_expert_actions = True
     variant: str | None = None
 

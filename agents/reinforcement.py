@@ -34,7 +34,7 @@ class EnvRewardRL:
     """The task's ``[rl]`` config (the paper's TRPO) on the env's own reward."""
 
     name = "rl-env-reward"
-    version = "1.0"
+    version = "2.0"
     variant: str | None = None
 
     def train(self, context):

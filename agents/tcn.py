@@ -126,7 +126,7 @@ class TCN:
     """TCN embedding from the demos + RL (the shared core) on the time-aligned reward."""
 
     name = "tcn"
-    version = "1.0"
+    version = "2.0"  # 2.0: the tuned core it trains with
 
     def train(self, context):
         cfg = section(task_config(context.task, context.obs_type), "tcn", TCNConfig)
