@@ -189,7 +189,10 @@ def _instantiate(obj: Any, origin: str):
 def _from_file(path: Path):
     spec = importlib.util.spec_from_file_location(f"ifo_bench_user_agent_{path.stem}", path)
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    try:
+        spec.loader.exec_module(module)
+    except SyntaxError as exc:
+        raise ValueError(f"agent file {path} has a syntax error at line {exc.lineno}: {exc.msg}") from None
     if hasattr(module, "AGENT"):
         return _instantiate(module.AGENT, f"{path}:AGENT")
     classes = [
@@ -220,6 +223,9 @@ def resolve_agent(spec: str):
     if ":" in spec:
         module_name, _, attr = spec.partition(":")
         module = importlib.import_module(module_name)
+        if not hasattr(module, attr):
+            public = sorted(n for n, v in vars(module).items() if inspect.isclass(v) and not n.startswith("_"))
+            raise LookupError(f"module {module_name} has no {attr!r}; its classes: {', '.join(public) or '(none)'}")
         return _instantiate(getattr(module, attr), spec)
     raise LookupError(
         f"unknown agent {spec!r}; available: {', '.join(sorted(available)) or '(none)'}; "

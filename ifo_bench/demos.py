@@ -81,14 +81,34 @@ def manifest_path(task: str, directory: Path | None = None) -> Path:
     return _dir(directory) / f"{task}.json"
 
 
+#: What a manifest must hold, and of which JSON type.
+MANIFEST_KEYS = {"format_version": int, "task": str, "env_id": str, "episodes": int, "seeds": list, "lengths": list,
+                 "returns": list, "expert": dict, "command": str, "versions": dict, "files": dict}
+
+
 def read_manifest(task: str, directory: Path | None = None) -> dict:
+    """A task's demo manifest, checked for its keys and their JSON types (a
+    :class:`DemoIntegrityError` naming the key otherwise)."""
     path = manifest_path(task, directory)
     if not path.exists():
         raise DemoIntegrityError(f"demo manifest {path} is missing; {_restore_hint(task)}")
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise DemoIntegrityError(f"demo manifest {path} is not valid JSON ({exc}); {_restore_hint(task)}") from None
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DemoIntegrityError(f"demo manifest {path} is not valid UTF-8 JSON ({exc}); {_restore_hint(task)}") from None
+    if not isinstance(manifest, dict):
+        raise DemoIntegrityError(f"demo manifest {path} is a JSON {type(manifest).__name__}, not an object; "
+                                 f"{_restore_hint(task)}")
+    for key, kind in MANIFEST_KEYS.items():
+        if not isinstance(manifest.get(key), kind):
+            found = "missing" if key not in manifest else f"a {type(manifest[key]).__name__}"
+            raise DemoIntegrityError(f"demo manifest {path}: key {key!r} should be a {kind.__name__}, is {found}; "
+                                     f"{_restore_hint(task)}")
+    if len(manifest["files"]) != 1 or not all(isinstance(v, str) for v in manifest["files"].values()):
+        raise DemoIntegrityError(f"demo manifest {path}: 'files' should name one file and its sha256; {_restore_hint(task)}")
+    if not isinstance(manifest["expert"].get("sha256"), str):
+        raise DemoIntegrityError(f"demo manifest {path}: 'expert' lacks its 'sha256'; {_restore_hint(task)}")
+    return manifest
 
 
 def verify_task(task: str, directory: Path | None = None) -> dict[str, np.ndarray]:
@@ -111,11 +131,25 @@ def verify_task(task: str, directory: Path | None = None) -> dict[str, np.ndarra
     with np.load(path, allow_pickle=False) as data:
         arrays = {key: data[key] for key in ARRAYS}
     lengths = arrays["episode_lengths"]
+    steps, episodes = int(lengths.sum()), len(lengths)
     returns = np.add.reduceat(arrays["rewards"], np.r_[0, np.cumsum(lengths)[:-1]]) if len(lengths) else []
-    if lengths.tolist() != manifest["lengths"] or not np.allclose(returns, manifest["returns"], rtol=0, atol=1e-6):
+    problems = []
+    if lengths.tolist() != manifest["lengths"] or episodes != manifest["episodes"]:
+        problems.append("episode count or lengths differ")
+    elif not np.allclose(returns, manifest["returns"], rtol=0, atol=1e-6):
+        problems.append("returns differ")
+    for name in ("observations", "sim_states"):  # one row per step plus each episode's reset
+        if len(arrays[name]) != steps + episodes:
+            problems.append(f"{name} has {len(arrays[name])} rows, the lengths need {steps + episodes}")
+    for name in ("actions", "rewards", "terminated", "truncated"):
+        if len(arrays[name]) != steps:
+            problems.append(f"{name} has {len(arrays[name])} rows, the lengths need {steps}")
+    if manifest["seeds"] != [DEMO_SEED_BASE + i for i in range(manifest["episodes"])]:
+        problems.append(f"its seeds are not the demo seeds {DEMO_SEED_BASE}-{DEMO_SEED_BASE + manifest['episodes'] - 1}")
+    if problems:
         raise DemoIntegrityError(
-            f"demo manifest {manifest_path(task, directory)} does not describe {path} (lengths or returns "
-            f"differ); {_restore_hint(task)}"
+            f"demo manifest {manifest_path(task, directory)} does not describe {path}: {'; '.join(problems)}; "
+            f"{_restore_hint(task)}"
         )
     return arrays
 

@@ -279,3 +279,76 @@ def test_every_protocol_gives_each_run_a_generous_time_limit():
     for protocol in PROTOCOLS.values():
         for env_id in protocol.env_ids:
             assert protocol.time_limit_s(env_id) >= max(600, 10 * 600 * protocol.budget(env_id) / 1e6)
+
+
+# ---------------------------------------------------------------- the frozen data claims what it holds
+@pytest.fixture()
+def demo_copy(tmp_path):
+    import shutil
+
+    from ifo_bench.demos import _dir
+
+    for name in ("InvertedDoublePendulum.json", "InvertedDoublePendulum.npz"):
+        shutil.copy2(_dir(None) / name, tmp_path / name)
+    return tmp_path
+
+
+@pytest.mark.parametrize("tamper, message", [
+    (lambda m: m.pop("files"), "key 'files' should be a dict, is missing"),
+    (lambda m: m.update(lengths="many"), "key 'lengths' should be a list, is a str"),
+    (lambda m: m.update(seeds=[7] * len(m["seeds"])), "seeds are not the demo seeds"),
+    (lambda m: m["expert"].pop("sha256"), "'expert' lacks its 'sha256'"),
+])
+def test_a_malformed_manifest_is_refused_naming_the_key(demo_copy, tamper, message):
+    import json
+
+    from ifo_bench.demos import DemoIntegrityError, verify_task
+
+    path = demo_copy / "InvertedDoublePendulum.json"
+    manifest = json.loads(path.read_text())
+    tamper(manifest)
+    path.write_text(json.dumps(manifest))
+    with pytest.raises(DemoIntegrityError, match=message):
+        verify_task("InvertedDoublePendulum", demo_copy)
+
+
+def test_a_manifest_that_is_not_an_object_or_not_utf8_is_refused(demo_copy):
+    from ifo_bench.demos import DemoIntegrityError, verify_task
+
+    path = demo_copy / "InvertedDoublePendulum.json"
+    path.write_text("[1, 2, 3]")
+    with pytest.raises(DemoIntegrityError, match="is a JSON list, not an object"):
+        verify_task("InvertedDoublePendulum", demo_copy)
+    path.write_bytes(b"\xff\xfe{}")
+    with pytest.raises(DemoIntegrityError, match="not valid UTF-8 JSON"):
+        verify_task("InvertedDoublePendulum", demo_copy)
+
+
+def test_a_demo_file_with_short_arrays_is_refused_even_with_a_matching_hash(demo_copy):
+    import json
+
+    import numpy as np
+
+    from ifo_bench.demos import ARRAYS, DemoIntegrityError, verify_task
+    from ifo_bench.fileio import deterministic_npz_bytes, sha256_of
+
+    npz = demo_copy / "InvertedDoublePendulum.npz"
+    with np.load(npz) as data:
+        arrays = {k: data[k] for k in ARRAYS}
+    arrays["observations"] = arrays["observations"][:-5]  # short observations
+    npz.write_bytes(deterministic_npz_bytes(arrays))
+    manifest_path = demo_copy / "InvertedDoublePendulum.json"
+    manifest = json.loads(manifest_path.read_text())
+    manifest["files"] = {npz.name: sha256_of(npz)}  # the hash matches the tampered file
+    manifest_path.write_text(json.dumps(manifest))
+    with pytest.raises(DemoIntegrityError, match="observations has .* rows, the lengths need"):
+        verify_task("InvertedDoublePendulum", demo_copy)
+
+
+def test_an_agent_file_with_a_syntax_error_or_a_missing_class_gets_one_line(tmp_path, capsys):
+    bad = tmp_path / "broken.py"
+    bad.write_text("class X:\n    def train(self, c:\n")
+    assert main(["evaluate", str(bad)]) == 2
+    assert "has a syntax error at line 2" in capsys.readouterr().out
+    assert main(["evaluate", "ifo_bench_agents.adversarial:Missing"]) == 2
+    assert "has no 'Missing'; its classes: " in capsys.readouterr().out
