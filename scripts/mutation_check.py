@@ -142,7 +142,8 @@ def run_suite(tree: Path, timeout: float, tests: list[str] | None = None) -> tup
     except subprocess.TimeoutExpired:
         return False, f"timed out after {timeout:.0f} s"
     lines = [line for line in done.stdout.splitlines() if line.strip()]
-    return done.returncode == 0, lines[-1] if lines else done.stderr.strip()[-200:]
+    failed = [line for line in lines if line.startswith(("FAILED", "ERROR"))]
+    return done.returncode == 0, (failed[0][:160] if failed else lines[-1] if lines else done.stderr.strip()[-200:])
 
 
 def main() -> int:
