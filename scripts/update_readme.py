@@ -100,12 +100,14 @@ def diagnostics_table() -> str:
     if not path.exists():
         return "No diagnostic runs yet."
     ok = read_results(path).query("status == 'ok'")
-    lines = ["| agent | protocol | budget | task | demos | per seed | mean ± std |", "|---|---|---:|---|---:|---|---:|"]
-    for (agent, protocol, budget, task, n_demos), group in ok.groupby(["agent", "protocol", "budget", "task", "n_demos"]):
+    lines = ["| agent | version | protocol | budget | task | demos | per seed | mean ± std |",
+             "|---|---|---|---:|---|---:|---|---:|"]
+    keys = ["agent", "agent_version", "protocol", "budget", "task", "n_demos"]
+    for (agent, version, protocol, budget, task, n_demos), group in ok.groupby(keys):
         scores = group.sort_values("seed")["normalized_score"]
         per_seed = " / ".join(f"{v:.2f}" for v in scores)
         cell = mean_std_cell(pd.Series({"mean": scores.mean(), "std": scores.std(), "seeds": len(scores)}))
-        lines.append(f"| {agent} | {protocol} | {int(budget) / 1e6:g}M | {task} | {n_demos} | {per_seed} | {cell} |")
+        lines.append(f"| {agent} | {version} | {protocol} | {int(budget) / 1e6:g}M | {task} | {n_demos} | {per_seed} | {cell} |")
     return "\n".join(lines)
 
 
