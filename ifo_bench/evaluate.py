@@ -15,6 +15,7 @@ import os
 import platform
 import random
 import subprocess
+import tempfile
 import time
 import traceback
 from pathlib import Path
@@ -25,6 +26,7 @@ import pandas as pd
 
 import ifo_bench
 from ifo_bench.agent import BudgetExceeded, TrainContext, resolve_agent
+from ifo_bench.envs import ledger
 from ifo_bench.envs.bullet_env import BulletEnv
 from ifo_bench.curves import append_point, write_curve
 from ifo_bench.demos import load_demos
@@ -101,13 +103,22 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
             _expert_actions=uses_actions, _on_progress=on_progress,
         )
         steps_before = BulletEnv.steps_in_process
-        policy = agent.train(context)
+        with tempfile.TemporaryDirectory(prefix="ifo-bench-ledger-") as folder:
+            ledger.start(folder)  # every env step of the run, in any process it starts
+            try:
+                policy = agent.train(context)
+            finally:
+                ledger.pause()  # the evaluation below is outside the budget
+                all_steps = max(ledger.total(folder), BulletEnv.steps_in_process - steps_before)
+                ledger.stop()
         row["env_steps"] = context.steps_used
-        unaccounted = BulletEnv.steps_in_process - steps_before - context.steps_used
+        unaccounted = all_steps - context.steps_used
         if unaccounted > 0:
             raise BudgetExceeded(
-                f"the agent stepped {unaccounted:,} env steps outside its budgeted envs; make every env "
-                "with context.make_env() or context.make_vec_env()"
+                f"the agent's envs took {all_steps:,} steps, {unaccounted:,} of them outside its budgeted envs "
+                "(an env made without context.make_env(), or one stepped in another process, where the budget "
+                "cannot follow it); step every env with context.make_env() or context.make_vec_env() in the "
+                "run's own process"
             )
         returns = policy_returns(env_id, policy, protocol.eval_seeds(seed))  # outside the budget
         row.update(

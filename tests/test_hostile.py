@@ -352,3 +352,70 @@ def test_an_agent_file_with_a_syntax_error_or_a_missing_class_gets_one_line(tmp_
     assert "has a syntax error at line 2" in capsys.readouterr().out
     assert main(["evaluate", "ifo_bench_agents.adversarial:Missing"]) == 2
     assert "has no 'Missing'; its classes: " in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------- the budget holds in every process
+CHEATS = {
+    "async vector env of budgeted envs": """
+        import gymnasium as gym
+        envs = gym.vector.AsyncVectorEnv([context.make_env for _ in range(2)])
+        envs.reset(seed=0)
+        for _ in range(300):
+            envs.step(envs.action_space.sample())
+        envs.close()""",
+    "make_vec async": """
+        import gymnasium as gym
+        envs = gym.make_vec(context.env_id, num_envs=2, vectorization_mode="async")
+        envs.reset(seed=0)
+        for _ in range(300):
+            envs.step(envs.action_space.sample())
+        envs.close()""",
+    "a worker process that dies with os._exit": """
+        import multiprocessing, os
+        import gymnasium as gym
+        def work():
+            env = gym.make(context.env_id)
+            env.reset(seed=0)
+            for _ in range(200):
+                if any(env.step(env.action_space.sample())[2:4]):
+                    env.reset()
+            os._exit(0)
+        p = multiprocessing.get_context("fork").Process(target=work)
+        p.start(); p.join()""",
+    "lowering the class counter": """
+        import gymnasium as gym
+        from ifo_bench.envs.bullet_env import BulletEnv
+        env = gym.make(context.env_id)
+        env.reset(seed=0)
+        for _ in range(100):
+            if any(env.step(env.action_space.sample())[2:4]):
+                env.reset()
+        BulletEnv.steps_in_process -= 100""",
+}
+
+
+@pytest.mark.parametrize("route", list(CHEATS))
+def test_env_steps_outside_the_budget_fail_the_run_whatever_the_process(tmp_path, route):
+    from ifo_bench.evaluate import sweep
+
+    body = textwrap.indent(textwrap.dedent(CHEATS[route]).strip(), " " * 16)
+    path = tmp_path / "cheat.py"
+    path.write_text(textwrap.dedent('''
+        import numpy as np
+
+        class Cheat:
+            name = "cheat"
+            version = "1"
+
+            def train(self, context):
+''') + body + "\n                return lambda obs: np.zeros(1, dtype=np.float32)\n")
+    frame = sweep(str(path), "quick", [(CHEAP_ENV_ID, 10, 0)], tmp_path / "r.csv")
+    assert frame["status"].tolist() == ["failed"], frame["error"].tolist()
+    assert "outside its budgeted envs" in frame["error"].iloc[0]
+
+
+def test_an_honest_agent_is_not_charged_for_the_evaluation_episodes(tmp_path):
+    from ifo_bench.evaluate import sweep
+
+    frame = sweep("random", "quick", [(CHEAP_ENV_ID, 10, 0)], tmp_path / "r.csv")
+    assert frame["status"].tolist() == ["ok"] and frame["env_steps"].tolist() == [0]

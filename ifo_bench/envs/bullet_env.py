@@ -24,6 +24,7 @@ with c_output_silenced():
     import pybullet
 from pybullet_utils import bullet_client
 
+from ifo_bench.envs import ledger
 from ifo_bench.envs.camera import SideCamera, render_rgb, to_grayscale
 from ifo_bench.envs.robot import MJCFRobot, load_mjcf_robot
 
@@ -202,6 +203,7 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
             raise gym.error.ResetNeeded("step() after the episode terminated; call reset() first")
         action = self._validate_action(action)
         BulletEnv.steps_in_process += 1
+        ledger.count_step()
         self._apply_action(action)
         self._step_simulation()
         state = self._compute_state()
