@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import glob
 import io
 import os
 import platform
@@ -124,6 +125,10 @@ def _exclusive(path: Path):
     handle = os.open(folder, os.O_RDONLY)
     try:
         fcntl.flock(handle, fcntl.LOCK_EX)
+        # every writer of this file holds the lock while it writes, so a temporary file of it
+        # seen now is a killed writer's leftover (kill -9 mid-write): never read, removed here
+        for leftover in folder.glob(f"{glob.escape(path.name)}.*.tmp"):
+            leftover.unlink(missing_ok=True)
         yield
     finally:
         os.close(handle)  # closing releases the lock

@@ -191,6 +191,19 @@ def test_resume_skips_finished_runs(tmp_path):
     pd.testing.assert_series_equal(second.iloc[0], first.iloc[0], check_names=False)
 
 
+def test_a_killed_writers_temporary_file_is_removed_by_the_next_write(tmp_path):
+    from ifo_bench.results import append_row
+
+    out = tmp_path / "r.csv"
+    leftover = tmp_path / "r.csv.abc123.tmp"
+    leftover.write_text("half a row")
+    other = tmp_path / "other.csv.abc123.tmp"
+    other.write_text("another file's")
+    append_row(out, {"agent": "a", "agent_version": "1", "protocol": "quick", "env_id": TASK, "n_demos": 10,
+                     "seed": 0, "status": "ok"})
+    assert not leftover.exists() and other.exists()
+
+
 def test_retry_failed_reruns_the_failed_runs_and_only_those(tmp_path, capsys):
     marker = tmp_path / "fail-seed-1"
     marker.touch()
@@ -250,8 +263,10 @@ def test_kill_9_loses_no_row_and_leaves_none_half_written(tmp_path):
     assert 1 <= len(finished) < 3
     # besides them, at most the claim of the run that was going on (its process is gone)
     assert set(survived["status"]) <= {"ok", "running"} and (survived["status"] == "running").sum() <= 1
-    assert not list(tmp_path.glob("*.tmp")), "no temporary file is left behind"
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # a kill in the middle of a write can leave that write's temporary file (never read as
+    # results); the next run's first write under the lock removes it
+    assert not list(tmp_path.glob("*.tmp")), "no temporary file is left behind after the rerun"
     final = read_results(out)
     assert sorted(final["seed"]) == [0, 1, 2] and (final["status"] == "ok").all(), "the stale claim was re-run"
     pd.testing.assert_frame_equal(final.iloc[: len(finished)], finished.reset_index(drop=True))
