@@ -6,6 +6,7 @@ __version__ = "0.1.0"
 
 register_envs()
 
+from ifo_bench.agent import Agent, TrainContext  # noqa: E402
 from ifo_bench.demos import DemoIntegrityError, Trajectory, load_demos  # noqa: E402
 from ifo_bench.references import normalized_score, reference_returns  # noqa: E402
 
@@ -21,9 +22,11 @@ def __getattr__(name: str):
 
 
 __all__ = [
+    "Agent",
     "ENV_IDS",
     "TASKS",
     "DemoIntegrityError",
+    "TrainContext",
     "Trajectory",
     "__version__",
     "env_id",
