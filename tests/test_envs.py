@@ -239,3 +239,20 @@ def test_pixel_reset_frames_match_the_golden_checksums(task):
         f"{task}'s reset frame (seed 0) differs from tests/golden_frames.json: the camera, lighting or "
         "rendering changed. If on purpose: python tests/golden_frames.py --update, and say why in the commit"
     )
+
+
+def test_walker_observations_are_clipped_at_five():
+    # bang-bang torques drive some of Hopper's (0.1-scaled) joint speeds past 5 within 3,000 steps:
+    # the observation holds them at the bound, as the reference does
+    env = gym.make("IfO/Hopper-v0")
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    largest = 0.0
+    for _ in range(3000):
+        obs, _, terminated, truncated, _ = env.step(np.sign(rng.uniform(-1, 1, 3)).astype(np.float32))
+        assert env.observation_space.contains(obs)
+        largest = max(largest, float(np.abs(obs).max()))
+        if terminated or truncated:
+            env.reset()
+    env.close()
+    assert largest == 5.0
