@@ -256,3 +256,9 @@ def test_walker_observations_are_clipped_at_five():
             env.reset()
     env.close()
     assert largest == 5.0
+
+
+def test_render_fps_follows_the_env_step(any_env_id):
+    env = gym.make(any_env_id)
+    assert env.metadata["render_fps"] == round(1.0 / env.unwrapped.dt)
+    env.close()

@@ -87,6 +87,8 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self.render_height = render_height
 
         self.dt = self.timestep * self.frame_skip
+        # frames follow env steps, so videos play in real time (Gymnasium's MuJoCo envs do the same)
+        self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / self.dt))}
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.action_dim,), dtype=np.float32)
         self.state_space = gym.spaces.Box(
             -self.state_bound, self.state_bound, shape=(self.state_dim,), dtype=np.float32
