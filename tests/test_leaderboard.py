@@ -127,6 +127,15 @@ def test_leaderboard_outputs(tmp_path, results_file):
     assert abs(stats.loc["random", "mean"]) < 0.1 and abs(stats.loc["expert", "mean"] - 1) < 0.05
 
 
+def test_per_task_stats_are_the_mean_and_sample_std_over_seeds_of_finished_runs():
+    scores = [0.0, 0.1, 0.9]  # skewed: mean 0.333, median 0.1
+    frame = pd.DataFrame({"agent": "a", "obs_type": "state", "task": "Hopper", "n_demos": 10,
+                          "status": ["ok", "ok", "ok", "failed"], "normalized_score": scores + [5.0]})
+    row = per_task(frame).iloc[0]
+    assert row["mean"] == pytest.approx(np.mean(scores)) and row["std"] == pytest.approx(np.std(scores, ddof=1))
+    assert row["seeds"] == 3, "a failed run does not count"
+
+
 def test_figure3_plot_is_written_once_a_papers_agent_is_on_the_board(tmp_path, results_file):
     from ifo_bench.leaderboard import plot
 
