@@ -236,19 +236,22 @@ def test_retry_failed_reruns_the_failed_runs_and_only_those(tmp_path, capsys):
     assert retried.loc[0, "date"] == first.loc[0, "date"], "the finished run is not re-run"
 
 
+SLOW_AGENT = """
+    import time
+    import numpy as np
+
+    class Slow:
+        name = "slow"
+        version = "1"
+
+        def train(self, context):
+            time.sleep({seconds})
+            return lambda obs: np.zeros(1, dtype=np.float32)
+"""
+
+
 def test_kill_9_loses_no_row_and_leaves_none_half_written(tmp_path):
-    slow = write_agent(tmp_path, """
-        import time
-        import numpy as np
-
-        class Slow:
-            name = "slow"
-            version = "1"
-
-            def train(self, context):
-                time.sleep(1.5)
-                return lambda obs: np.zeros(1, dtype=np.float32)
-    """, name="slow")
+    slow = write_agent(tmp_path, SLOW_AGENT.format(seconds=1.5), name="slow")
     out = tmp_path / "r.csv"
     cmd = [sys.executable, "-m", "ifo_bench", "evaluate", str(slow), "--tasks", CHEAP_TASK,
            "--demos", "10", "--output", str(out)]
@@ -273,18 +276,7 @@ def test_kill_9_loses_no_row_and_leaves_none_half_written(tmp_path):
 
 
 def test_two_evaluate_processes_sharing_an_output_split_the_runs(tmp_path):
-    slow = write_agent(tmp_path, """
-        import time
-        import numpy as np
-
-        class Slow:
-            name = "slow"
-            version = "1"
-
-            def train(self, context):
-                time.sleep(1.0)
-                return lambda obs: np.zeros(1, dtype=np.float32)
-    """, name="slow")
+    slow = write_agent(tmp_path, SLOW_AGENT.format(seconds=1.0), name="slow")
     out = tmp_path / "shared.csv"
     cmd = [sys.executable, "-m", "ifo_bench", "evaluate", str(slow), "--protocol", "full", "--tasks", CHEAP_TASK,
            "--demos", "10", "--seeds", "0", "1", "2", "3", "4", "5", "--output", str(out)]

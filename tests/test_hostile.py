@@ -6,7 +6,9 @@
 - Text from agents (error messages) is printed escaped: rich markup in it is shown, not run.
 - ``submit`` refuses, naming the row and the column, what it once coerced (a seed ``zero``,
   ``n_demos`` 10.7, ``env_steps`` ``lots``, negative steps or times, ``uses_expert_actions``
-  ``maybe``, an empty name), a missing file and an oversized one; a refusal changes nothing.
+  ``maybe``, an empty name: the table of ``test_bad_rows_are_refused_naming_row_and_reason``
+  in ``tests/test_leaderboard.py``), a missing file and an oversized one; a refusal changes
+  nothing.
 - The record is read strictly: a truncated or corrupt ``leaderboard.csv`` is refused with how
   to restore it from git; versions such as ``1.10`` stay text (curves still match their rows).
 - A modified frozen expert is refused (``tests/test_experts_and_scores.py``).
@@ -86,37 +88,6 @@ def good_results(tmp_path_factory):
 
 def _raw(path) -> pd.DataFrame:
     return pd.read_csv(path, dtype=str, keep_default_na=False)
-
-
-@pytest.mark.parametrize(
-    "column, value, reason",
-    [
-        ("seed", "zero", "column seed: 'zero' is not an integer"),
-        ("n_demos", "10.7", "column n_demos: '10.7' is not an integer"),
-        ("env_steps", "lots", "column env_steps: 'lots' is not an integer"),
-        ("env_steps", "-5", "env_steps -5 is negative"),
-        ("wall_time_s", "-1.0", "wall_time_s -1.0 is negative"),
-        ("mean_return", "", "column mean_return: '' is not a finite number"),
-        ("mean_return", "inf", "column mean_return: 'inf' is not a finite number"),
-        ("normalized_score", "high", "column normalized_score: 'high' is not a finite number"),
-        ("uses_expert_actions", "maybe", "'maybe' is not True or False"),
-        ("agent", "", "agent name '' is not allowed"),
-        ("agent", "=1+1", "agent name '=1\\+1' is not allowed"),
-        ("agent_version", "", "agent version '' is not allowed"),
-        ("budget", "999", "budget 999 and eval_episodes 10 are not the protocol's"),
-    ],
-)
-def test_submit_refuses_bad_cells_naming_row_and_column(tmp_path, good_results, column, value, reason):
-    frame = _raw(good_results)
-    frame.loc[1, column] = value
-    bad = tmp_path / "bad.csv"
-    frame.to_csv(bad, index=False)
-    board = tmp_path / "leaderboard.csv"
-    write_results(board, read_results(good_results).iloc[:1])
-    before = board.read_bytes()
-    with pytest.raises(ResultsError, match=f"row 3.*{reason}"):
-        submit(bad, board)
-    assert board.read_bytes() == before, "a refused submission changes nothing"
 
 
 def test_submit_refuses_a_missing_an_empty_a_folder_and_an_oversized_file(tmp_path, good_results, monkeypatch, capsys):

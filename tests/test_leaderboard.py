@@ -88,17 +88,31 @@ def test_submit_merges_and_is_idempotent(tmp_path, results_file):
         ("mean_return", 1e6, "does not match its mean_return"),
         ("status", "failed", "only finished runs"),
         ("env_steps", 10**9, "exceed the budget"),
+        # values a lenient reader would coerce or accept (issue 14.4): refused, naming the column
+        ("seed", "zero", "column seed: 'zero' is not an integer"),
+        ("n_demos", "10.7", "column n_demos: '10.7' is not an integer"),
+        ("env_steps", "lots", "column env_steps: 'lots' is not an integer"),
+        ("env_steps", "-5", "env_steps -5 is negative"),
+        ("wall_time_s", "-1.0", "wall_time_s -1.0 is negative"),
+        ("mean_return", "", "column mean_return: '' is not a finite number"),
+        ("mean_return", "inf", "column mean_return: 'inf' is not a finite number"),
+        ("normalized_score", "high", "column normalized_score: 'high' is not a finite number"),
+        ("uses_expert_actions", "maybe", "'maybe' is not True or False"),
+        ("agent", "", "agent name '' is not allowed"),
+        ("agent", "=1+1", "agent name '=1\\+1' is not allowed"),
+        ("agent_version", "", "agent version '' is not allowed"),
+        ("budget", "999", "budget 999 and eval_episodes 10 are not the protocol's"),
     ],
 )
 def test_bad_rows_are_refused_naming_row_and_reason(tmp_path, results_file, column, value, reason):
-    frame = read_results(results_file)
-    frame.loc[1, column] = value
+    frame = pd.read_csv(results_file, dtype=str, keep_default_na=False)  # as text: what a hand-edited file holds
+    frame.loc[1, column] = str(value)
     bad = tmp_path / "bad.csv"
     frame.to_csv(bad, index=False)
     board = tmp_path / "leaderboard.csv"
     write_results(board, read_results(results_file).iloc[:1])
     before = board.read_bytes()
-    with pytest.raises(ResultsError, match=f"row 3 .*{reason}"):
+    with pytest.raises(ResultsError, match=f"row 3.*{reason}"):
         submit(bad, board)
     assert board.read_bytes() == before, "a refused submission changes nothing"
 
