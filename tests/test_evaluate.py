@@ -358,3 +358,13 @@ def test_ambiguous_or_unknown_task_spellings_are_refused_with_the_choices(spelli
 
     with pytest.raises(argparse.ArgumentTypeError, match=message):
         task_name(spelling)
+
+
+def test_each_run_is_evaluated_on_its_own_seeds_episodes():
+    from ifo_bench.rollout import policy_returns
+
+    protocol = get_protocol("quick")
+    rows = [run_one("expert", "quick", TASK, 10, seed) for seed in (0, 1)]
+    assert rows[0]["mean_return"] != rows[1]["mean_return"], "two seeds, two sets of evaluation episodes"
+    expected = policy_returns(TASK, ifo_bench.load_expert(TASK), protocol.eval_seeds(1))
+    assert rows[1]["mean_return"] == pytest.approx(sum(expected) / len(expected))
