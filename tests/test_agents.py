@@ -250,6 +250,24 @@ def test_the_adversarial_reward_is_positive_and_ranks_expert_like_transitions_fi
     assert expert_like.min() > imitator_like.max()
 
 
+@pytest.mark.parametrize("algorithm", ["trpo", "ppo"])
+def test_a_policy_update_makes_the_better_actions_more_likely(algorithm):
+    batch, _ = _batch()
+    cfg = rl_config(algorithm=algorithm, policy_hidden=[16], value_hidden=[16], n_envs=2, steps_per_iteration=400,
+                    gamma=0.0, gae_lambda=0.0, normalize_rewards=False)  # advantage = reward - V(s): per action
+    optimizer = PolicyOptimizer(OBS_DIM, 1, cfg)
+    actions = batch.flat("actions")
+    rewards = -np.abs(actions[:, 0]).reshape(batch.env_rewards.shape)  # small forces are better
+    obs, acts = torch.as_tensor(batch.flat("obs")), torch.as_tensor(actions)
+    best, worst = np.argsort(rewards.reshape(-1))[-40:], np.argsort(rewards.reshape(-1))[:40]
+    with torch.no_grad():
+        before = optimizer.policy.log_prob(obs, acts)
+    optimizer.update(batch, rewards, torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        change = optimizer.policy.log_prob(obs, acts) - before
+    assert change[best].mean() > change[worst].mean()
+
+
 def test_a_trpo_step_that_would_overshoot_the_kl_limit_is_cut_back():
     batch, _ = _batch()
     # a large limit: the quadratic model of the KL under-estimates the real one (the std's
