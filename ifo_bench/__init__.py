@@ -1,6 +1,6 @@
 """ifo-bench: the benchmark for imitation from observation (GAIfO, Torabi et al., 2019)."""
 
-from ifo_bench.envs import ENV_IDS, TASKS, env_id, make, register_envs
+from ifo_bench.envs import ENV_IDS, TASKS, env_id, get_env_id, make, register_envs
 
 __version__ = "0.1.0"
 
@@ -30,6 +30,7 @@ __all__ = [
     "Trajectory",
     "__version__",
     "env_id",
+    "get_env_id",
     "load_demos",
     "load_expert",
     "make",

@@ -130,10 +130,12 @@ class TrainContext:
 
     @property
     def steps_used(self) -> int:
+        """Env steps taken so far by this run's budgeted envs."""
         return self._counter.used
 
     @property
     def steps_left(self) -> int:
+        """Env steps the run may still take; a step beyond raises :class:`BudgetExceeded`."""
         return self._counter.budget - self._counter.used
 
     def record_progress(self, **metrics: float) -> None:
@@ -207,10 +209,20 @@ def _from_file(path: Path):
     return _instantiate(classes[0], f"{path}:{classes[0].__name__}")
 
 
-def resolve_agent(spec: str):
-    """Turn ``spec`` (entry-point name, ``module:Class`` or ``path/to/agent.py``) into an agent.
+def resolve_agent(spec: str) -> Agent:
+    """Turn an agent spec into an agent instance.
 
-    An unknown name raises ``LookupError`` listing the available agents.
+    Args:
+        spec: an entry-point name (``ifo-bench agents`` lists them), ``module:Class`` (or
+            ``module:object``), or ``path/to/agent.py`` (one agent class, or an ``AGENT``).
+
+    Returns:
+        The agent, its ``name`` and ``version`` checked.
+
+    Raises:
+        LookupError: an unknown name or attribute (the message lists what there is).
+        FileNotFoundError: a ``.py`` path that does not exist.
+        ValueError: a file with no or several agent classes, or a bad name or version.
     """
     available = registered_agents()
     if spec in available:

@@ -80,7 +80,7 @@ def cmd_demos_verify(args: argparse.Namespace) -> int:
     for task in args.task or list(ifo_bench.TASKS):
         try:
             arrays = verify_task(task)
-            verify_expert(ifo_bench.env_id(task))
+            verify_expert(ifo_bench.get_env_id(task))
             manifest = read_manifest(task)
             (digest,) = manifest["files"].values()
             row = [task, str(len(arrays["episode_lengths"])), f"{np.mean(manifest['returns']):.1f}", digest[:16], "ok"]
@@ -119,15 +119,16 @@ def cmd_demos_export_minari(args: argparse.Namespace) -> int:
     from ifo_bench.demos import DemoIntegrityError
     from ifo_bench.minari_export import export_minari
 
-    env_id_ = ifo_bench.env_id(args.task, args.obs)
+    env_id = ifo_bench.get_env_id(args.task, args.obs)
     try:
-        dataset = export_minari(env_id_, args.dataset_id, Path(args.path) if args.path else None, args.episodes)
+        dataset = export_minari(env_id, dataset_id=args.dataset_id, datasets_path=Path(args.path) if args.path else None,
+                                n=args.episodes)
     # no extra; the id exists already or a bad --episodes; no frozen references; demos missing or tampered
     except (ImportError, ValueError, LookupError, DemoIntegrityError) as exc:
         console.print(f"[red]{escape(str(exc))}[/red]")
         return 1
     console.print(
-        f"{env_id_}: wrote Minari dataset {dataset.spec.dataset_id} ({dataset.total_episodes} episodes, "
+        f"{env_id}: wrote Minari dataset {dataset.spec.dataset_id} ({dataset.total_episodes} episodes, "
         f"{dataset.total_steps} steps) to {dataset.spec.data_path}; load it with "
         f"minari.load_dataset({dataset.spec.dataset_id!r})"
     )
@@ -246,14 +247,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     except (LookupError, FileNotFoundError, TypeError, ValueError, ImportError) as exc:
         console.print(f"[red]{escape(str(exc))}[/red]")
         return 2
-    env_ids = [ifo_bench.env_id(t, args.obs) for t in args.tasks] if args.tasks else None
+    env_ids = [ifo_bench.get_env_id(t, args.obs) for t in args.tasks] if args.tasks else None
     try:
         runs = protocol.runs(env_ids, args.demos, args.seeds)
     except ValueError as exc:
         console.print(f"[red]{escape(str(exc))}[/red]")
         return 2
     output = Path(args.output or f"results/{agent.name}-{protocol.name}.csv")
-    todo = pending_runs(output, agent, protocol.name, runs, args.retry_failed)
+    todo = pending_runs(output, agent, protocol.name, runs, retry_failed=args.retry_failed)
     recorded_failed = len(pending_runs(output, agent, protocol.name, runs, retry_failed=True)) - len(todo)
     console.print(
         f"{agent.name} {agent.version}: {len(runs)} runs of the {protocol.name} protocol, "
@@ -374,11 +375,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     tasks = sub.add_parser("tasks", help="list the registered tasks; --rollout runs a random episode in each")
     tasks.add_argument("--rollout", action="store_true", help="run one seeded random-policy episode per env")
-    tasks.add_argument("--seed", type=int, default=0)
+    tasks.add_argument("--seed", type=int, default=0, help="with --rollout: the reset and action seed (default: 0)")
     tasks.set_defaults(func=cmd_tasks)
 
     demos = sub.add_parser("demos", help="check or rebuild the frozen demonstrations")
-    demos_sub = demos.add_subparsers(dest="demos_command", metavar="ACTION", required=True)
+    demos_sub = demos.add_subparsers(dest="demos_command", required=True)
     verify = demos_sub.add_parser("verify", help="check every demo file against its manifest (sha256)")
     verify.add_argument("--tasks", "--task", dest="task", nargs="+", type=task_name, metavar="TASK",
                         help="tasks to check (default: all)")
@@ -387,7 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
         "regenerate",
         help="re-roll the frozen expert with the recorded seeds and compare with the shipped demos",
     )
-    regen.add_argument("--tasks", "--task", dest="task", nargs="+", required=True, type=task_name, metavar="TASK")
+    regen.add_argument("--tasks", "--task", dest="task", nargs="+", required=True, type=task_name, metavar="TASK",
+                       help="tasks whose demos to re-roll")
     regen.add_argument("--episodes", type=int, help="how many of the recorded seeds (default: all 50)")
     regen.add_argument("--out", help="folder for the new files (default: a temporary folder)")
     regen.add_argument("--write", action="store_true", help="overwrite the shipped files instead of comparing")
@@ -395,26 +397,33 @@ def build_parser() -> argparse.ArgumentParser:
     export = demos_sub.add_parser(
         "export-minari", help="write a task's frozen demos as a Minari dataset (needs the minari extra)"
     )
-    export.add_argument("--tasks", "--task", dest="task", required=True, type=task_name, metavar="TASK")
-    export.add_argument("--obs", choices=["state", "pixels"], default="state")
+    export.add_argument("--tasks", "--task", dest="task", required=True, type=task_name, metavar="TASK",
+                        help="the task whose demos to export")
+    export.add_argument("--obs", choices=["state", "pixels"], default="state",
+                        help="observations of the low-dim or the pixel variant (default: state)")
     export.add_argument("--episodes", type=int, help="the first N demos (default: all 50)")
-    export.add_argument("--dataset-id", help="default: ifo_bench/<task>[-pixels]/expert-v0")
+    export.add_argument("--dataset-id", help="the Minari dataset id (default: ifo_bench/<task>[-pixels]/expert-v0)")
     export.add_argument("--path", help="Minari datasets folder (default: $MINARI_DATASETS_PATH or ~/.minari/datasets)")
     export.set_defaults(func=cmd_demos_export_minari)
 
     refs = sub.add_parser("references", help="show or recompute the random and expert reference returns")
-    refs.add_argument("action", choices=["show", "compute"])
-    refs.add_argument("--tasks", "--task", dest="task", nargs="+", default=list(ifo_bench.TASKS), type=task_name,
-                      metavar="TASK")
-    refs.add_argument("--which", nargs="+", default=["random", "expert"], choices=["random", "expert"])
-    refs.set_defaults(func=cmd_references)
+    refs_sub = refs.add_subparsers(dest="references_command", required=True)
+    show = refs_sub.add_parser("show", help="print the frozen reference returns and the commands that made them")
+    show.set_defaults(func=cmd_references, action="show")
+    compute = refs_sub.add_parser("compute", help="re-measure reference returns and write them to the package data")
+    compute.add_argument("--tasks", "--task", dest="task", nargs="+", default=list(ifo_bench.TASKS), type=task_name,
+                         metavar="TASK", help="tasks to measure (default: all)")
+    compute.add_argument("--which", nargs="+", default=["random", "expert"], choices=["random", "expert"],
+                         help="which references (default: both)")
+    compute.set_defaults(func=cmd_references, action="compute")
 
     agents = sub.add_parser("agents", help="list the agents available by name")
     agents.set_defaults(func=cmd_agents)
 
     evaluate = sub.add_parser("evaluate", help="run the protocol for an agent and write one CSV row per run")
     evaluate.add_argument("agent", help="an agent name (see ifo-bench agents), module:Class, or path/to/agent.py")
-    evaluate.add_argument("--protocol", default="quick", choices=list(PROTOCOLS))
+    evaluate.add_argument("--protocol", default="quick", choices=list(PROTOCOLS),
+                          help="which protocol's runs (default: quick; see docs/protocol.md)")
     evaluate.add_argument("--tasks", "--task", nargs="+", type=task_name, metavar="TASK",
                           help="restrict to these tasks (any case, the full id, or a unique start: hopper, walker)")
     evaluate.add_argument("--obs", choices=["state", "pixels"], default="state", help="with --tasks: which variant")
@@ -422,7 +431,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--seeds", nargs="+", type=int, help="restrict to these seeds")
     evaluate.add_argument("--output", help="results CSV (default: results/<agent>-<protocol>.csv); re-running resumes")
     evaluate.add_argument("--workers", type=int, default=1, help="local worker processes")
-    evaluate.add_argument("--backend", choices=["local", "ray"], default="local")
+    evaluate.add_argument("--backend", choices=["local", "ray"], default="local",
+                          help="local processes, or a Ray cluster (the ray extra); default: local")
     evaluate.add_argument("--address", help="Ray cluster address (with --backend ray; default: start a local one)")
     evaluate.add_argument("--retry-failed", action="store_true", help="re-run runs recorded as failed")
     evaluate.add_argument("--time-limit", type=float, metavar="SECONDS",
@@ -438,7 +448,7 @@ def build_parser() -> argparse.ArgumentParser:
     board.set_defaults(func=cmd_leaderboard)
 
     submit = sub.add_parser("submit", help="validate a results CSV and merge it into the leaderboard")
-    submit.add_argument("results")
+    submit.add_argument("results", help="a results CSV written by ifo-bench evaluate")
     submit.add_argument("--leaderboard", metavar="CSV", help="the record (default: the checkout's leaderboard/leaderboard.csv)")
     submit.set_defaults(func=cmd_submit)
     return parser

@@ -28,7 +28,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from ifo_bench.envs.registration import TASKS, env_id, obs_type_of, task_of
+from ifo_bench.envs.registration import TASKS, get_env_id, obs_type_of, task_of
 from ifo_bench.fileio import atomic_write_bytes, atomic_write_json, deterministic_npz_bytes, sha256_of
 from ifo_bench.rollout import run_episode
 
@@ -170,25 +170,42 @@ def stack_frames(frames: np.ndarray, k: int) -> np.ndarray:
     return np.stack([padded[i : i + len(frames)] for i in range(k)], axis=1)
 
 
-def load_demos(env_id_: str, n: int | None = None, with_actions: bool = False, directory: Path | None = None):
-    """The first ``n`` (default: all) frozen demonstrations of ``env_id_``, state-only.
+def load_demos(
+    env_id: str, n: int | None = None, *, with_actions: bool = False, directory: Path | None = None
+) -> list[Trajectory]:
+    """The first ``n`` frozen expert demonstrations of a task, state-only.
 
     A pixel id gives the same episodes with observations re-rendered from the stored
-    simulator states as ``(T+1, 4, 64, 64)`` frame stacks, identical to what the pixel env
-    shows. ``with_actions=True`` adds the expert's actions: only agents that the paper
-    gives actions (GAIL) may ask for them.
+    simulator states as frame stacks, identical to what the pixel env shows.
+
+    Args:
+        env_id: an ifo-bench id, e.g. ``"IfO/Hopper-v0"`` or ``"IfO/Hopper-pixels-v0"``.
+        n: how many demonstrations, from the first (default: all 50).
+        with_actions: also return the expert's actions; only agents that the paper gives
+            actions (GAIL) may ask for them.
+        directory: a folder of demo files to read instead of the shipped ones.
+
+    Returns:
+        ``n`` trajectories; each has ``observations`` of shape ``(T+1, obs_dim)`` (pixels:
+        ``(T+1, 4, 64, 64)`` ``uint8``), ``rewards`` ``(T,)`` and, with actions,
+        ``actions`` ``(T, action_dim)``.
+
+    Raises:
+        ValueError: an id that is not ifo-bench's, or ``n`` outside 1..50.
+        DemoIntegrityError: a demo file that is missing, corrupt or does not match its
+            manifest; the message says how to restore it.
     """
-    task = task_of(env_id_)
+    task = task_of(env_id)
     manifest = read_manifest(task, directory)
     arrays = verify_task(task, directory)
     available = len(arrays["episode_lengths"])
     if n is None:
         n = available
     if not 1 <= n <= available:
-        raise ValueError(f"{env_id_} has {available} demonstrations; asked for n={n}")
+        raise ValueError(f"{env_id} has {available} demonstrations; asked for n={n}")
     renderer = None
-    if obs_type_of(env_id_) == "pixels":
-        renderer = gym.make(env_id_).unwrapped
+    if obs_type_of(env_id) == "pixels":
+        renderer = gym.make(env_id).unwrapped
     trajectories = []
     for e, obs_slice, step_slice in _split(arrays):
         if e >= n:
@@ -217,8 +234,8 @@ def record_demos(task: str, n_episodes: int = N_DEMOS) -> tuple[dict[str, np.nda
     """Roll out the frozen expert for the recorded seeds; returns the arrays and episodes."""
     from ifo_bench.experts import load_expert
 
-    env = gym.make(env_id(task))
-    expert = load_expert(env_id(task), verify=False)  # the demos' manifest is what records its hash
+    env = gym.make(get_env_id(task))
+    expert = load_expert(get_env_id(task), verify=False)  # the demos' manifest is what records its hash
     episodes = [run_episode(env, expert, DEMO_SEED_BASE + i, record=True) for i in range(n_episodes)]
     env.close()
     arrays = {
@@ -251,14 +268,14 @@ def write_demos(task: str, n_episodes: int = N_DEMOS, directory: Path | None = N
     manifest = {
         "format_version": FORMAT_VERSION,
         "task": task,
-        "env_id": env_id(task),
+        "env_id": get_env_id(task),
         "episodes": n_episodes,
         "seeds": [ep.seed for ep in episodes],
         "lengths": [ep.length for ep in episodes],
         "returns": [ep.episode_return for ep in episodes],
         "expert": {
-            "file": f"ifo_bench/data/experts/{expert_path(env_id(task)).name}",
-            "sha256": expert_sha256(env_id(task)),
+            "file": f"ifo_bench/data/experts/{expert_path(get_env_id(task)).name}",
+            "sha256": expert_sha256(get_env_id(task)),
         },
         "command": f"ifo-bench demos regenerate --task {task} --episodes {n_episodes} --write",
         "versions": _versions(),

@@ -25,10 +25,10 @@ import numpy as np
 import pandas as pd
 
 import ifo_bench
-from ifo_bench.agent import BudgetExceeded, TrainContext, resolve_agent
+from ifo_bench.agent import Agent, BudgetExceeded, TrainContext, resolve_agent
 from ifo_bench.envs import ledger
 from ifo_bench.envs.bullet_env import BulletEnv
-from ifo_bench.curves import append_point, write_curve
+from ifo_bench.curves import append_point, partial_curve_path, write_curve
 from ifo_bench.demos import load_demos
 from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.protocol import get_protocol
@@ -79,12 +79,20 @@ def _base_row(agent: str, version: str, protocol_name: str, env_id: str, n_demos
     }
 
 
-def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed: int,
+def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed: int, *,
             on_progress: Callable[[dict], None] | None = None) -> dict:
-    """Train and evaluate one run; never raises: a failure is a row with ``status="failed"``.
+    """Train and evaluate one run, in this process.
 
-    The row's ``_progress`` holds the agent's learning-curve points (not a CSV column);
-    ``on_progress`` gets each point as the agent records it.
+    Args:
+        agent_spec: as for :func:`~ifo_bench.agent.resolve_agent`.
+        protocol_name: a key of :data:`~ifo_bench.protocol.PROTOCOLS`.
+        env_id: the task's id; n_demos, seed: the run's demo count and seed.
+        on_progress: called with each learning-curve point as the agent records it.
+
+    Returns:
+        The results row (:data:`~ifo_bench.results.COLUMNS`); its ``_progress`` holds the
+        learning-curve points (not a CSV column). Never raises: a failure is a row with
+        ``status="failed"`` and the error.
     """
     protocol = get_protocol(protocol_name)
     row = _base_row(agent_spec, "", protocol_name, env_id, n_demos, seed)
@@ -139,7 +147,8 @@ def run_key(agent_name: str, agent_version: str, protocol: str, env_id: str, n_d
     return (agent_name, str(agent_version), protocol, env_id, int(n_demos), int(seed))
 
 
-def pending_runs(output: Path, agent, protocol_name: str, runs, retry_failed: bool = False) -> list:
+def pending_runs(output: Path, agent: Agent, protocol_name: str, runs: list[tuple[str, int, int]], *,
+                 retry_failed: bool = False) -> list[tuple[str, int, int]]:
     """The runs of ``runs`` that still need running: not finished (``failed`` counts as
     finished unless ``retry_failed``) and not claimed by a live process."""
     frame = read_results(output)
@@ -166,6 +175,21 @@ def sweep(
 ) -> pd.DataFrame:
     """Run every ``(env_id, n_demos, seed)`` in ``runs`` and write each row to ``output``.
 
+    Args:
+        agent_spec: as for :func:`~ifo_bench.agent.resolve_agent`.
+        protocol_name: a key of :data:`~ifo_bench.protocol.PROTOCOLS`.
+        runs: the runs, e.g. from :meth:`Protocol.runs <ifo_bench.protocol.Protocol.runs>`.
+        output: the results CSV; rows are added to it (atomically, one per finished run).
+        workers: local processes running at once.
+        backend: ``"local"`` or ``"ray"``.
+        address: the Ray cluster (``backend="ray"``; default: start a local one).
+        on_row: called with each finished row.
+        time_limit_s: a run's wall-clock limit (local backend).
+        on_progress: called with ``((env_id, n_demos, seed), point)`` per curve point.
+
+    Returns:
+        Every row of ``output`` after the sweep (earlier runs included).
+
     ``backend="local"``: each run in a process of its own, ``workers`` at a time, stopped
     after ``time_limit_s`` (default: the protocol's :meth:`~ifo_bench.protocol.Protocol.time_limit_s`);
     a run that crashes its process (``os._exit``, a segfault, the OOM killer), hangs or
@@ -184,7 +208,10 @@ def sweep(
     def claimed(queue):
         """The next runs of ``queue`` that this process claims (others are skipped)."""
         for env_id, n_demos, seed in queue:
-            if claim_run(output, _base_row(agent.name, str(agent.version), protocol_name, env_id, n_demos, seed)):
+            base = _base_row(agent.name, str(agent.version), protocol_name, env_id, n_demos, seed)
+            if claim_run(output, base):
+                # a partial curve left by an earlier, killed attempt is not this attempt's
+                partial_curve_path(output, base).unlink(missing_ok=True)
                 yield (agent_spec, protocol_name, env_id, n_demos, seed)
             else:
                 log.warning("%s demos=%s seed=%s: finished or claimed by another process; skipped",

@@ -85,9 +85,21 @@ def verify_expert(env_id: str) -> None:
 
 
 def load_expert(env_id: str, *, verify: bool = True) -> ExpertPolicy:
-    """The frozen expert of ``env_id``'s task (a pixel id gives its task's expert), after
-    checking its sha256 against the demo manifest (:func:`verify_expert`). ``verify=False``
-    is for the steps that make a new expert's manifest: exporting it and recording its demos."""
+    """The frozen expert of a task, after checking its file against the demo manifest.
+
+    Args:
+        env_id: an ifo-bench id; a pixel id gives its task's (low-dim) expert.
+        verify: check the file's sha256 (:func:`verify_expert`); ``False`` only for the
+            steps that make a new expert's manifest (exporting it, recording its demos).
+
+    Returns:
+        A deterministic torch policy; call it on a low-dim observation ``(obs_dim,)`` to get
+        an action ``(action_dim,)`` (``numpy`` in, ``numpy`` out).
+
+    Raises:
+        FileNotFoundError: no expert file for the task (the message says how to make one).
+        ExpertIntegrityError: the file does not match the manifest's sha256.
+    """
     path = expert_path(env_id)
     if not path.exists():
         raise FileNotFoundError(

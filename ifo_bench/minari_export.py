@@ -15,19 +15,23 @@ import tempfile
 import warnings
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ifo_bench import __version__
 from ifo_bench.demos import load_demos, read_manifest
 from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.references import reference_returns
 
+if TYPE_CHECKING:
+    import minari
+
 NAMESPACE = "ifo_bench"
 
 
-def default_dataset_id(env_id_: str) -> str:
+def default_dataset_id(env_id: str) -> str:
     """``ifo_bench/<task>[-pixels]/expert-v0``: Minari's ``namespace/env_name/dataset-vN``."""
-    suffix = "-pixels" if obs_type_of(env_id_) == "pixels" else ""
-    return f"{NAMESPACE}/{task_of(env_id_)}{suffix}/expert-v0"
+    suffix = "-pixels" if obs_type_of(env_id) == "pixels" else ""
+    return f"{NAMESPACE}/{task_of(env_id)}{suffix}/expert-v0"
 
 
 @contextmanager
@@ -57,14 +61,26 @@ def _move_into(staging: Path, root: Path, dataset_id: str) -> None:
     os.rename(staging / dataset_id, root / dataset_id)
 
 
-def export_minari(env_id_: str, dataset_id: str | None = None, datasets_path: Path | None = None,
-                  n: int | None = None, demo_dir: Path | None = None):
-    """Write ``env_id_``'s first ``n`` (default: all) frozen demos as a Minari dataset.
+def export_minari(env_id: str, *, dataset_id: str | None = None, datasets_path: Path | None = None,
+                  n: int | None = None, demo_dir: Path | None = None) -> minari.MinariDataset:
+    """Write a task's frozen demos as a Minari dataset.
 
-    ``datasets_path`` defaults to Minari's own (``MINARI_DATASETS_PATH`` or
-    ``~/.minari/datasets``); ``demo_dir`` the demo folder (default: the package's, verified
-    as by :func:`ifo_bench.load_demos`). Returns the :class:`minari.MinariDataset`. An existing
-    dataset id is refused (``ValueError``), not overwritten: delete it or pass another ``dataset_id``.
+    Args:
+        env_id: an ifo-bench id (a pixel id exports the re-rendered frames).
+        dataset_id: the dataset's id (default: ``ifo_bench/<task>[-pixels]/expert-v0``).
+        datasets_path: Minari's datasets folder (default: ``MINARI_DATASETS_PATH`` or
+            ``~/.minari/datasets``).
+        n: the first ``n`` demos (default: all).
+        demo_dir: the demo folder (default: the package's, verified as by
+            :func:`ifo_bench.load_demos`).
+
+    Returns:
+        The written :class:`minari.MinariDataset`.
+
+    Raises:
+        ImportError: the ``minari`` extra is not installed.
+        ValueError: the dataset id exists already (it is not overwritten: delete it or pass
+            another ``dataset_id``), or ``n`` is out of range.
     """
     try:
         import minari
@@ -72,9 +88,9 @@ def export_minari(env_id_: str, dataset_id: str | None = None, datasets_path: Pa
     except ImportError:
         raise ImportError('the Minari export needs the minari extra: pip install "ifo-bench[minari]"') from None
 
-    task = task_of(env_id_)
+    task = task_of(env_id)
     manifest = read_manifest(task, demo_dir)
-    random_return, expert_return = reference_returns(env_id_)
+    random_return, expert_return = reference_returns(env_id)
     episodes = [
         EpisodeBuffer(
             id=i, seed=demo.seed, observations=demo.observations, actions=demo.actions,
@@ -82,9 +98,9 @@ def export_minari(env_id_: str, dataset_id: str | None = None, datasets_path: Pa
             terminations=[False] * (len(demo) - 1) + [demo.terminated],
             truncations=[False] * (len(demo) - 1) + [demo.truncated],
         )
-        for i, demo in enumerate(load_demos(env_id_, n=n, with_actions=True, directory=demo_dir))
+        for i, demo in enumerate(load_demos(env_id, n=n, with_actions=True, directory=demo_dir))
     ]
-    dataset_id = dataset_id or default_dataset_id(env_id_)
+    dataset_id = dataset_id or default_dataset_id(env_id)
     root = Path(datasets_path).resolve() if datasets_path else minari.storage.get_dataset_path().resolve()
     if (root / dataset_id).exists():
         raise ValueError(f"a Minari dataset {dataset_id} exists already in {root}; delete it or pass another dataset id")
@@ -97,15 +113,15 @@ def export_minari(env_id_: str, dataset_id: str | None = None, datasets_path: Pa
             minari.create_dataset_from_buffers(
                 dataset_id=dataset_id,
                 buffer=episodes,
-                env=env_id_,
-                eval_env=env_id_,
+                env=env_id,
+                eval_env=env_id,
                 algorithm_name=f"ifo-bench frozen expert (sha256 {manifest['expert']['sha256'][:16]})",
                 author="ifo-bench",
                 code_permalink=f"ifo-bench demos regenerate: {manifest['command']}",
                 ref_min_score=random_return,
                 ref_max_score=expert_return,
                 description=(
-                    f"The {len(episodes)} frozen expert demonstrations of {env_id_} shipped with ifo-bench "
+                    f"The {len(episodes)} frozen expert demonstrations of {env_id} shipped with ifo-bench "
                     f"{__version__} (reset seeds {episodes[0].seed}-{episodes[-1].seed}). State-only imitation "
                     "methods must not read the actions; ref_min_score / ref_max_score are the frozen random and "
                     "expert returns of ifo_bench.normalized_score."

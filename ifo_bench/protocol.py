@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from ifo_bench.envs.registration import TASKS, env_id, obs_type_of, task_of
+from ifo_bench.envs.registration import TASKS, get_env_id, obs_type_of, task_of
 
 EVAL_SEED_BASE = 1_000_000
 
@@ -48,16 +48,16 @@ class Protocol:
     budget_factor: int = 1  # over STEP_BUDGETS
     on_leaderboard: bool = True  # False: a diagnostic whose rows submit refuses
 
-    def budget(self, env_id_: str) -> int:
-        factor = self.pixel_budget_factor if obs_type_of(env_id_) == "pixels" else 1
-        return STEP_BUDGETS[task_of(env_id_)] * factor * self.budget_factor
+    def budget(self, env_id: str) -> int:
+        factor = self.pixel_budget_factor if obs_type_of(env_id) == "pixels" else 1
+        return STEP_BUDGETS[task_of(env_id)] * factor * self.budget_factor
 
-    def time_limit_s(self, env_id_: str) -> float:
+    def time_limit_s(self, env_id: str) -> float:
         """A run's wall-clock limit: generous (10 minutes plus one second per 100 budgeted
         env steps: 2.9 hours for 1M steps, about 20x what the reference agents need on one
         core), so that only a hung or runaway run meets it; ``ifo-bench evaluate
         --time-limit`` overrides it."""
-        return 600.0 + self.budget(env_id_) / 100
+        return 600.0 + self.budget(env_id) / 100
 
     def eval_seeds(self, seed: int) -> list[int]:
         return [EVAL_SEED_BASE + 1000 * seed + i for i in range(self.eval_episodes)]
@@ -81,7 +81,7 @@ class Protocol:
         ]
 
 
-LOW_DIM = tuple(env_id(t) for t in TASKS)
+LOW_DIM = tuple(get_env_id(t) for t in TASKS)
 #: Seeds for choosing hyperparameters; no leaderboard protocol uses them.
 TUNING_SEEDS = (100, 101, 102, 103, 104)
 QUICK = Protocol("quick", env_ids=LOW_DIM, demo_counts=(10,), seeds=(0, 1, 2))
@@ -89,12 +89,12 @@ PROTOCOLS = {
     "quick": QUICK,
     "full": Protocol(
         "full",
-        env_ids=LOW_DIM + tuple(env_id(t, "pixels") for t in TASKS),
+        env_ids=LOW_DIM + tuple(get_env_id(t, "pixels") for t in TASKS),
         demo_counts=(1, 5, 10, 25),
         seeds=tuple(range(10)),
     ),
     # quick's walker runs, derived from it so that demos, seeds and evaluation stay the same
-    "long": replace(QUICK, name="long", env_ids=(env_id("Hopper"), env_id("Walker2D")), budget_factor=3,
+    "long": replace(QUICK, name="long", env_ids=(get_env_id("Hopper"), get_env_id("Walker2D")), budget_factor=3,
                     on_leaderboard=False),
     "tune": replace(QUICK, name="tune", seeds=TUNING_SEEDS, on_leaderboard=False),
 }

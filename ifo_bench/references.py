@@ -15,8 +15,9 @@ from typing import Iterable
 
 import gymnasium as gym
 import numpy as np
+from numpy.typing import ArrayLike
 
-from ifo_bench.envs.registration import TASKS, env_id, task_of
+from ifo_bench.envs.registration import TASKS, get_env_id, task_of
 from ifo_bench.fileio import atomic_write_json
 from ifo_bench.rollout import UniformRandomPolicy, policy_returns, run_episode
 
@@ -29,7 +30,7 @@ REFERENCES_PATH = Path(str(resources.files("ifo_bench"))) / "data" / "references
 def random_returns(task: str, seeds: Iterable[int] = RANDOM_SEEDS) -> list[float]:
     """Returns of uniform random actions, one episode per seed (the action generator is
     seeded with the episode's seed too)."""
-    env = gym.make(env_id(task))
+    env = gym.make(get_env_id(task))
     dim = env.action_space.shape[0]
     returns = [run_episode(env, UniformRandomPolicy(dim, seed), seed).episode_return for seed in seeds]
     env.close()
@@ -40,7 +41,7 @@ def expert_returns(task: str, seeds: Iterable[int] = EXPERT_EVAL_SEEDS) -> list[
     """Returns of the frozen expert, deterministic, one episode per seed."""
     from ifo_bench.experts import load_expert
 
-    return policy_returns(env_id(task), load_expert(env_id(task)), seeds)
+    return policy_returns(get_env_id(task), load_expert(get_env_id(task)), seeds)
 
 
 def load_references() -> dict:
@@ -49,9 +50,22 @@ def load_references() -> dict:
     return json.loads(REFERENCES_PATH.read_text())
 
 
-def reference_returns(env_id_: str) -> tuple[float, float]:
-    """``(random, expert)`` mean returns of ``env_id_``'s task (pixel ids use their task's)."""
-    task = task_of(env_id_)
+def reference_returns(env_id: str) -> tuple[float, float]:
+    """The frozen reference returns that normalized scores are measured against.
+
+    Args:
+        env_id: an ifo-bench id; a pixel id gives its task's returns.
+
+    Returns:
+        ``(random, expert)``: the mean episode returns of the uniform random policy and of
+        the frozen expert.
+
+    Raises:
+        ValueError: an id that is not ifo-bench's.
+        LookupError: no reference recorded for the task (the message gives the command that
+            computes it).
+    """
+    task = task_of(env_id)
     refs = load_references().get(task, {})
     missing = [k for k in ("random", "expert") if k not in refs]
     if missing:
@@ -62,17 +76,26 @@ def reference_returns(env_id_: str) -> tuple[float, float]:
     return refs["random"]["mean"], refs["expert"]["mean"]
 
 
-def normalized_score(env_id_: str, returns) -> float | np.ndarray:
+def normalized_score(env_id: str, returns: float | ArrayLike) -> float | np.ndarray:
     """``(R - R_random) / (R_expert - R_random)``: random = 0, expert = 1, not clipped.
 
-    ``returns`` is one return or an array of them (the result has the same shape).
+    Args:
+        env_id: an ifo-bench id (pixel ids score against their task's references).
+        returns: one episode return, or an array of them.
+
+    Returns:
+        A float for one return, else an array of the same shape.
+
+    Raises:
+        ValueError: an unknown id, no returns, or a non-finite return.
+        LookupError: no reference recorded for the task.
     """
     values = np.asarray(returns, dtype=np.float64)
     if values.size == 0:
-        raise ValueError(f"normalized_score({env_id_!r}, ...) got no returns; pass at least one")
+        raise ValueError(f"normalized_score({env_id!r}, ...) got no returns; pass at least one")
     if not np.isfinite(values).all():
-        raise ValueError(f"normalized_score({env_id_!r}, ...) got a non-finite return: {values.tolist()}")
-    random, expert = reference_returns(env_id_)
+        raise ValueError(f"normalized_score({env_id!r}, ...) got a non-finite return: {values.tolist()}")
+    random, expert = reference_returns(env_id)
     scores = (values - random) / (expert - random)
     return float(scores) if scores.ndim == 0 else scores
 

@@ -38,7 +38,7 @@ _INTEGER_TEXT = re.compile(r"-?[0-9]+")
 _BOOLEANS = {"True": True, "False": False}
 
 
-def read_results(path: Path, strict: bool = False) -> pd.DataFrame:
+def read_results(path: Path, *, strict: bool = False) -> pd.DataFrame:
     """The rows of a results CSV (an empty frame if the file does not exist).
 
     Every column is read as text and then converted explicitly. ``strict=True`` (the

@@ -43,11 +43,18 @@ class UniformRandomPolicy:
         return self.rng.uniform(-1.0, 1.0, size=self.action_dim).astype(np.float32)
 
 
-def run_episode(env: gym.Env, policy: Policy, seed: int, record: bool = False) -> Episode:
+def run_episode(env: gym.Env, policy: Policy, seed: int, *, record: bool = False) -> Episode:
     """Reset ``env`` with ``seed`` and act with ``policy`` until the episode ends.
 
-    With ``record``, every observation, simulator position state (for re-rendering) and
-    action is kept; otherwise only rewards and end flags.
+    Args:
+        env: an ifo-bench env (or a wrapper of one).
+        policy: called on each observation; returns an action in the env's action space.
+        seed: the reset seed.
+        record: keep every observation, simulator position state (for re-rendering) and
+            action; otherwise only rewards, actions and end flags.
+
+    Returns:
+        The episode.
     """
     episode = Episode(seed=seed)
     base = env.unwrapped
@@ -71,7 +78,16 @@ def run_episode(env: gym.Env, policy: Policy, seed: int, record: bool = False) -
 
 
 def policy_returns(env_id: str, policy: Policy, seeds: Iterable[int]) -> list[float]:
-    """Returns of ``policy`` in a fresh ``gym.make(env_id)``, one episode per reset seed."""
+    """Episode returns of a policy, one episode per reset seed, in a fresh env.
+
+    Args:
+        env_id: the id to ``gym.make``.
+        policy: called on each observation.
+        seeds: reset seeds, one episode each.
+
+    Returns:
+        The undiscounted return of each episode, in the order of ``seeds``.
+    """
     env = gym.make(env_id)
     try:
         return [run_episode(env, policy, seed).episode_return for seed in seeds]

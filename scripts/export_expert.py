@@ -50,7 +50,7 @@ def export(task: str, config: str, seed: int, run_dir: Path, checkpoint: str) ->
     prefix = "best_" if checkpoint == "best" else ""
     run_dir = run_dir / run_name(config, seed)
     model = algorithm(load_config(config, task, seed)).load(run_dir / f"{prefix}model.zip", device="cpu")
-    env_id = ifo_bench.env_id(task)
+    env_id = ifo_bench.get_env_id(task)
     norm = VecNormalize.load(str(run_dir / f"{prefix}vecnormalize.pkl"), DummyVecEnv([lambda: gym.make(env_id)]))
     if norm.norm_obs:
         obs_mean, obs_var, clip_obs = norm.obs_rms.mean, norm.obs_rms.var, float(norm.clip_obs)

@@ -57,7 +57,7 @@ def _algo_kwargs(cfg: dict) -> dict:
     if "action_noise_std" in cfg:
         from stable_baselines3.common.noise import NormalActionNoise
 
-        dim = gym.make(ifo_bench.env_id(cfg["task"])).action_space.shape[0]
+        dim = gym.make(ifo_bench.get_env_id(cfg["task"])).action_space.shape[0]
         kwargs["action_noise"] = NormalActionNoise(np.zeros(dim), cfg["action_noise_std"] * np.ones(dim))
     policy_kwargs = dict(cfg.get("policy_kwargs", {}))
     if "activation_fn" in policy_kwargs:
@@ -84,7 +84,7 @@ def algorithm(cfg: dict):
 
 def evaluate(model, venv, task: str, episodes: int, seed: int) -> list[float]:
     """Deterministic returns of ``model`` with frozen observation normalization."""
-    env = gym.make(ifo_bench.env_id(task))
+    env = gym.make(ifo_bench.get_env_id(task))
     returns = []
     for i in range(episodes):
         obs, _ = env.reset(seed=seed + i)
@@ -113,7 +113,7 @@ def _make_or_resume(task: str, cfg: dict, run_dir: Path, timesteps: int):
 
     cls = algorithm(cfg)
     seed = cfg["seed"]
-    venv = make_vec_env(ifo_bench.env_id(task), n_envs=cfg["n_envs"], seed=seed + timesteps)
+    venv = make_vec_env(ifo_bench.get_env_id(task), n_envs=cfg["n_envs"], seed=seed + timesteps)
     if timesteps and (run_dir / "model.zip").exists():
         venv = VecNormalize.load(str(run_dir / "vecnormalize.pkl"), venv)
         # Config changes to these apply to the resumed run (a new buffer_size to a new buffer).

@@ -22,7 +22,7 @@ import tomllib
 from pathlib import Path
 
 from ifo_bench.curves import write_curve
-from ifo_bench.envs.registration import env_id
+from ifo_bench.envs.registration import get_env_id
 from ifo_bench.evaluate import run_one
 from ifo_bench.protocol import TUNING_SEEDS, get_protocol
 from ifo_bench.results import append_row, read_results
@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     TUNING_DIR.mkdir(exist_ok=True)
     settings.write_text(json.dumps(options, indent=1, sort_keys=True) + "\n")
 
-    task_env = env_id(args.task)
+    task_env = get_env_id(args.task)
     done = read_results(output)
     if ((done["env_id"] == task_env) & (done["seed"] == args.seed) & (done["status"] == "ok")).any():
         print(f"{args.label}: {args.task} seed {args.seed} already in {output}")

@@ -25,7 +25,7 @@ SEED = 0
 
 def frame_digests(task: str) -> dict[str, str]:
     """sha256 of ``task``'s pixel observation and RGB render right after ``reset(seed=SEED)``."""
-    env = ifo_bench.make(ifo_bench.env_id(task, "pixels"), render_mode="rgb_array")
+    env = ifo_bench.make(ifo_bench.get_env_id(task, "pixels"), render_mode="rgb_array")
     try:
         obs, _ = env.reset(seed=SEED)
         rgb = env.render()

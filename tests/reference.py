@@ -24,7 +24,7 @@ def make_reference(task: str) -> gym.Env:
 
 def rollout_pair(task: str, seed: int, episodes: int, action_scale: float, max_steps: int = 1000):
     """Yield ``(ours, theirs)`` transition tuples for the same seed and actions."""
-    ours = gym.make(ifo_bench.env_id(task))
+    ours = gym.make(ifo_bench.get_env_id(task))
     theirs = make_reference(task)
     actions = np.random.default_rng(seed + 12345)
     try:

@@ -24,12 +24,12 @@ from ifo_bench_agents.supervised import ClippedOutput, Regressor
 from ifo_bench_agents.tcn import TCNConfig, TimeAlignedReward, fit_embedding, sample_triplets
 from ifo_bench_agents.timing import PhaseTimer
 
-from conftest import SHIPPED_TASKS
+from shipped import SHIPPED_TASKS
 
 REFERENCE_AGENTS = ["gaifo", "gail", "bco", "bco-alpha", "tcn", "gaifo-ppo", "gail-ppo", "gaifo-norm"]
 ENV_ID = "IfO/InvertedDoublePendulum-v0"
 TASK = "InvertedDoublePendulum"
-OBS_DIM = ifo_bench.make(ENV_ID).observation_space.shape[0]
+OBS_DIM = 9  # the double pendulum's (test_envs checks the spaces)
 needs_demos = pytest.mark.skipif(TASK not in SHIPPED_TASKS, reason="the double-pendulum demos are not shipped")
 
 
@@ -135,8 +135,12 @@ def test_conjugate_gradient_solves_a_spd_system():
 
 def _batch(seed=0, steps=200):
     envs = [ifo_bench.make(ENV_ID) for _ in range(2)]
-    policy = GaussianPolicy(envs[0].observation_space.shape[0], 1, [16], "tanh", 0.0, False)
-    return Sampler(envs, seed, PhaseTimer()).collect(policy, steps), policy
+    try:
+        policy = GaussianPolicy(envs[0].observation_space.shape[0], 1, [16], "tanh", 0.0, False)
+        return Sampler(envs, seed, PhaseTimer()).collect(policy, steps), policy
+    finally:
+        for env in envs:
+            env.close()
 
 
 def test_sampler_keeps_true_next_states_and_time_indices():
@@ -180,12 +184,12 @@ def test_discriminator_learns_expert_toward_0_and_rewards_expert_like_data():
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-    assert float(loss) < float(first) / 5
+    assert float(loss.detach()) < float(first.detach()) / 5
     assert logs["d_expert"] < 0.1 and logs["d_imitator"] > 0.9
     reward = torch.nn.functional.softplus(-model.logits(torch.cat([expert[:5], imitator[:5]])))  # -log D
     assert reward[:5].min() > reward[5:].max()
     penalized, _ = discriminator_loss(model, expert, imitator, DiscriminatorConfig(**{**cfg.__dict__, "gradient_penalty": 10.0}))
-    assert float(penalized) > float(loss)
+    assert float(penalized.detach()) > float(loss.detach())
 
 
 def test_discriminator_normalization_counts_expert_and_imitator_data_alike():
@@ -280,10 +284,10 @@ def test_a_trpo_step_that_would_overshoot_the_kl_limit_is_cut_back():
     assert logs["kl"] <= 1.5 * cfg.max_kl
 
 
-def test_bco_infers_the_recorded_expert_actions_from_state_transitions():
+def test_bco_infers_the_recorded_expert_actions_from_state_transitions(make_env):
     # the swing-up: random exploration covers the demos' states and the expert's forces vary
     env_id = "IfO/InvertedPendulumSwingup-v0"
-    env = ifo_bench.make(env_id)
+    env = make_env(env_id)
     experience = _Experience()
     rng = np.random.default_rng(0)
     _explore(env, lambda obs: rng.uniform(-1, 1, 1).astype(np.float32), 20_000, 0, experience, PhaseTimer())
@@ -389,8 +393,9 @@ LEARNING = [
 
 def untrained_policy(name: str, env_id: str) -> DeterministicPolicy:
     """The agent's policy network as initialized, before any training."""
-    env, config = ifo_bench.make(env_id), task_config(task_of(env_id))
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    config = task_config(task_of(env_id))
+    with ifo_bench.make(env_id) as env:
+        obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
     torch.manual_seed(0)
     if name.startswith("bco"):
         cfg = section(config, "bco", BCOConfig)

@@ -3,6 +3,8 @@ leaderboard by submit, and turned into the sample-efficiency table and plot."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -14,11 +16,13 @@ from ifo_bench.evaluate import sweep
 from ifo_bench.leaderboard import submit
 from ifo_bench.references import load_references
 
-from conftest import CHEAP_ENV_ID
+from shipped import CHEAP_ENV_ID
 
 TASK = task_of(CHEAP_ENV_ID)
 
 AGENT = '''
+import json
+
 import numpy as np
 
 
@@ -91,6 +95,8 @@ def test_curves_go_from_a_sweep_to_the_leaderboard_and_its_efficiency_table(tmp_
 
 STEPPING_AGENT = """
 import os
+import json
+
 import numpy as np
 
 
@@ -130,3 +136,8 @@ def test_progress_is_shown_as_the_run_goes_and_a_dead_runs_curve_is_kept(tmp_pat
     assert not partial_curve_path(out, {**key, "seed": 0}).exists(), "a finished run's curve is its CSV"
     kept = partial_curve_path(out, {**key, "seed": 1}).read_text().splitlines()
     assert len(kept) == 10, "the run that died keeps the points it recorded"
+    main(["evaluate", str(agent), "--tasks", task_of(CHEAP_ENV_ID), "--seeds", "1", "--output", str(out), "--retry-failed"])
+    again = partial_curve_path(out, {**key, "seed": 1}).read_text().splitlines()
+    steps = [json.loads(line)["env_steps"] for line in kept]
+    assert [json.loads(line)["env_steps"] for line in again] == steps, (
+        "a retried run's partial curve is its own, not appended to the dead attempt's")

@@ -2,7 +2,6 @@
 
 import shutil
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -13,7 +12,7 @@ from ifo_bench.experts import expert_sha256
 
 
 def test_all_four_tasks_ship_expert_references_and_demos():
-    from conftest import SHIPPED_TASKS
+    from shipped import SHIPPED_TASKS
 
     assert SHIPPED_TASKS == list(ifo_bench.TASKS)
 
@@ -23,7 +22,7 @@ def test_every_task_ships_fifty_demos(shipped_task):
     arrays = verify_task(shipped_task)
     assert manifest["episodes"] == len(arrays["episode_lengths"]) >= N_DEMOS
     assert manifest["seeds"] == [demo_module.DEMO_SEED_BASE + i for i in range(manifest["episodes"])]
-    assert manifest["expert"]["sha256"] == expert_sha256(ifo_bench.env_id(shipped_task))
+    assert manifest["expert"]["sha256"] == expert_sha256(ifo_bench.get_env_id(shipped_task))
     for key in ("command", "versions", "files", "lengths", "returns"):
         assert key in manifest
 
@@ -33,10 +32,10 @@ def test_shipped_data_is_small():
     assert sum(sizes) < 40 * 2**20
 
 
-def test_state_only_by_default(shipped_task):
-    trajectories = load_demos(ifo_bench.env_id(shipped_task), n=3)
+def test_state_only_by_default(shipped_task, make_env):
+    trajectories = load_demos(ifo_bench.get_env_id(shipped_task), n=3)
     assert len(trajectories) == 3
-    env = gym.make(ifo_bench.env_id(shipped_task))
+    env = make_env(ifo_bench.get_env_id(shipped_task))
     for traj in trajectories:
         assert traj.actions is None
         assert traj.observations.shape == (len(traj) + 1, *env.observation_space.shape)
@@ -44,15 +43,15 @@ def test_state_only_by_default(shipped_task):
         assert traj.terminated or traj.truncated
 
 
-def test_actions_only_by_opt_in(shipped_task):
-    (traj,) = load_demos(ifo_bench.env_id(shipped_task), n=1, with_actions=True)
-    assert traj.actions.shape == (len(traj), gym.make(ifo_bench.env_id(shipped_task)).action_space.shape[0])
+def test_actions_only_by_opt_in(shipped_task, make_env):
+    (traj,) = load_demos(ifo_bench.get_env_id(shipped_task), n=1, with_actions=True)
+    assert traj.actions.shape == (len(traj), make_env(ifo_bench.get_env_id(shipped_task)).action_space.shape[0])
 
 
-def test_replaying_recorded_actions_reproduces_the_demo(shipped_task):
+def test_replaying_recorded_actions_reproduces_the_demo(shipped_task, make_env):
     """Determinism round trip: same seed + same actions -> the stored observations and rewards."""
-    (traj,) = load_demos(ifo_bench.env_id(shipped_task), n=1, with_actions=True)
-    env = gym.make(ifo_bench.env_id(shipped_task))
+    (traj,) = load_demos(ifo_bench.get_env_id(shipped_task), n=1, with_actions=True)
+    env = make_env(ifo_bench.get_env_id(shipped_task))
     obs, _ = env.reset(seed=traj.seed)
     np.testing.assert_array_equal(obs, traj.observations[0])
     for t, action in enumerate(traj.actions):
@@ -62,13 +61,13 @@ def test_replaying_recorded_actions_reproduces_the_demo(shipped_task):
     assert (terminated, truncated) == (traj.terminated, traj.truncated)
 
 
-def test_pixel_demos_equal_what_the_pixel_env_shows(shipped_task):
+def test_pixel_demos_equal_what_the_pixel_env_shows(shipped_task, make_env):
     """Re-rendered from stored states, byte-identical to stepping the pixel env (first 150 steps)."""
-    (pix,) = load_demos(ifo_bench.env_id(shipped_task, "pixels"), n=1)
-    (traj,) = load_demos(ifo_bench.env_id(shipped_task), n=1, with_actions=True)
+    (pix,) = load_demos(ifo_bench.get_env_id(shipped_task, "pixels"), n=1)
+    (traj,) = load_demos(ifo_bench.get_env_id(shipped_task), n=1, with_actions=True)
     assert pix.observations.shape == (len(traj) + 1, 4, 64, 64) and pix.observations.dtype == np.uint8
     np.testing.assert_array_equal(pix.rewards, traj.rewards)
-    env = gym.make(ifo_bench.env_id(shipped_task, "pixels"))
+    env = make_env(ifo_bench.get_env_id(shipped_task, "pixels"))
     obs, _ = env.reset(seed=traj.seed)
     np.testing.assert_array_equal(obs, pix.observations[0])
     for t, action in enumerate(traj.actions[:150]):
@@ -78,7 +77,7 @@ def test_pixel_demos_equal_what_the_pixel_env_shows(shipped_task):
 
 def test_expert_demos_are_expert_level(shipped_task):
     manifest = read_manifest(shipped_task)
-    random, expert = ifo_bench.reference_returns(ifo_bench.env_id(shipped_task))
+    random, expert = ifo_bench.reference_returns(ifo_bench.get_env_id(shipped_task))
     assert np.mean(manifest["returns"]) > random + 0.9 * (expert - random)
 
 
@@ -135,7 +134,7 @@ def test_manifest_that_lies_about_returns_is_refused(demo_copy):
 
 
 def test_cli_verify(capsys, monkeypatch, demo_copy):
-    from conftest import SHIPPED_TASKS
+    from shipped import SHIPPED_TASKS
 
     from ifo_bench.cli import main
 

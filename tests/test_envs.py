@@ -1,5 +1,6 @@
 """Behaviour of the eight IfO envs: registration, spaces, Gymnasium conventions, input checks."""
 
+import inspect
 import subprocess
 import sys
 import warnings
@@ -10,9 +11,11 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import ifo_bench
+from ifo_bench.envs import HopperEnv, InvertedDoublePendulumEnv, InvertedPendulumSwingupEnv, Walker2DEnv
 
 
-def run_episode(env, seed, steps=40, action_seed=0):
+def random_rollout(env, seed, steps=40, action_seed=0):
+    """The first ``steps`` transitions of a seeded random-action episode."""
     rng = np.random.default_rng(action_seed)
     obs, _ = env.reset(seed=seed)
     trajectory = [obs]
@@ -34,8 +37,8 @@ def same_trajectory(a, b):
 def test_eight_ids_registered():
     assert len(ifo_bench.ENV_IDS) == 8
     for task in ifo_bench.TASKS:
-        assert ifo_bench.env_id(task) in ifo_bench.ENV_IDS
-        assert ifo_bench.env_id(task, "pixels") in ifo_bench.ENV_IDS
+        assert ifo_bench.get_env_id(task) in ifo_bench.ENV_IDS
+        assert ifo_bench.get_env_id(task, "pixels") in ifo_bench.ENV_IDS
     for env_id in ifo_bench.ENV_IDS:
         assert gym.spec(env_id).max_episode_steps == 1000
 
@@ -63,16 +66,15 @@ def test_unknown_id_lists_our_ids(bad_id):
 
 
 # ---------------------------------------------------------------- spaces and conventions
-def test_check_env_passes(any_env_id):
-    env = gym.make(any_env_id, render_mode="rgb_array")
+def test_check_env_passes(any_env_id, make_env):
+    env = make_env(any_env_id, render_mode="rgb_array")
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*infinity.*")  # pendulum velocities are unbounded
         check_env(env.unwrapped)
-    env.close()
 
 
-def test_state_observation(task):
-    env = gym.make(ifo_bench.env_id(task))
+def test_state_observation(task, make_env):
+    env = make_env(ifo_bench.get_env_id(task))
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs) and obs.dtype == np.float32
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
@@ -80,11 +82,10 @@ def test_state_observation(task):
     terms = {k: v for k, v in info.items() if k.startswith("reward_")}
     assert terms, "reward terms belong in info"
     assert sum(terms.values()) == pytest.approx(reward)
-    env.close()
 
 
-def test_pixel_observation_is_a_stack_of_four_frames(task):
-    env = gym.make(ifo_bench.env_id(task, "pixels"))
+def test_pixel_observation_is_a_stack_of_four_frames(task, make_env):
+    env = make_env(ifo_bench.get_env_id(task, "pixels"))
     assert env.observation_space.shape == (4, 64, 64) and env.observation_space.dtype == np.uint8
     obs, info = env.reset(seed=0)
     assert obs.shape == (4, 64, 64) and obs.dtype == np.uint8
@@ -101,11 +102,10 @@ def test_pixel_observation_is_a_stack_of_four_frames(task):
         if terminated:
             break
     assert any(not np.array_equal(frames[0], f) for f in frames[1:]), "frames change as the robot moves"
-    env.close()
 
 
-def test_pixel_env_dynamics_equal_state_env(task):
-    pixels, state = gym.make(ifo_bench.env_id(task, "pixels")), gym.make(ifo_bench.env_id(task))
+def test_pixel_env_dynamics_equal_state_env(task, make_env):
+    pixels, state = make_env(ifo_bench.get_env_id(task, "pixels")), make_env(ifo_bench.get_env_id(task))
     _, info = pixels.reset(seed=4)
     obs, _ = state.reset(seed=4)
     rng = np.random.default_rng(1)
@@ -119,16 +119,15 @@ def test_pixel_env_dynamics_equal_state_env(task):
             break
 
 
-def test_render_rgb_array(task):
-    env = gym.make(ifo_bench.env_id(task), render_mode="rgb_array")
+def test_render_rgb_array(task, make_env):
+    env = make_env(ifo_bench.get_env_id(task), render_mode="rgb_array")
     env.reset(seed=0)
     image = env.render()
     assert image.shape == (240, 320, 3) and image.dtype == np.uint8
-    env.close()
 
 
-def test_state_env_without_render_mode_cannot_render_frames():
-    env = gym.make("IfO/Hopper-v0")
+def test_state_env_without_render_mode_cannot_render_frames(make_env):
+    env = make_env("IfO/Hopper-v0")
     env.reset(seed=0)
     assert env.render() is None
     with pytest.raises(RuntimeError, match="pixels"):
@@ -136,16 +135,16 @@ def test_state_env_without_render_mode_cannot_render_frames():
 
 
 # ---------------------------------------------------------------- determinism and isolation
-def test_same_seed_same_episode(any_env_id):
-    a, b = gym.make(any_env_id), gym.make(any_env_id)
-    assert same_trajectory(run_episode(a, seed=11), run_episode(b, seed=11))
-    assert same_trajectory(run_episode(a, seed=11), run_episode(a, seed=11)), "reseeding an used env repeats the episode"
-    assert not same_trajectory(run_episode(a, seed=11), run_episode(a, seed=12))
+def test_same_seed_same_episode(any_env_id, make_env):
+    a, b = make_env(any_env_id), make_env(any_env_id)
+    assert same_trajectory(random_rollout(a, seed=11), random_rollout(b, seed=11))
+    assert same_trajectory(random_rollout(a, seed=11), random_rollout(a, seed=11)), "reseeding an used env repeats the episode"
+    assert not same_trajectory(random_rollout(a, seed=11), random_rollout(a, seed=12))
 
 
-def test_two_envs_in_one_process_do_not_share_state(task):
-    solo = run_episode(gym.make(ifo_bench.env_id(task)), seed=5, action_seed=1)
-    a, b = gym.make(ifo_bench.env_id(task)), gym.make(ifo_bench.env_id(task))
+def test_two_envs_in_one_process_do_not_share_state(task, make_env):
+    solo = random_rollout(make_env(ifo_bench.get_env_id(task)), seed=5, action_seed=1)
+    a, b = make_env(ifo_bench.get_env_id(task)), make_env(ifo_bench.get_env_id(task))
     rng_a, rng_b = np.random.default_rng(1), np.random.default_rng(99)
     obs, _ = a.reset(seed=5)
     b.reset(seed=6)
@@ -178,9 +177,9 @@ def test_make_vec_pixels():
 
 
 # ---------------------------------------------------------------- simulator state and re-rendering
-def test_rerender_from_stored_state_is_byte_identical(task):
-    live = gym.make(ifo_bench.env_id(task, "pixels"))
-    fresh = gym.make(ifo_bench.env_id(task, "pixels")).unwrapped  # never reset
+def test_rerender_from_stored_state_is_byte_identical(task, make_env):
+    live = make_env(ifo_bench.get_env_id(task, "pixels"))
+    fresh = make_env(ifo_bench.get_env_id(task, "pixels")).unwrapped  # never reset
     obs, _ = live.reset(seed=2)
     np.testing.assert_array_equal(fresh.render_sim_state(live.unwrapped.get_sim_state()), obs[-1])
     rng = np.random.default_rng(3)
@@ -191,8 +190,8 @@ def test_rerender_from_stored_state_is_byte_identical(task):
             break
 
 
-def test_set_sim_state_rejects_wrong_shape():
-    env = gym.make("IfO/Hopper-pixels-v0").unwrapped
+def test_set_sim_state_rejects_wrong_shape(make_env):
+    env = make_env("IfO/Hopper-pixels-v0").unwrapped
     with pytest.raises(ValueError, match="sim_state has shape"):
         env.set_sim_state(np.zeros(3))
 
@@ -208,9 +207,9 @@ def test_set_sim_state_rejects_wrong_shape():
         ("not an action", "numeric"),
     ],
 )
-def test_bad_action_raises_and_leaves_env_usable(bad_action, message):
-    env = gym.make("IfO/Hopper-v0")
-    reference = run_episode(gym.make("IfO/Hopper-v0"), seed=0, steps=10)
+def test_bad_action_raises_and_leaves_env_usable(bad_action, message, make_env):
+    env = make_env("IfO/Hopper-v0")
+    reference = random_rollout(make_env("IfO/Hopper-v0"), seed=0, steps=10)
     env.reset(seed=0)
     with pytest.raises(ValueError, match=message):
         env.step(bad_action)
@@ -241,10 +240,10 @@ def test_pixel_reset_frames_match_the_golden_checksums(task):
     )
 
 
-def test_walker_observations_are_clipped_at_five():
+def test_walker_observations_are_clipped_at_five(make_env):
     # bang-bang torques drive some of Hopper's (0.1-scaled) joint speeds past 5 within 3,000 steps:
     # the observation holds them at the bound, as the reference does
-    env = gym.make("IfO/Hopper-v0")
+    env = make_env("IfO/Hopper-v0")
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     largest = 0.0
@@ -254,11 +253,32 @@ def test_walker_observations_are_clipped_at_five():
         largest = max(largest, float(np.abs(obs).max()))
         if terminated or truncated:
             env.reset()
-    env.close()
     assert largest == 5.0
 
 
-def test_render_fps_follows_the_env_step(any_env_id):
-    env = gym.make(any_env_id)
+def test_render_fps_follows_the_env_step(any_env_id, make_env):
+    env = make_env(any_env_id)
     assert env.metadata["render_fps"] == round(1.0 / env.unwrapped.dt)
-    env.close()
+
+
+def test_reset_info_has_the_diagnostic_keys_that_step_gives(any_env_id, make_env):
+    env = make_env(any_env_id)
+    _, reset_info = env.reset(seed=0)
+    _, _, _, _, step_info = env.step(env.action_space.sample())
+    diagnostics = {k for k in step_info if not k.startswith("reward_")}
+    assert diagnostics >= {"x_position"}
+    assert set(reset_info) == diagnostics
+    assert all(np.isfinite(v).all() for v in reset_info.values())
+
+
+@pytest.mark.parametrize("cls", [HopperEnv, Walker2DEnv, InvertedPendulumSwingupEnv, InvertedDoublePendulumEnv])
+def test_env_class_docstring_is_a_gymnasium_spec_sheet(cls):
+    doc = cls.__doc__
+    headings = ["Description", "Action Space", "Observation Space", "Rewards", "Starting State", "Episode End",
+                "Arguments", "Version History"]
+    positions = [doc.find(f"## {h}") for h in headings]
+    assert -1 not in positions and positions == sorted(positions), f"{cls.__name__} lacks or misorders {headings}"
+    arguments = doc[doc.find("## Arguments"):doc.find("## Version History")]
+    for name in inspect.signature(cls.__init__).parameters:
+        if name != "self":
+            assert f"`{name}`" in arguments, f"{cls.__name__}'s Arguments table does not list {name}"

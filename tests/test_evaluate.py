@@ -22,7 +22,7 @@ from ifo_bench.results import COLUMNS, read_results
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "agents" / "example_linear_bco.py"
-from conftest import CHEAP_ENV_ID as TASK
+from shipped import CHEAP_ENV_ID as TASK
 
 CHEAP_TASK = task_of(TASK)
 
@@ -36,7 +36,7 @@ def write_agent(tmp_path, body: str, name="faulty") -> Path:
 # ---------------------------------------------------------------- protocol
 def test_protocols_are_fixed():
     quick, full = PROTOCOLS["quick"], PROTOCOLS["full"]
-    assert quick.env_ids == tuple(ifo_bench.env_id(t) for t in ifo_bench.TASKS)
+    assert quick.env_ids == tuple(ifo_bench.get_env_id(t) for t in ifo_bench.TASKS)
     assert len(full.seeds) == 10 and len(full.demo_counts) > 1 and len(full.env_ids) == 8
     for protocol in (quick, full):
         for seed in protocol.seeds:
@@ -52,7 +52,7 @@ def test_protocols_are_fixed():
 
 def test_the_long_protocol_triples_the_walkers_budget_and_stays_off_the_leaderboard():
     quick, full, long = PROTOCOLS["quick"], PROTOCOLS["full"], PROTOCOLS["long"]
-    assert long.env_ids == (ifo_bench.env_id("Hopper"), ifo_bench.env_id("Walker2D"))
+    assert long.env_ids == (ifo_bench.get_env_id("Hopper"), ifo_bench.get_env_id("Walker2D"))
     assert long.demo_counts == quick.demo_counts and long.seeds == quick.seeds
     for env_id in long.env_ids:
         assert long.budget(env_id) == 3 * quick.budget(env_id) == 3_000_000

@@ -11,9 +11,9 @@ from ifo_bench import experts, references
 EXPERT_TARGETS = {"InvertedPendulumSwingup": 880, "InvertedDoublePendulum": 9300, "Hopper": 2600, "Walker2D": 2200}
 
 
-def test_load_expert_acts(shipped_task):
-    expert = ifo_bench.load_expert(ifo_bench.env_id(shipped_task))
-    env = ifo_bench.make(ifo_bench.env_id(shipped_task))
+def test_load_expert_acts(shipped_task, make_env):
+    expert = ifo_bench.load_expert(ifo_bench.get_env_id(shipped_task))
+    env = make_env(ifo_bench.get_env_id(shipped_task))
     obs, _ = env.reset(seed=0)
     action = expert(obs)
     assert action.shape == env.action_space.shape and action.dtype == np.float32
@@ -32,7 +32,7 @@ def test_pixel_id_gives_the_task_expert():
 
 
 def test_expert_file_needs_torch_only(shipped_task):
-    blob = torch.load(experts.expert_path(ifo_bench.env_id(shipped_task)), weights_only=True)
+    blob = torch.load(experts.expert_path(ifo_bench.get_env_id(shipped_task)), weights_only=True)
     assert {"obs_mean", "obs_var", "layers", "sizes", "activation"} <= set(blob)
 
 
@@ -78,14 +78,14 @@ def test_expert_reference_is_reproducible(shipped_task):
 
 
 def test_normalized_score(shipped_task):
-    random, expert = ifo_bench.reference_returns(ifo_bench.env_id(shipped_task))
-    assert ifo_bench.normalized_score(ifo_bench.env_id(shipped_task), random) == pytest.approx(0.0)
-    assert ifo_bench.normalized_score(ifo_bench.env_id(shipped_task), expert) == pytest.approx(1.0)
-    both = ifo_bench.normalized_score(ifo_bench.env_id(shipped_task), [random, expert])
+    random, expert = ifo_bench.reference_returns(ifo_bench.get_env_id(shipped_task))
+    assert ifo_bench.normalized_score(ifo_bench.get_env_id(shipped_task), random) == pytest.approx(0.0)
+    assert ifo_bench.normalized_score(ifo_bench.get_env_id(shipped_task), expert) == pytest.approx(1.0)
+    both = ifo_bench.normalized_score(ifo_bench.get_env_id(shipped_task), [random, expert])
     np.testing.assert_allclose(both, [0.0, 1.0])
-    beyond = ifo_bench.normalized_score(ifo_bench.env_id(shipped_task), 2 * expert - random)
+    beyond = ifo_bench.normalized_score(ifo_bench.get_env_id(shipped_task), 2 * expert - random)
     assert beyond == pytest.approx(2.0), "not clipped"
-    pixel = ifo_bench.normalized_score(ifo_bench.env_id(shipped_task, "pixels"), expert)
+    pixel = ifo_bench.normalized_score(ifo_bench.get_env_id(shipped_task, "pixels"), expert)
     assert pixel == pytest.approx(1.0), "a pixel id uses its task's references"
 
 

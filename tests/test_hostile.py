@@ -30,7 +30,7 @@ from ifo_bench.curves import read_curves, write_curve
 from ifo_bench.leaderboard import read_record, submit
 from ifo_bench.results import ResultsError, read_results, write_results
 
-from conftest import CHEAP_ENV_ID
+from shipped import CHEAP_ENV_ID
 
 CHEAP_TASK = CHEAP_ENV_ID.split("/")[1].removesuffix("-v0")
 
@@ -140,12 +140,10 @@ def test_versions_that_look_like_numbers_stay_text_and_keep_their_curves(tmp_pat
 
 
 # ---------------------------------------------------------------- env edge cases
-def test_a_huge_action_gives_a_finite_reward():
+def test_a_huge_action_gives_a_finite_reward(make_env):
     import numpy as np
 
-    import ifo_bench
-
-    env = ifo_bench.make("IfO/Hopper-v0")
+    env = make_env("IfO/Hopper-v0")
     env.reset(seed=0)
     _, reward, *_ = env.step(np.full(3, 1e30, dtype=np.float32))
     assert np.isfinite(reward)
@@ -172,17 +170,15 @@ def test_stepping_after_the_episode_ended_or_after_close_says_what_to_do():
 
 
 @pytest.mark.parametrize("how", ["deepcopy", "pickle"])
-def test_a_copied_env_is_independent_of_the_original(how):
+def test_a_copied_env_is_independent_of_the_original(how, make_env):
     import copy
     import pickle
 
     import numpy as np
 
-    import ifo_bench
-
-    env = ifo_bench.make("IfO/Hopper-v0")
+    env = make_env("IfO/Hopper-v0")
     env.reset(seed=0)
-    twin = ifo_bench.make("IfO/Hopper-v0")
+    twin = make_env("IfO/Hopper-v0")
     twin.reset(seed=0)
     clone = copy.deepcopy(env) if how == "deepcopy" else pickle.loads(pickle.dumps(env))
     clone.reset(seed=5)

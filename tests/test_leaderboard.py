@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 import ifo_bench
-from conftest import CHEAP_ENV_ID as TASK
+from shipped import CHEAP_ENV_ID as TASK
 
 from ifo_bench.aggregate import iqm, per_task, stratified_bootstrap_ci, stratified_resamples
 from ifo_bench.cli import main

@@ -39,7 +39,7 @@ def test_reference_scores_agree_with_normalized_score(tmp_path):
 
 
 def test_pixel_export_is_lossless(tmp_path):
-    env_id = ifo_bench.env_id("InvertedPendulumSwingup", "pixels")
+    env_id = ifo_bench.get_env_id("InvertedPendulumSwingup", "pixels")
     dataset = export_minari(env_id, datasets_path=tmp_path, n=1)
     assert dataset.spec.dataset_id == default_dataset_id(env_id) == "ifo_bench/InvertedPendulumSwingup-pixels/expert-v0"
     (episode,), (demo,) = list(dataset.iterate_episodes()), load_demos(env_id, n=1)

@@ -31,14 +31,39 @@ from ifo_bench.envs.robot import MJCFRobot, load_mjcf_robot
 OBS_TYPES = ("state", "pixels")
 
 
+#: The sections every task's spec sheet shares; added to each task class's docstring.
+SHARED_SPEC = """
+    ## Pixel Observation Space
+    With ``obs_type="pixels"`` (the ``-pixels-v0`` ids) the observation is what the GAIfO
+    paper's visual agents see: the last ``frame_stack`` grayscale ``frame_size`` x
+    ``frame_size`` images of a side camera, ``Box(0, 255, (4, 64, 64), uint8)`` by default,
+    newest last; after ``reset`` every slot holds the first frame. The low-dimensional
+    state is then in ``info["state"]`` (for debugging and scoring only).
+
+    ## Arguments
+    ``gym.make(id, **kwargs)`` passes these to the constructor:
+
+    | Parameter       | Type          | Default   | Description                                             |
+    |-----------------|---------------|-----------|---------------------------------------------------------|
+    | `obs_type`      | str           | `"state"` | `"state"` or `"pixels"` (the registered ids set it)     |
+    | `render_mode`   | str or None   | `None`    | `"rgb_array"`: `render()` returns an RGB image          |
+    | `frame_size`    | int           | `64`      | side of a pixel observation's square frames             |
+    | `frame_stack`   | int           | `4`       | frames per pixel observation                            |
+    | `render_width`  | int           | `320`     | width of `render()`'s image                             |
+    | `render_height` | int           | `240`     | height of `render()`'s image                            |
+
+    ## Version History
+    * v0: the PyBullet task of ``pybullet-envs-gymnasium`` 0.6.0 (step for step, tested in
+      ``tests/test_differential.py``), on Gymnasium 1.x, with the pixel variant.
+    """
+
+
 class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     """A PyBullet task with a low-dimensional (``obs_type="state"``) or pixel observation.
 
-    The pixel observation is what the GAIfO paper's visual agents see: the last
-    ``frame_stack`` grayscale ``frame_size``×``frame_size`` images, ``uint8``, shape
-    ``(frame_stack, frame_size, frame_size)``, newest last; after ``reset`` every slot holds
-    the first frame. The low-dimensional state is then in ``info["state"]`` (for debugging
-    and scoring only).
+    Each task class's docstring is its spec sheet, in Gymnasium's headings; the sections
+    all tasks share (the pixel observation, the constructor's arguments, the version
+    history) are added to it from :data:`SHARED_SPEC`.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 60}
@@ -54,6 +79,11 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     timestep: ClassVar[float]  # physics sub-step, seconds
     frame_skip: ClassVar[int]  # physics sub-steps per env step
     camera: ClassVar[SideCamera]
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if cls.__doc__ and "## Description" in cls.__doc__:
+            cls.__doc__ = cls.__doc__.rstrip() + "\n" + SHARED_SPEC
 
     def __init__(
         self,
@@ -143,6 +173,11 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     def _after_reset(self, state: np.ndarray) -> None:
         """Hook to cache per-episode quantities (e.g. a progress potential)."""
 
+    def _diagnostics(self, state: np.ndarray) -> dict[str, float]:
+        """Quantities for monitoring, not part of the observation or reward, returned in
+        ``info`` by ``reset`` and ``step`` alike (Gymnasium's ``x_position`` and kin)."""
+        return {}
+
     def _load_image_props(self) -> None:
         """Add what only images show (visual-only bodies). Called once, with the scene."""
 
@@ -194,7 +229,7 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self._after_reset(state)
         if first_reset:
             self._saved_state = self._p.saveState()
-        info: dict[str, Any] = {}
+        info: dict[str, Any] = self._diagnostics(state)
         return self._observe(state, info, new_episode=True), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -210,7 +245,7 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self._step_simulation()
         state = self._compute_state()
         reward, terminated, terms = self._reward(state, action)
-        info: dict[str, Any] = dict(terms)
+        info: dict[str, Any] = {**terms, **self._diagnostics(state)}
         self._episode_over = terminated
         return self._observe(state, info, new_episode=False), reward, terminated, False, info
 

@@ -126,6 +126,7 @@ class WalkerEnv(BulletEnv):
         body_y = sum(p[1] for p in xyz) / len(xyz)
         z = torso[0][2]
         self._torso_x = torso[0][0]
+        self._torso_z = z
         roll, pitch, yaw = pybullet.getEulerFromQuaternion(torso[1])
         self._pitch = pitch
         if self._initial_z is None:
@@ -150,6 +151,10 @@ class WalkerEnv(BulletEnv):
             dtype=np.float32,
         )
         return np.clip(np.concatenate([more, joints, self._feet_contact]), -5, +5)
+
+    def _diagnostics(self, state: np.ndarray) -> dict[str, float]:
+        return {"x_position": float(self._torso_x), "z_position": float(self._torso_z), "pitch": float(self._pitch),
+                "distance_to_target": float(self._walk_target_dist)}
 
     def _calc_potential(self) -> float:
         return -self._walk_target_dist / self.dt
@@ -219,7 +224,48 @@ class WalkerEnv(BulletEnv):
 
 
 class HopperEnv(WalkerEnv):
-    """One-legged hopper: 3 actuated joints (thigh, leg, foot), 15-dim observation."""
+    """``IfO/Hopper-v0``: make a one-legged robot hop forward.
+
+    ## Description
+    A planar one-legged robot (torso, thigh, leg, foot) on a flat floor; the goal is to
+    hop forward (+x) as fast as possible without falling. PyBullet's ``HopperBulletEnv``,
+    as in the GAIfO paper; the module docstring lists the reference's quirks kept.
+
+    ## Action Space
+    ``Box(-1, 1, (3,), float32)``: torques of the thigh, leg and foot joints, each
+    ``75 * clip(a, -1, 1)``.
+
+    ## Observation Space
+    ``Box(-5, 5, (15,), float32)`` (clipped):
+
+    | Num   | Observation                                                         |
+    |-------|---------------------------------------------------------------------|
+    | 0     | torso height above its start (m)                                    |
+    | 1-2   | sin and cos of the angle to the walk target                         |
+    | 3-5   | torso velocity x 0.3, in the torso's yaw frame                      |
+    | 6-7   | torso roll and pitch (rad)                                          |
+    | 8-13  | per joint (thigh, leg, foot): position scaled to [-1, 1], velocity x 0.1 |
+    | 14    | foot contact with the floor at the previous step (0 or 1)           |
+
+    ## Rewards
+    The sum of five terms, each in ``info``: ``reward_alive`` (+1, or -1 once fallen),
+    ``reward_progress`` (the change of the potential ``-distance_to_target / dt``, the walk
+    target 1 km ahead on +x), ``reward_electricity`` (``-2 mean|a · joint speed| - 0.1
+    mean a²``), ``reward_joints_at_limit`` (-0.1 per joint beyond 0.99 of its range) and
+    ``reward_feet_collision`` (always 0, as in the reference).
+
+    ## Starting State
+    Every joint angle ``U(-0.1, 0.1)``, drawn in joint order; the torso's pose and all
+    velocities from the simulator state saved after the first reset.
+
+    ## Episode End
+    Terminates when the torso is lower than 0.8 m or pitched by more than 1 rad (or when
+    the observation is not finite, as in the reference); truncated at 1000 steps.
+
+    ## Info
+    ``reset`` and ``step``: ``x_position``, ``z_position`` (torso, m), ``pitch`` (rad),
+    ``distance_to_target`` (m); ``step`` adds the reward terms.
+    """
 
     mjcf_file = "hopper.xml"
     state_dim = 15
@@ -229,7 +275,49 @@ class HopperEnv(WalkerEnv):
 
 
 class Walker2DEnv(WalkerEnv):
-    """Two-legged planar walker: 6 actuated joints, 22-dim observation; ankles are weaker."""
+    """``IfO/Walker2D-v0``: make a two-legged robot walk forward.
+
+    ## Description
+    A planar two-legged robot (torso; thigh, leg and foot on each side) on a flat floor;
+    the goal is to walk forward (+x) as fast as possible without falling. PyBullet's
+    ``Walker2DBulletEnv``, as in the GAIfO paper; the module docstring lists the
+    reference's quirks kept.
+
+    ## Action Space
+    ``Box(-1, 1, (6,), float32)``: torques of the right then left thigh, leg and foot
+    joints, ``40 * clip(a, -1, 1)`` (feet: ``12 * clip(a, -1, 1)``).
+
+    ## Observation Space
+    ``Box(-5, 5, (22,), float32)`` (clipped):
+
+    | Num   | Observation                                                         |
+    |-------|---------------------------------------------------------------------|
+    | 0     | torso height above its start (m)                                    |
+    | 1-2   | sin and cos of the angle to the walk target                         |
+    | 3-5   | torso velocity x 0.3, in the torso's yaw frame                      |
+    | 6-7   | torso roll and pitch (rad)                                          |
+    | 8-19  | per joint (6): position scaled to [-1, 1], velocity x 0.1           |
+    | 20-21 | right and left foot contact at the previous step (0 or 1)           |
+
+    ## Rewards
+    The sum of five terms, each in ``info``: ``reward_alive`` (+1, or -1 once fallen),
+    ``reward_progress`` (the change of the potential ``-distance_to_target / dt``, the walk
+    target 1 km ahead on +x), ``reward_electricity`` (``-2 mean|a · joint speed| - 0.1
+    mean a²``), ``reward_joints_at_limit`` (-0.1 per joint beyond 0.99 of its range) and
+    ``reward_feet_collision`` (always 0, as in the reference).
+
+    ## Starting State
+    Every joint angle ``U(-0.1, 0.1)``, drawn in joint order; the torso's pose and all
+    velocities from the simulator state saved after the first reset.
+
+    ## Episode End
+    Terminates when the torso is lower than 0.8 m or pitched by more than 1 rad (or when
+    the observation is not finite, as in the reference); truncated at 1000 steps.
+
+    ## Info
+    ``reset`` and ``step``: ``x_position``, ``z_position`` (torso, m), ``pitch`` (rad),
+    ``distance_to_target`` (m); ``step`` adds the reward terms.
+    """
 
     mjcf_file = "walker2d.xml"
     state_dim = 22

@@ -52,18 +52,45 @@ class _CartPoleEnv(BulletEnv):
     def _joint_states(self) -> list[tuple[float, float]]:
         return [s[:2] for s in self._get_joint_states(self._body, self._state_joints)]
 
+    def _diagnostics(self, state: np.ndarray) -> dict[str, float]:
+        return {"x_position": float(state[0])}
+
 
 class InvertedPendulumSwingupEnv(_CartPoleEnv):
-    """Swing a pole up from hanging down and keep it upright by pushing the cart.
+    """``IfO/InvertedPendulumSwingup-v0``: swing a pole up and balance it.
 
-    - Observation (5): cart x, cart velocity, cos θ, sin θ, θ̇ (θ = 0 upright).
-    - Action (1): force on the cart, ``100 * clip(a, -1, 1)`` N.
-    - Reward: ``cos θ`` per step (``info["reward_upright"]``); never terminates, the
-      registry truncates at 1000 steps.
+    ## Description
+    A cart slides on a rail with a pole hinged on it; the pole starts hanging down. The
+    goal is to swing it up by pushing the cart and keep it upright. PyBullet's
+    ``InvertedPendulumSwingupBulletEnv``, as in the GAIfO paper.
 
-    Kept from the reference: the start angle is ``3.1415 + U(-0.1, 0.1)`` (3.1415, not π);
-    the cart is not re-centred by the angle reset, its start comes from the simulator state
-    saved after the first reset.
+    ## Action Space
+    ``Box(-1, 1, (1,), float32)``: the force on the cart, ``100 * clip(a, -1, 1)`` N.
+
+    ## Observation Space
+    ``Box(-inf, inf, (5,), float32)``:
+
+    | Num | Observation                        | Unit    |
+    |-----|------------------------------------|---------|
+    | 0   | cart position x                    | m       |
+    | 1   | cart velocity                      | m/s     |
+    | 2   | cos θ of the pole (θ = 0 upright)  |         |
+    | 3   | sin θ                              |         |
+    | 4   | pole angular velocity θ̇            | rad/s   |
+
+    ## Rewards
+    ``cos θ`` per step (``info["reward_upright"]``): 1 upright, -1 hanging down.
+
+    ## Starting State
+    The pole hangs at ``θ = 3.1415 + U(-0.1, 0.1)`` (3.1415, not π, as in the reference),
+    at rest; the cart is where the simulator state saved after the first reset has it.
+
+    ## Episode End
+    Never terminates; truncated at 1000 steps (the registry's ``max_episode_steps``).
+
+    ## Info
+    ``reset`` and ``step``: ``x_position`` (cart), ``pole_angle`` (θ, rad); ``step`` adds
+    the reward term.
     """
 
     mjcf_file = "inverted_pendulum.xml"
@@ -81,24 +108,53 @@ class InvertedPendulumSwingupEnv(_CartPoleEnv):
         self._theta = theta
         return np.array([x, vx, math.cos(theta), math.sin(theta), theta_dot], dtype=np.float32)
 
+    def _diagnostics(self, state: np.ndarray) -> dict[str, float]:
+        return {**super()._diagnostics(state), "pole_angle": float(self._theta)}
+
     def _reward(self, state, action):
         upright = math.cos(self._theta)
         return upright, False, {"reward_upright": upright}
 
 
 class InvertedDoublePendulumEnv(_CartPoleEnv):
-    """Balance two stacked poles upright on a cart.
+    """``IfO/InvertedDoublePendulum-v0``: balance two stacked poles on a cart.
 
-    - Observation (9): cart x, cart velocity, x of the second pole's centre of mass,
-      cos/sin/rate of the first and of the second hinge.
-    - Action (1): force on the cart, ``200 * clip(a, -1, 1)`` N.
-    - Reward: alive bonus 10 (``reward_alive``) minus a distance penalty
-      ``0.01 x² + (z + 0.3 - 2)²`` of the second pole's centre of mass (``reward_distance``);
-      the velocity penalty is 0, as in the reference (``reward_velocity``).
-    - Terminates when that centre of mass drops to ``z + 0.3 <= 1``.
+    ## Description
+    A cart on a rail carries a pole with a second pole hinged on its top; both start near
+    upright. The goal is to keep them up by pushing the cart. PyBullet's
+    ``InvertedDoublePendulumBulletEnv``, as in the GAIfO paper.
 
-    Kept from the reference: the "tip" is the second pole's centre of mass plus 0.3, and
-    the target height 2 is above the reachable 1.2, so the distance penalty never vanishes.
+    ## Action Space
+    ``Box(-1, 1, (1,), float32)``: the force on the cart, ``200 * clip(a, -1, 1)`` N.
+
+    ## Observation Space
+    ``Box(-inf, inf, (9,), float32)``:
+
+    | Num | Observation                                     | Unit  |
+    |-----|-------------------------------------------------|-------|
+    | 0   | cart position x                                 | m     |
+    | 1   | cart velocity                                   | m/s   |
+    | 2   | x of the second pole's centre of mass           | m     |
+    | 3-5 | cos, sin and angular velocity of the first hinge | rad/s |
+    | 6-8 | the same for the second hinge                   | rad/s |
+
+    ## Rewards
+    ``reward_alive`` (+10 per step) plus ``reward_distance``, minus
+    ``0.01 x² + (z + 0.3 - 2)²`` of the second pole's centre of mass, plus
+    ``reward_velocity`` (always 0, as in the reference). Kept from the reference: the
+    "tip" is that centre of mass plus 0.3, and the target height 2 is above the reachable
+    1.2, so the distance penalty never vanishes.
+
+    ## Starting State
+    Both hinge angles ``U(-0.1, 0.1)``, at rest; the cart where the simulator state saved
+    after the first reset has it.
+
+    ## Episode End
+    Terminates when the tip drops to ``z + 0.3 <= 1``; truncated at 1000 steps.
+
+    ## Info
+    ``reset`` and ``step``: ``x_position`` (cart), ``tip_x`` and ``tip_z`` (the tip as the
+    reward sees it); ``step`` adds the reward terms.
     """
 
     mjcf_file = "inverted_double_pendulum.xml"
@@ -132,6 +188,9 @@ class InvertedDoublePendulumEnv(_CartPoleEnv):
             ],
             dtype=np.float32,
         )
+
+    def _diagnostics(self, state: np.ndarray) -> dict[str, float]:
+        return {**super()._diagnostics(state), "tip_x": float(self._tip_x), "tip_z": float(self._tip_z + 0.3)}
 
     def _reward(self, state, action):
         distance_penalty = 0.01 * self._tip_x**2 + (self._tip_z + 0.3 - 2) ** 2

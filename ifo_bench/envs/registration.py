@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import warnings
+from typing import Any
+
 import gymnasium as gym
 
 #: Task name -> entry point of its environment class.
@@ -14,30 +17,50 @@ TASKS: dict[str, str] = {
 MAX_EPISODE_STEPS = 1000
 
 
-def env_id(task: str, obs_type: str = "state") -> str:
-    """The registered id of ``task`` with a ``"state"`` or ``"pixels"`` observation."""
+def get_env_id(task: str, obs_type: str = "state") -> str:
+    """The registered id of a task.
+
+    Args:
+        task: a key of :data:`TASKS`, e.g. ``"Hopper"``.
+        obs_type: ``"state"`` (the low-dim variant) or ``"pixels"``.
+
+    Returns:
+        The id to pass to ``gym.make``, e.g. ``"IfO/Hopper-v0"`` or ``"IfO/Hopper-pixels-v0"``.
+    """
     return f"IfO/{task}-v0" if obs_type == "state" else f"IfO/{task}-pixels-v0"
 
 
-def task_of(env_id_: str) -> str:
+def env_id(task: str, obs_type: str = "state") -> str:
+    """Deprecated alias of :func:`get_env_id` (renamed in 0.2 so that parameters can be
+    called ``env_id``); removed in 0.3."""
+    warnings.warn("ifo_bench.env_id() is deprecated; use ifo_bench.get_env_id()", DeprecationWarning, stacklevel=2)
+    return get_env_id(task, obs_type)
+
+
+def task_of(env_id: str) -> str:
     """The task of an ifo-bench id (``"IfO/Hopper-pixels-v0"`` -> ``"Hopper"``).
 
-    Raises ``ValueError`` listing the ids for anything that is not one of them.
+    Raises:
+        ValueError: anything that is not an ifo-bench id (the message lists them).
     """
     for task in TASKS:
-        if env_id_ in (env_id(task), env_id(task, "pixels")):
+        if env_id in (get_env_id(task), get_env_id(task, "pixels")):
             return task
-    raise ValueError(f"unknown ifo-bench id {env_id_!r}; the ids are: {', '.join(ENV_IDS)}")
+    raise ValueError(f"unknown ifo-bench id {env_id!r}; the ids are: {', '.join(ENV_IDS)}")
 
 
-def obs_type_of(env_id_: str) -> str:
-    """``"pixels"`` or ``"state"`` for an ifo-bench id."""
-    task_of(env_id_)
-    return "pixels" if env_id_.endswith("-pixels-v0") else "state"
+def obs_type_of(env_id: str) -> str:
+    """``"pixels"`` or ``"state"`` for an ifo-bench id.
+
+    Raises:
+        ValueError: anything that is not an ifo-bench id.
+    """
+    task_of(env_id)
+    return "pixels" if env_id.endswith("-pixels-v0") else "state"
 
 
 ENV_IDS: tuple[str, ...] = tuple(
-    env_id(task, obs_type) for obs_type in ("state", "pixels") for task in TASKS
+    get_env_id(task, obs_type) for obs_type in ("state", "pixels") for task in TASKS
 )
 
 
@@ -45,7 +68,7 @@ def register_envs() -> None:
     """Register every id in :data:`ENV_IDS`; calling it again changes nothing."""
     for task, entry_point in TASKS.items():
         for obs_type in ("state", "pixels"):
-            name = env_id(task, obs_type)
+            name = get_env_id(task, obs_type)
             if name in gym.registry:
                 continue
             gym.register(
@@ -56,15 +79,23 @@ def register_envs() -> None:
             )
 
 
-def make(env_id_: str, **kwargs) -> gym.Env:
+def make(env_id: str, **kwargs: Any) -> gym.Env:
     """``gym.make`` that, for an id it cannot find, lists the ifo-bench ids in its error.
 
-    The error raised is Gymnasium's own (``NameNotFound``, ``VersionNotFound``, ...), with
-    our ids appended to its message.
+    Args:
+        env_id: the id, e.g. ``"IfO/Hopper-v0"``.
+        **kwargs: passed to ``gym.make`` (``render_mode``, the env's arguments).
+
+    Returns:
+        The env, with Gymnasium's standard wrappers (time limit, order enforcing).
+
+    Raises:
+        gymnasium.error.NameNotFound: (or ``VersionNotFound``, ...) Gymnasium's own error,
+            with the ifo-bench ids appended to its message.
     """
     register_envs()
     try:
-        return gym.make(env_id_, **kwargs)
+        return gym.make(env_id, **kwargs)
     except (gym.error.NameNotFound, gym.error.VersionNotFound, gym.error.NamespaceNotFound,
             gym.error.DeprecatedEnv) as exc:
         raise type(exc)(f"{exc} ifo-bench provides: {', '.join(ENV_IDS)}") from None

@@ -1,0 +1,66 @@
+"""The public API: what ``ifo_bench`` exports, keyword-only options, deprecated names."""
+
+import inspect
+import warnings
+
+import pytest
+
+import ifo_bench
+
+
+def test_the_package_exports_what_the_readme_uses():
+    for name in ["Agent", "TrainContext", "Trajectory", "get_env_id", "load_demos", "load_expert", "make",
+                 "normalized_score", "reference_returns", "register_envs", "ENV_IDS", "TASKS"]:
+        assert name in ifo_bench.__all__ and getattr(ifo_bench, name) is not None
+
+
+def test_get_env_id_names_both_variants():
+    assert ifo_bench.get_env_id("Hopper") == "IfO/Hopper-v0"
+    assert ifo_bench.get_env_id("Hopper", "pixels") == "IfO/Hopper-pixels-v0"
+
+
+def test_the_old_env_id_helper_still_works_and_warns():
+    with pytest.warns(DeprecationWarning, match="get_env_id"):
+        assert ifo_bench.env_id("Walker2D", "pixels") == "IfO/Walker2D-pixels-v0"
+
+
+def test_the_package_itself_uses_no_deprecated_name():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        from ifo_bench.protocol import PROTOCOLS
+
+        assert PROTOCOLS["quick"].env_ids[0] == "IfO/InvertedPendulumSwingup-v0"
+
+
+@pytest.mark.parametrize("function, keyword_only", [
+    ("ifo_bench.load_demos", {"with_actions", "directory"}),
+    ("ifo_bench.rollout.run_episode", {"record"}),
+    ("ifo_bench.evaluate.sweep", {"workers", "backend", "address", "on_row", "time_limit_s", "on_progress"}),
+    ("ifo_bench.evaluate.run_one", {"on_progress"}),
+    ("ifo_bench.results.read_results", {"strict"}),
+    ("ifo_bench.experts.load_expert", {"verify"}),
+])
+def test_optional_parameters_are_keyword_only(function, keyword_only):
+    import importlib
+
+    module, _, name = function.rpartition(".")
+    signature = inspect.signature(getattr(importlib.import_module(module), name))
+    kinds = {p.name: p.kind for p in signature.parameters.values()}
+    assert {n for n, k in kinds.items() if k is inspect.Parameter.KEYWORD_ONLY} == keyword_only
+
+
+def test_with_actions_cannot_be_passed_by_position():
+    with pytest.raises(TypeError):
+        ifo_bench.load_demos("IfO/InvertedPendulumSwingup-v0", 1, True)
+
+
+@pytest.mark.parametrize("function", [
+    ifo_bench.get_env_id, ifo_bench.load_demos, ifo_bench.normalized_score, ifo_bench.reference_returns,
+    ifo_bench.make,
+])
+def test_public_functions_are_typed_and_document_their_arguments(function):
+    signature = inspect.signature(function)
+    for parameter in signature.parameters.values():
+        assert parameter.annotation is not inspect.Parameter.empty, f"{function.__name__}({parameter.name}) has no type"
+    assert signature.return_annotation is not inspect.Signature.empty
+    assert "Args:" in function.__doc__ and "Returns:" in function.__doc__
