@@ -4,7 +4,7 @@ One core, uniform random actions, resets included (an episode that ends is reset
 each env driven through ``gym.make`` exactly as a user would. Every (env, repeat) is timed
 in the same process, interleaved, and the table reports medians over the repeats.
 
-    python benchmarks/env_speed.py                 # the README's table
+    python benchmarks/env_speed.py                 # docs/speed.md's table
     python benchmarks/env_speed.py --steps 2000 --repeats 3 --tasks Hopper
 """
 
@@ -59,8 +59,8 @@ def main(argv: list[str] | None = None) -> None:
             reference.reset(seed=0)
         envs = {
             "reference": (reference, args.steps),
-            "ifo-bench": (gym.make(ifo_bench.env_id(task)), args.steps),
-            "ifo-bench pixels": (gym.make(ifo_bench.env_id(task, "pixels")), args.pixel_steps),
+            "ifo-bench": (gym.make(ifo_bench.get_env_id(task)), args.steps),
+            "ifo-bench pixels": (gym.make(ifo_bench.get_env_id(task, "pixels")), args.pixel_steps),
         }
         times: dict[str, list[float]] = {name: [] for name in envs}
         for repeat in range(args.repeats):

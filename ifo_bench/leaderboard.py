@@ -11,6 +11,7 @@ from ifo_bench.aggregate import across_tasks, per_task
 from ifo_bench.curves import curve_name, curves_dir, efficiency, read_curves
 from ifo_bench.envs.registration import TASKS
 from ifo_bench.fileio import atomic_write_bytes
+from ifo_bench.leaderboard_html import render_html
 from ifo_bench.protocol import PROTOCOLS
 from ifo_bench.results import KEY, ResultsError, read_results, validate, write_results
 
@@ -253,8 +254,9 @@ def plot_learning_curves(curves: pd.DataFrame, path: Path) -> Path:
 
 def write_outputs(frame: pd.DataFrame, directory: Path = LEADERBOARD_DIR,
                   plot_agents: list[str] | None = None) -> list[Path]:
-    """The aggregate tables (CSV and Markdown) and the plots, next to the record; with the
-    runs' learning curves (``curves/``), the sample-efficiency table and plot too.
+    """The aggregate tables (CSV and Markdown), the plots and the web page ``index.html``,
+    next to the record; with the runs' learning curves (``curves/``), the sample-efficiency
+    table and plot too.
     ``plot_agents``: the agents the plots show besides the paper's (see :func:`plot`)."""
     directory = Path(directory)
     written = []
@@ -275,14 +277,29 @@ def write_outputs(frame: pd.DataFrame, directory: Path = LEADERBOARD_DIR,
     atomic_write_bytes(md_path, markdown_table(frame, stats, agg).encode())
     written += [agg_path, per_task_path, md_path]
     written += plot(frame, directory, stats, agg, plot_agents)
+    html_path = directory / "index.html"
+    atomic_write_bytes(html_path, render_html(frame, stats, agg, directory).encode())
+    written.append(html_path)
     return written
 
 
 def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV) -> tuple[int, int]:
-    """Validate ``results`` and merge its rows into the leaderboard; ``(added, already there)``.
+    """Validate a results file and merge its rows into the leaderboard.
 
     Nothing is written unless every row is valid. A row whose run is already on the
     leaderboard with a different result is refused.
+
+    Args:
+        results: a CSV written by ``ifo-bench evaluate``.
+        leaderboard: the record to merge into.
+
+    Returns:
+        ``(added, already there)``: how many rows were new, and how many were on the
+        leaderboard already with the same result.
+
+    Raises:
+        ResultsError: a missing, oversized or invalid file, or a conflicting row; the
+            message names the row and what is wrong with it.
     """
     results = Path(results)
     if not results.is_file():

@@ -1,14 +1,15 @@
-"""Regenerate the README's generated tables (between <!-- name --> and <!-- /name --> markers).
+"""Regenerate the generated tables of the README and docs/ (between <!-- name --> and
+<!-- /name --> markers).
 
     python scripts/update_readme.py
 
-- ``references``: per task, sizes, episode length, frozen random and expert returns and
+- ``references`` (docs/experts-and-demos.md): per task, sizes, episode length, frozen random and expert returns and
   demo counts, from ifo_bench/data (each number's command is in references.json and the
   demo manifests);
-- ``leaderboard``: leaderboard/leaderboard.md, made by ``ifo-bench leaderboard``;
-- ``efficiency``: leaderboard/efficiency.csv (env steps and seconds to 0.9 of expert), made
+- ``leaderboard`` (README.md): leaderboard/leaderboard.md, made by ``ifo-bench leaderboard``;
+- ``efficiency`` (docs/results.md): leaderboard/efficiency.csv (env steps and seconds to 0.9 of expert), made
   by ``ifo-bench leaderboard`` from the runs' learning curves;
-- ``diagnostics``: leaderboard/diagnostics.csv (runs that are not leaderboard rows: the
+- ``diagnostics`` (docs/results.md): leaderboard/diagnostics.csv (runs that are not leaderboard rows: the
   env-reward diagnostic, the ``long`` protocol), per agent, protocol, budget and task.
 """
 
@@ -23,7 +24,8 @@ import ifo_bench
 from ifo_bench.demos import available_tasks, read_manifest
 from ifo_bench.references import load_references
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
 
 
 def _mean_std(refs: dict, kind: str) -> str:
@@ -37,7 +39,7 @@ def references_table() -> str:
         "|---|---:|---:|---|---:|---:|---:|",
     ]
     for task in ifo_bench.TASKS:
-        env = gym.make(ifo_bench.env_id(task))
+        env = gym.make(ifo_bench.get_env_id(task))
         r = refs.get(task, {})
         if task in shipped:
             m = read_manifest(task)
@@ -87,7 +89,7 @@ def efficiency_table() -> str:
             cells.append(f"{r.reached}/{r.runs}" + (f": {r.median_env_steps / 1e3:,.0f}k steps, "
                                                      f"{r.median_wall_time_s:,.0f} s" if r.reached else ""))
         lines.append(f"| {agent} | {n_demos} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n\n![learning curves](leaderboard/learning_curves.png)"
+    return "\n".join(lines) + "\n\n![learning curves](../leaderboard/learning_curves.png)"
 
 
 def diagnostics_table() -> str:
@@ -111,16 +113,23 @@ def diagnostics_table() -> str:
     return "\n".join(lines)
 
 
+#: Which page holds which generated block.
+BLOCKS = {
+    README: (("leaderboard", leaderboard_table),),
+    ROOT / "docs" / "experts-and-demos.md": (("references", references_table),),
+    ROOT / "docs" / "results.md": (("efficiency", efficiency_table), ("diagnostics", diagnostics_table)),
+}
+
+
 def main() -> None:
-    text = README.read_text()
-    blocks = (("references", references_table), ("leaderboard", leaderboard_table), ("efficiency", efficiency_table),
-              ("diagnostics", diagnostics_table))
-    for name, make in blocks:
-        pattern = re.compile(rf"(<!-- {name} -->\n)(?:.*?\n)?(<!-- /{name} -->)", re.S)
-        if not pattern.search(text):
-            raise SystemExit(f"README.md has no <!-- {name} --> ... <!-- /{name} --> block")
-        text = pattern.sub(lambda m: m.group(1) + make() + "\n" + m.group(2), text)
-    README.write_text(text)
+    for page, blocks in BLOCKS.items():
+        text = page.read_text()
+        for name, make in blocks:
+            pattern = re.compile(rf"(<!-- {name} -->\n)(?:.*?\n)?(<!-- /{name} -->)", re.S)
+            if not pattern.search(text):
+                raise SystemExit(f"{page.relative_to(ROOT)} has no <!-- {name} --> ... <!-- /{name} --> block")
+            text = pattern.sub(lambda m: m.group(1) + make() + "\n" + m.group(2), text)
+        page.write_text(text)
 
 
 if __name__ == "__main__":
