@@ -282,3 +282,15 @@ def test_env_class_docstring_is_a_gymnasium_spec_sheet(cls):
     for name in inspect.signature(cls.__init__).parameters:
         if name != "self":
             assert f"`{name}`" in arguments, f"{cls.__name__}'s Arguments table does not list {name}"
+
+
+def test_every_env_pickles_into_an_equal_new_env(any_env_id, make_env):
+    import pickle
+
+    env = make_env(any_env_id)
+    clone = pickle.loads(pickle.dumps(env))
+    try:
+        assert type(clone.unwrapped) is type(env.unwrapped) and clone.observation_space == env.observation_space
+        assert same_trajectory(random_rollout(env, seed=3, steps=20), random_rollout(clone, seed=3, steps=20))
+    finally:
+        clone.close()
