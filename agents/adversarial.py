@@ -3,7 +3,10 @@
 The two differ only in what the discriminator sees: GAIfO a state transition (s, s'),
 GAIL a state-action pair (s, a). As in the paper, D is an MLP trained with Adam on the
 cross-entropy loss that pushes expert data toward 0 and the imitator's toward 1, and the
-policy's reward is -log D(x): high where the imitator looks like the expert.
+policy's reward is -log D(x): high where the imitator looks like the expert. On a pixel
+task GAIfO's transition is the 3 frames from t-1 to t+1 and D the paper's CNN
+(:class:`~ifo_bench_agents.vision.TransitionCNN`); GAIL is not run on pixels (the paper
+explains why: D would have to mix actions with images).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from ifo_bench_agents.config import section, task_config
 from ifo_bench_agents.networks import RunningNorm, mlp
 from ifo_bench_agents.policy_optimization import train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
+from ifo_bench_agents.vision import TransitionCNN, as_network_input, is_pixels
 
 
 @dataclass(frozen=True)
@@ -43,10 +47,17 @@ class DiscriminatorConfig:
 class Discriminator(nn.Module):
     """D(x) = sigmoid(logit(x)): near 0 for expert data, near 1 for the imitator's."""
 
-    def __init__(self, in_dim: int, config: DiscriminatorConfig):
+    def __init__(self, in_shape: tuple[int, ...] | int, config: DiscriminatorConfig):
         super().__init__()
-        self.norm = RunningNorm(in_dim, clip=10.0, enabled=config.normalize_inputs)
-        self.net = mlp(in_dim, 1, config.hidden, config.activation)
+        in_shape = (in_shape,) if isinstance(in_shape, int) else tuple(in_shape)
+        if is_pixels(in_shape):
+            if config.normalize_inputs:
+                raise ValueError("normalize_inputs is for low-dim inputs; frames are scaled to [0, 1] instead")
+            self.norm = RunningNorm(1, enabled=False)
+            self.net = TransitionCNN(in_shape)
+        else:
+            self.norm = RunningNorm(in_shape[0], clip=10.0, enabled=config.normalize_inputs)
+            self.net = mlp(in_shape[0], 1, config.hidden, config.activation)
 
     def logits(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(self.norm(x)).squeeze(-1)
@@ -76,10 +87,10 @@ class AdversarialReward:
     """The reward model: one discriminator, its optimizer and its expert data."""
 
     def __init__(self, expert_inputs: np.ndarray, features, config: DiscriminatorConfig, seed: int):
-        self.features = features  # Batch -> [T * n, in_dim] array
+        self.features = features  # Batch -> [T * n, *in_shape] array
         self.config = config
-        self.expert = torch.as_tensor(expert_inputs, dtype=torch.float32)
-        self.model = Discriminator(self.expert.shape[1], config)
+        self.expert = as_network_input(expert_inputs)
+        self.model = Discriminator(tuple(self.expert.shape[1:]), config)
         self.optimizer = torch.optim.Adam(self.model.net.parameters(), lr=config.learning_rate)
         self.generator = torch.Generator().manual_seed(seed + 2)
         self.iterations = 0
@@ -88,15 +99,18 @@ class AdversarialReward:
         """Update D on the fresh batch every ``update_every`` iterations; logs D's mean
         score of that batch (and of as many expert samples) before any update on it
         (``d_imitator_before`` near 1: D already tells the imitator apart)."""
-        imitator = torch.as_tensor(self.features(batch), dtype=torch.float32)
+        imitator = as_network_input(self.features(batch))
         expert = self.expert[torch.randint(len(self.expert), (len(imitator),), generator=self.generator)]
+        # of frames, a strided tenth of the batch: the mean is as telling, at a tenth of the CNN's cost
+        probe = slice(None, None, 10 if imitator.dtype == torch.uint8 else 1)
         with torch.no_grad():
-            logs = {"d_imitator_before": float(torch.sigmoid(self.model.logits(imitator)).mean()),
-                    "d_expert_before": float(torch.sigmoid(self.model.logits(expert)).mean())}
+            logs = {"d_imitator_before": float(torch.sigmoid(self.model.logits(imitator[probe])).mean()),
+                    "d_expert_before": float(torch.sigmoid(self.model.logits(expert[probe])).mean())}
         self.iterations += 1
         if (self.iterations - 1) % self.config.update_every:
             return logs
-        self.model.norm.update(torch.cat([expert, imitator]).numpy())
+        if self.config.normalize_inputs:
+            self.model.norm.update(torch.cat([expert, imitator]).numpy())
         for _ in range(self.config.updates_per_iteration):
             e = torch.randint(len(self.expert), (self.config.batch_size,), generator=self.generator)
             i = torch.randint(len(imitator), (self.config.batch_size,), generator=self.generator)
@@ -108,12 +122,21 @@ class AdversarialReward:
 
     @torch.no_grad()
     def rewards(self, batch: Batch) -> np.ndarray:
-        logits = self.model.logits(torch.as_tensor(self.features(batch), dtype=torch.float32))
+        logits = self.model.logits(as_network_input(self.features(batch)))
         return F.softplus(-logits).numpy().reshape(batch.env_rewards.shape)  # -log sigmoid(logit) = -log D
 
 
+def transition_features(obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+    """What GAIfO's D sees of ``s -> s'``, for the demos and the imitator alike: the pair
+    ``(s, s')`` of low-dim states, or of frame stacks the 3 frames t-1, t, t+1 (the last 3
+    of the next stack: ``s'`` holds frames t-2 .. t+1)."""
+    if obs.ndim == 4:
+        return next_obs[:, 1:]
+    return np.hstack([obs, next_obs])
+
+
 def transitions(batch: Batch) -> np.ndarray:
-    return np.hstack([batch.flat("obs"), batch.flat("next_obs")])
+    return transition_features(batch.flat("obs"), batch.flat("next_obs"))
 
 
 def state_actions(batch: Batch) -> np.ndarray:
@@ -136,7 +159,7 @@ class GAIfO:
     variant: str | None = None  # the paper's setting
 
     def train(self, context):
-        expert = np.concatenate([np.hstack([d.observations[:-1], d.observations[1:]]) for d in context.demos])
+        expert = np.concatenate([transition_features(d.observations[:-1], d.observations[1:]) for d in context.demos])
         return train_adversarial(context, expert, transitions, self.name, self.variant)
 
 
@@ -150,6 +173,9 @@ class GAIL:
     variant: str | None = None
 
     def train(self, context):
+        if context.obs_type == "pixels":
+            raise ValueError("GAIL is not run on pixel tasks, as in the paper (its D would have to mix actions "
+                             "with images); evaluate it on the low-dim tasks, or GAIfO on pixels")
         demos = context.demos_with_actions()
         expert = np.concatenate([np.hstack([d.observations[:-1], np.clip(d.actions, -1, 1)]) for d in demos])
         return train_adversarial(context, expert, state_actions, self.name, self.variant)

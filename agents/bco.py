@@ -68,7 +68,10 @@ def _explore(env, act, steps: int, seed: int, experience: _Experience, timer: Ph
 
 
 def transition_inputs(states: np.ndarray, next_states: np.ndarray) -> np.ndarray:
-    """The inverse model's input ``(s, s')``, for fitting and inference alike."""
+    """The inverse model's input ``(s, s')``, for fitting and inference alike; of frame
+    stacks, the 5 frames t-3 .. t+1 (``s`` and the newest frame of ``s'``)."""
+    if states.ndim == 4:
+        return np.concatenate([states, next_states[:, -1:]], axis=1)
     return np.hstack([states, next_states])
 
 
@@ -91,7 +94,7 @@ class BCO:
         timer, rng = PhaseTimer(), np.random.default_rng(context.seed)
         generator = torch.Generator().manual_seed(context.seed)
         env = context.make_env()
-        obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+        obs_shape, act_dim = env.observation_space.shape, env.action_space.shape[0]
         demo_s = np.concatenate([d.observations[:-1] for d in context.demos])
         demo_next = np.concatenate([d.observations[1:] for d in context.demos])
 
@@ -100,8 +103,8 @@ class BCO:
         experience = _Experience()
         uniform = lambda obs: rng.uniform(-1, 1, act_dim).astype(np.float32)  # noqa: E731
         _explore(env, uniform, min(cfg.pre_demo_steps, context.steps_left), context.seed, experience, timer)
-        inverse = Regressor(2 * obs_dim, act_dim, cfg.hidden, cfg.activation)
-        policy = Regressor(obs_dim, act_dim, cfg.hidden, cfg.activation)
+        inverse = Regressor(transition_inputs(demo_s[:1], demo_next[:1]).shape[1:], act_dim, cfg.hidden, cfg.activation)
+        policy = Regressor(obs_shape, act_dim, cfg.hidden, cfg.activation)
         policy.set_input_statistics(demo_s)
 
         def refit(round_: int) -> None:

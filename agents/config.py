@@ -2,9 +2,10 @@
 
 Each task's file holds every hyperparameter of every reference agent, in sections:
 ``[rl]`` (the shared policy-optimization core), ``[adversarial]`` (the discriminator of
-GAIfO and GAIL), ``[bco]`` and ``[tcn]``; and ``[variants.<name>]``: named sets of options
-that an agent variant (e.g. ``gaifo-ppo``) applies over those sections. Comments there say
-where the values come from.
+GAIfO and GAIL), ``[bco]`` and ``[tcn]``; ``[pixels.<section>]``: the options the task's
+pixel variant sets over those sections (the paper's CNNs replace the MLPs there); and
+``[variants.<name>]``: named sets of options that an agent variant (e.g. ``gaifo-ppo``)
+applies over those sections. Comments there say where the values come from.
 """
 
 from __future__ import annotations
@@ -35,19 +36,26 @@ def overridden(options: dict[str, dict[str, Any]]) -> Iterator[None]:
 
 
 def task_config(task: str, obs_type: str = "state") -> dict[str, Any]:
-    """The whole config of ``task``; only low-dim tasks have one (the reference agents act
-    on low-dimensional states)."""
-    if obs_type != "state":
-        raise ValueError(
-            f"the reference agents are configured for the low-dim tasks only, not {task} {obs_type}; "
-            f"evaluate them on IfO/{task}-v0"
-        )
+    """The whole config of ``task``, for its low-dim (``"state"``) or pixel variant: the
+    pixel variant's is the low-dim one with the file's ``[pixels.<section>]`` options over
+    it."""
+    if obs_type not in ("state", "pixels"):
+        raise ValueError(f"obs_type must be 'state' or 'pixels', not {obs_type!r}")
     path = CONFIG_DIR / f"{task}.toml"
     if not path.exists():
         known = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.toml")))
         raise FileNotFoundError(f"no agent config for task {task!r} ({path}); configured tasks: {known}")
     with path.open("rb") as handle:
         config = tomllib.load(handle)
+    pixel_options = config.pop("pixels", None)
+    if obs_type == "pixels":
+        if pixel_options is None:
+            raise ValueError(f"{path} has no [pixels.*] sections: the reference agents have no settings for "
+                             f"IfO/{task}-pixels-v0")
+        for name, options in pixel_options.items():
+            if name not in config:
+                raise ValueError(f"{path}: [pixels.{name}] names no section of the file; sections: {sorted(config)}")
+            config[name] = {**config[name], **options}
     for name, options in _OVERRIDES.items():
         if name not in config:
             raise ValueError(f"override of unknown config section [{name}]; sections: {sorted(config)}")

@@ -8,6 +8,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from ifo_bench_agents.vision import TRUNK_FEATURES, PolicyCNN, is_pixels
+
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
 
@@ -19,6 +21,21 @@ def mlp(in_dim: int, out_dim: int, hidden: Sequence[int], activation: str = "tan
         in_dim = width
     layers.append(nn.Linear(in_dim, out_dim))
     return nn.Sequential(*layers)
+
+
+def network_for(obs_shape: Sequence[int], out_dim: int, hidden: Sequence[int], activation: str) -> nn.Sequential:
+    """The network from an observation to ``out_dim`` outputs: an MLP for a vector, the
+    paper's policy CNN (:class:`~ifo_bench_agents.vision.PolicyCNN`) and a linear output for
+    a frame stack. Its last module is the linear output layer either way."""
+    if is_pixels(obs_shape):
+        return nn.Sequential(PolicyCNN(obs_shape), nn.Linear(TRUNK_FEATURES, out_dim))
+    return mlp(int(obs_shape[0]), out_dim, hidden, activation)
+
+
+def _vector_dim(obs_shape: Sequence[int] | int) -> int:
+    """The width a running normalizer needs (1 for frames, which are never normalized so)."""
+    shape = (obs_shape,) if isinstance(obs_shape, int) else tuple(obs_shape)
+    return 1 if is_pixels(shape) else int(shape[0])
 
 
 class Standardize(nn.Module):
@@ -73,13 +90,17 @@ class RunningNorm(nn.Module):
 
 class GaussianPolicy(nn.Module):
     """A diagonal Gaussian over actions: mean from an MLP of the (normalized) observation,
-    a state-independent log standard deviation, as in TRPO's and GAIL's experiments."""
+    or from the paper's CNN of a frame stack, and a state-independent log standard
+    deviation, as in TRPO's and GAIL's experiments. ``obs_shape``: an int or a shape."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], activation: str,
+    def __init__(self, obs_shape: Sequence[int] | int, act_dim: int, hidden: Sequence[int], activation: str,
                  log_std_init: float, normalize_obs: bool):
         super().__init__()
-        self.obs_norm = RunningNorm(obs_dim, enabled=normalize_obs)
-        self.mean_net = mlp(obs_dim, act_dim, hidden, activation)
+        shape = (obs_shape,) if isinstance(obs_shape, int) else tuple(obs_shape)
+        if normalize_obs and is_pixels(shape):
+            raise ValueError("normalize_obs is for low-dim observations; frames are scaled to [0, 1] instead")
+        self.obs_norm = RunningNorm(_vector_dim(shape), enabled=normalize_obs)
+        self.mean_net = network_for(shape, act_dim, hidden, activation)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
         with torch.no_grad():  # small initial actions: the policy starts near "do nothing"
             self.mean_net[-1].weight.mul_(0.01)
@@ -96,10 +117,10 @@ class GaussianPolicy(nn.Module):
 
 
 class ValueFunction(nn.Module):
-    def __init__(self, obs_dim: int, hidden: Sequence[int], activation: str, obs_norm: RunningNorm):
+    def __init__(self, obs_shape: Sequence[int] | int, hidden: Sequence[int], activation: str, obs_norm: RunningNorm):
         super().__init__()
         self.obs_norm = obs_norm  # shared with the policy: one set of statistics
-        self.net = mlp(obs_dim, 1, hidden, activation)
+        self.net = network_for((obs_shape,) if isinstance(obs_shape, int) else tuple(obs_shape), 1, hidden, activation)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(self.obs_norm(obs)).squeeze(-1)
@@ -117,7 +138,9 @@ class DeterministicPolicy:
 
     @torch.no_grad()
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        action = self.forward(torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0))[0]
+        obs = np.asarray(obs)
+        batch = torch.as_tensor(obs if obs.dtype == np.uint8 else obs.astype(np.float32, copy=False)).unsqueeze(0)
+        action = self.forward(batch)[0]
         return np.clip(action.numpy(), -1.0, 1.0).astype(np.float32)
 
 

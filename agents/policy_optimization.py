@@ -51,6 +51,9 @@ class RLConfig:
     cg_iters: int = 10
     cg_damping: float = 0.1
     line_search_steps: int = 10
+    # The fraction of the batch that the Fisher-vector products see (TRPO's paper uses 10%
+    # for its large Atari batches); 1.0 is the whole batch (the low-dim setting)
+    fisher_subsample: float = 1.0
     # PPO
     ppo_lr: float = 3e-4
     ppo_epochs: int = 10
@@ -60,6 +63,8 @@ class RLConfig:
     def __post_init__(self):
         if self.algorithm not in ("trpo", "ppo"):
             raise ValueError(f"algorithm must be 'trpo' or 'ppo', not {self.algorithm!r}")
+        if not 0 < self.fisher_subsample <= 1:
+            raise ValueError(f"fisher_subsample must be in (0, 1], not {self.fisher_subsample}")
         if self.steps_per_iteration % self.n_envs:
             raise ValueError(f"steps_per_iteration ({self.steps_per_iteration}) must be a multiple of n_envs "
                              f"({self.n_envs})")
@@ -138,11 +143,11 @@ def conjugate_gradient(matvec, b: torch.Tensor, iters: int, tol: float = 1e-10) 
 class PolicyOptimizer:
     """One policy (and value function) and its update rule."""
 
-    def __init__(self, obs_dim: int, act_dim: int, config: RLConfig):
+    def __init__(self, obs_shape: Sequence[int] | int, act_dim: int, config: RLConfig):
         self.config = config
-        self.policy = GaussianPolicy(obs_dim, act_dim, config.policy_hidden, config.activation,
+        self.policy = GaussianPolicy(obs_shape, act_dim, config.policy_hidden, config.activation,
                                      config.log_std_init, config.normalize_obs)
-        self.value = ValueFunction(obs_dim, config.value_hidden, config.activation, self.policy.obs_norm)
+        self.value = ValueFunction(obs_shape, config.value_hidden, config.activation, self.policy.obs_norm)
         self.value_optimizer = torch.optim.Adam(self.value.net.parameters(), lr=config.value_lr, foreach=True)
         if config.algorithm == "ppo":
             self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.ppo_lr)
@@ -166,7 +171,7 @@ class PolicyOptimizer:
         adv = torch.as_tensor(advantages.reshape(-1))
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
         if cfg.algorithm == "trpo":
-            logs = self._trpo_step(obs, actions, adv, old_log_probs)
+            logs = self._trpo_step(obs, actions, adv, old_log_probs, generator)
         else:
             logs = self._ppo_epochs(obs, actions, adv, old_log_probs, generator)
         logs["value_loss"] = self._fit_value(obs, returns, generator)
@@ -179,21 +184,27 @@ class PolicyOptimizer:
         ratio = torch.exp(dist.log_prob(actions).sum(-1) - old_log_probs)
         return (ratio * adv).mean() + self.config.entropy_coef * dist.entropy().sum(-1).mean()
 
-    def _trpo_step(self, obs, actions, adv, old_log_probs) -> dict[str, float]:
+    def _trpo_step(self, obs, actions, adv, old_log_probs, generator) -> dict[str, float]:
         cfg = self.config
         params = list(self.policy.parameters())
         with torch.no_grad():
             old = self.policy.distribution(obs)
             old = Normal(old.mean.clone(), old.stddev.clone(), validate_args=False)
 
-        def kl() -> torch.Tensor:
-            return kl_divergence(old, self.policy.distribution(obs)).sum(-1).mean()
+        def kl(subset=None) -> torch.Tensor:
+            if subset is None:
+                return kl_divergence(old, self.policy.distribution(obs)).sum(-1).mean()
+            reference = Normal(old.mean[subset], old.stddev[subset], validate_args=False)
+            return kl_divergence(reference, self.policy.distribution(obs[subset])).sum(-1).mean()
 
         surrogate = self._surrogate(obs, actions, adv, old_log_probs)
         gradient = _flat(torch.autograd.grad(surrogate, params))
+        subset = None
+        if cfg.fisher_subsample < 1:
+            subset = torch.randperm(len(obs), generator=generator)[: max(1, int(cfg.fisher_subsample * len(obs)))]
 
         def fisher_vector(v: torch.Tensor) -> torch.Tensor:
-            grads = _flat(torch.autograd.grad(kl(), params, create_graph=True))
+            grads = _flat(torch.autograd.grad(kl(subset), params, create_graph=True))
             return _flat(torch.autograd.grad(grads @ v, params)) + cfg.cg_damping * v
 
         direction = conjugate_gradient(fisher_vector, gradient, cfg.cg_iters)
@@ -261,8 +272,8 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
     torch.set_num_threads(1)  # networks this small only lose from intra-op threads
     torch.manual_seed(context.seed)  # network initialization: the run is a function of its seed
     envs = [context.make_env() for _ in range(config.n_envs)]
-    obs_dim, act_dim = envs[0].observation_space.shape[0], envs[0].action_space.shape[0]
-    optimizer = PolicyOptimizer(obs_dim, act_dim, config)
+    obs_shape, act_dim = envs[0].observation_space.shape, envs[0].action_space.shape[0]
+    optimizer = PolicyOptimizer(obs_shape, act_dim, config)
     sampler = Sampler(envs, context.seed, timer)
     generator = torch.Generator().manual_seed(context.seed + 1)
     if context.steps_left < config.steps_per_iteration:
@@ -281,7 +292,7 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
         learned_reward = float(rewards.mean())
         if scaler is not None:
             rewards = scaler(rewards, batch.episode_ends)
-        with timer("policy"):
+        with timer("update"):  # "policy" is the sampler's forward passes
             policy_logs = optimizer.update(batch, rewards, generator)
         iteration += 1
         metrics = {**reward_logs, **policy_logs, "learned_reward": learned_reward}

@@ -3,8 +3,10 @@
 It answers "can the policy optimizer of GAIfO, GAIL and TCN learn this task at all within
 the protocol's budget?": an imitation agent on a learned reward cannot be expected to
 beat what the same optimizer reaches on the true one. It reads the task reward, which no
-IfO agent may, so it is not registered as a plug-in and its rows do not belong on the
-leaderboard; run it by path::
+IfO agent may, so it is not registered as a plug-in, it declares ``uses_env_reward`` (its
+rows say so and ``ifo-bench submit`` refuses them) and its rows are kept in
+``leaderboard/diagnostics.csv``. On a pixel task it is the paper's "TRPO on visual states"
+line of Figure 4: the same core and policy CNN on the task's reward. Run it by path::
 
     ifo-bench evaluate ifo_bench_agents.reinforcement:EnvRewardRL --tasks Walker2D \
         --output results/diagnostics.csv
@@ -36,6 +38,7 @@ class EnvRewardRL:
     name = "rl-env-reward"
     version = "2.0"
     variant: str | None = None
+    uses_env_reward = True  # its rows are a reference line: ifo-bench submit refuses them
 
     def train(self, context):
         return train_on_learned_reward(context, EnvReward(), self.name, self.variant)

@@ -68,11 +68,11 @@ class Sampler:
 
     def collect(self, policy: GaussianPolicy, steps_per_env: int) -> Batch:
         n = len(self.envs)
-        obs_dim, act_dim = self.obs.shape[1], policy.log_std.shape[0]
+        obs_shape, obs_dtype, act_dim = self.obs.shape[1:], self.obs.dtype, policy.log_std.shape[0]
         out = {
-            "obs": np.empty((steps_per_env, n, obs_dim), np.float32),
+            "obs": np.empty((steps_per_env, n, *obs_shape), obs_dtype),  # frames stay uint8
             "actions": np.empty((steps_per_env, n, act_dim), np.float32),
-            "next_obs": np.empty((steps_per_env, n, obs_dim), np.float32),
+            "next_obs": np.empty((steps_per_env, n, *obs_shape), obs_dtype),
             "env_rewards": np.empty((steps_per_env, n), np.float32),
             "terminated": np.zeros((steps_per_env, n), bool),
             "truncated": np.zeros((steps_per_env, n), bool),

@@ -9,27 +9,31 @@ import numpy as np
 import torch
 from torch import nn
 
-from ifo_bench_agents.networks import Standardize, mlp
+from ifo_bench_agents.networks import Standardize, network_for
+from ifo_bench_agents.vision import as_network_input, is_pixels
 
 
 class Regressor(nn.Module):
-    """``x -> y`` by an MLP on standardized ``x`` (statistics fixed at the first fit)."""
+    """``x -> y`` by an MLP on standardized ``x`` (statistics fixed at the first fit), or by
+    the paper's policy CNN on frames (``in_shape`` a frame stack; frames are only scaled)."""
 
-    def __init__(self, in_dim: int, out_dim: int, hidden: Sequence[int], activation: str):
+    def __init__(self, in_shape: Sequence[int] | int, out_dim: int, hidden: Sequence[int], activation: str):
         super().__init__()
-        self.net = mlp(in_dim, out_dim, hidden, activation)
-        self.x_norm = Standardize(in_dim)
+        shape = (in_shape,) if isinstance(in_shape, int) else tuple(in_shape)
+        self.net = network_for(shape, out_dim, hidden, activation)
+        self.x_norm = nn.Identity() if is_pixels(shape) else Standardize(shape[0])
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(self.x_norm(x))
 
     def set_input_statistics(self, x: np.ndarray) -> None:
-        self.x_norm.fit(x)
+        if isinstance(self.x_norm, Standardize):
+            self.x_norm.fit(x)
 
     def fit(self, x: np.ndarray, y: np.ndarray, epochs: int, batch_size: int, learning_rate: float,
             generator: torch.Generator) -> float:
         """Adam on the mean squared error; returns the last epoch's mean loss."""
-        x_t, y_t = torch.as_tensor(x, dtype=torch.float32), torch.as_tensor(y, dtype=torch.float32)
+        x_t, y_t = as_network_input(x), torch.as_tensor(y, dtype=torch.float32)
         optimizer = torch.optim.Adam(self.net.parameters(), lr=learning_rate)
         epoch_loss = float("nan")
         for _ in range(epochs):
@@ -46,7 +50,10 @@ class Regressor(nn.Module):
 
     @torch.no_grad()
     def predict(self, x: np.ndarray) -> np.ndarray:
-        return self(torch.as_tensor(x, dtype=torch.float32)).numpy()
+        if x.dtype != np.uint8:
+            return self(as_network_input(x)).numpy()
+        # frames in chunks: a whole batch of CNN activations would not fit in memory
+        return torch.cat([self(as_network_input(x[i: i + 4096])) for i in range(0, len(x), 4096)]).numpy()
 
 
 class ClippedOutput(nn.Module):

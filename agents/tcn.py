@@ -20,7 +20,8 @@ import torch
 from torch.nn import functional as F
 
 from ifo_bench_agents.config import section, task_config
-from ifo_bench_agents.networks import Standardize, mlp
+from ifo_bench_agents.networks import Standardize, network_for
+from ifo_bench_agents.vision import is_pixels
 from ifo_bench_agents.policy_optimization import train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
 from ifo_bench_agents.timing import PhaseTimer
@@ -46,10 +47,13 @@ class TCNConfig:
 
 
 class Embedding(torch.nn.Module):
-    def __init__(self, obs_dim: int, cfg: TCNConfig, demo_states: np.ndarray):
+    """phi(s): an MLP of the standardized state, or the paper's policy CNN of a frame stack
+    (scaled to [0, 1], not standardized)."""
+
+    def __init__(self, obs_shape: tuple[int, ...], cfg: TCNConfig, demo_states: np.ndarray):
         super().__init__()
-        self.norm = Standardize(obs_dim).fit(demo_states)
-        self.net = mlp(obs_dim, cfg.embedding_dim, cfg.hidden, cfg.activation)
+        self.norm = torch.nn.Identity() if is_pixels(obs_shape) else Standardize(obs_shape[0]).fit(demo_states)
+        self.net = network_for(obs_shape, cfg.embedding_dim, cfg.hidden, cfg.activation)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(self.norm(obs))
@@ -77,11 +81,11 @@ def fit_embedding(demos, cfg: TCNConfig, seed: int) -> tuple[Embedding, list[flo
     usable = [d.observations for d in demos if len(d.observations) > cfg.negative_gap]
     if not usable:
         raise ValueError(f"TCN needs demos longer than negative_gap={cfg.negative_gap} frames")
-    padded = np.zeros((len(usable), max(map(len, usable)), usable[0].shape[1]), np.float32)
+    padded = np.zeros((len(usable), max(map(len, usable)), *usable[0].shape[1:]), usable[0].dtype)
     for i, obs in enumerate(usable):
         padded[i, : len(obs)] = obs
     lengths = np.array([len(o) for o in usable])
-    model = Embedding(padded.shape[2], cfg, np.concatenate(usable))
+    model = Embedding(padded.shape[2:], cfg, None if is_pixels(padded.shape[2:]) else np.concatenate(usable))
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate)
     states, losses = torch.as_tensor(padded), []
     for _ in range(cfg.training_steps):

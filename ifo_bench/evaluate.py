@@ -103,6 +103,7 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
         row.update(agent=agent.name, agent_version=str(agent.version))
         uses_actions = bool(getattr(agent, "uses_expert_actions", False))
         row["uses_expert_actions"] = uses_actions
+        row["uses_env_reward"] = bool(getattr(agent, "uses_env_reward", False))
         _seed_everything(seed)
         context = TrainContext(
             env_id=env_id, task=task_of(env_id), obs_type=obs_type_of(env_id),
@@ -235,6 +236,7 @@ def sweep(
         def failed(args, error: str, started: float) -> dict:
             row = _base_row(agent.name, str(agent.version), *args[1:])
             return {**row, "uses_expert_actions": bool(getattr(agent, "uses_expert_actions", False)),
+                    "uses_env_reward": bool(getattr(agent, "uses_env_reward", False)),
                     "status": "failed", "error": error, "wall_time_s": round(time.monotonic() - started, 2)}
 
         def on_point(args, point) -> None:

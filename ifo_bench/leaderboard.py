@@ -125,11 +125,27 @@ def markdown_table(frame: pd.DataFrame, stats: pd.DataFrame | None = None, agg: 
     return "\n".join(lines)
 
 
+#: The paper's figure of each observation type: Figure 3 (low-dim states), Figure 4 (pixels).
+PAPER_FIGURES = {"state": "figure3", "pixels": "figure4"}
+REFERENCE_LINE_LABEL = "RL on the true reward"
+
+
+def reference_lines(diagnostics: pd.DataFrame) -> dict[tuple[str, str], float]:
+    """``(obs_type, task) -> mean normalized score`` of the runs that learned from the
+    task's own reward (``uses_env_reward``: the paper's "TRPO on visual states" line of its
+    Figure 4), at each task's budget of the leaderboard protocols."""
+    ok = diagnostics[(diagnostics["status"] == "ok") & diagnostics["uses_env_reward"]]
+    ok = ok[ok["protocol"].map(lambda p: p in PROTOCOLS and PROTOCOLS[p].on_leaderboard)]
+    return {key: float(group["normalized_score"].mean()) for key, group in ok.groupby(["obs_type", "task"])}
+
+
 def plot(frame: pd.DataFrame, directory: Path, stats: pd.DataFrame | None = None,
          agg: pd.DataFrame | None = None, agents: list[str] | None = None) -> list[Path]:
     """Normalized score against demo count per task (the paper's Figures 3 and 4: bars with
-    std error bars): the plotted agents (``scores_<obs>.png``) and the paper's four alone
-    (``figure3_<obs>.png``, its layout: random and expert are the lines at 0 and 1); and the
+    std error bars): the plotted agents (``scores_<obs>.png``) and the paper's methods alone
+    (``figure3_state.png``, ``figure4_pixels.png``, its layout: random and expert are the
+    lines at 0 and 1; on pixels also the RL-on-the-true-reward line of
+    :func:`reference_lines`, from ``diagnostics.csv`` beside the record); and the
     across-task IQM with 95% CIs of the plotted agents. ``agents``: which to plot besides the
     paper's four (default: see :func:`plotted_agents`). Returns the written files."""
     import matplotlib
@@ -143,14 +159,17 @@ def plot(frame: pd.DataFrame, directory: Path, stats: pd.DataFrame | None = None
     shown = plotted_agents(frame, agents)
     stats, agg = stats[stats["agent"].isin(shown)], agg[agg["agent"].isin(shown)]
     written = []
+    diagnostics_path = Path(directory) / "diagnostics.csv"
+    lines = reference_lines(read_results(diagnostics_path)) if diagnostics_path.exists() else {}
     for obs_type, group in stats.groupby("obs_type"):
         plotted = sorted(group["agent"].unique())
         colors = {agent: _agent_color(k) for k, agent in enumerate(plotted)}  # one colour per agent in both plots
-        written.append(_score_bars(group, plotted, colors, Path(directory) / f"scores_{obs_type}.png"))
+        task_lines = {task: score for (obs, task), score in lines.items() if obs == obs_type}
+        written.append(_score_bars(group, plotted, colors, Path(directory) / f"scores_{obs_type}.png", task_lines))
         paper = [a for a in PAPER_AGENTS if a in colors]
         if paper:
             written.append(_score_bars(group[group["agent"].isin(paper)], paper, colors,
-                                       Path(directory) / f"figure3_{obs_type}.png"))
+                                       Path(directory) / f"{PAPER_FIGURES[obs_type]}_{obs_type}.png", task_lines))
     if not agg.empty:
         fig, ax = plt.subplots(figsize=(6, 0.5 + 0.35 * len(agg)))
         labels = [f"{r.agent} ({r.obs_type}, {r.n_demos} demos)" for r in agg.itertuples()]
@@ -166,8 +185,10 @@ def plot(frame: pd.DataFrame, directory: Path, stats: pd.DataFrame | None = None
     return written
 
 
-def _score_bars(stats: pd.DataFrame, agents: list[str], colors: dict, path: Path) -> Path:
-    """One panel per task: per demo count, a bar per agent (mean over seeds, std error bar)."""
+def _score_bars(stats: pd.DataFrame, agents: list[str], colors: dict, path: Path,
+                lines: dict[str, float] | None = None) -> Path:
+    """One panel per task: per demo count, a bar per agent (mean over seeds, std error bar);
+    ``lines``: per task, a score drawn as a dotted line (the paper's RL reference)."""
     import matplotlib.pyplot as plt
     import numpy as np
 
@@ -182,6 +203,8 @@ def _score_bars(stats: pd.DataFrame, agents: list[str], colors: dict, path: Path
             x = np.arange(len(counts)) + (k - (len(agents) - 1) / 2) * width
             ax.bar(x, sub["mean"], width, yerr=sub["std"], capsize=2, label=agent, color=colors[agent])
         ax.set_xticks(np.arange(len(counts)), [str(c) for c in counts])
+        if lines and task in lines:
+            ax.axhline(lines[task], color="k", lw=1.2, ls=(0, (1, 1.5)), label=REFERENCE_LINE_LABEL)
         _mark_panel(ax, task, "number of demonstrated trajectories")
     return _save_panels(fig, axes, "normalized score", path)
 

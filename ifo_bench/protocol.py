@@ -8,6 +8,8 @@
 ``long``   a diagnostic, not a leaderboard protocol: quick's Hopper and Walker2D runs with
            three times the env-step budget (3M), to measure how far the walkers' scores
            are held back by the budget; ``ifo-bench submit`` refuses its rows
+``pixels`` quick's runs on the four pixel tasks (10 demos, seeds 0-2), with the pixel
+           budgets (twice the low-dim ones); the leaderboard's pixel tables
 ``tune``   not a leaderboard protocol either: the four low-dim tasks at 10 demos with the
            tuning seeds 100-104, which no other protocol uses; hyperparameters are chosen
            on these runs (``scripts/tune.py``), never on protocol seeds
@@ -82,6 +84,7 @@ class Protocol:
 
 
 LOW_DIM = tuple(get_env_id(t) for t in TASKS)
+PIXELS = tuple(get_env_id(t, "pixels") for t in TASKS)
 #: Seeds for choosing hyperparameters; no leaderboard protocol uses them.
 TUNING_SEEDS = (100, 101, 102, 103, 104)
 QUICK = Protocol("quick", env_ids=LOW_DIM, demo_counts=(10,), seeds=(0, 1, 2))
@@ -89,7 +92,7 @@ PROTOCOLS = {
     "quick": QUICK,
     "full": Protocol(
         "full",
-        env_ids=LOW_DIM + tuple(get_env_id(t, "pixels") for t in TASKS),
+        env_ids=LOW_DIM + PIXELS,
         demo_counts=(1, 5, 10, 25),
         seeds=tuple(range(10)),
     ),
@@ -97,6 +100,8 @@ PROTOCOLS = {
     "long": replace(QUICK, name="long", env_ids=(get_env_id("Hopper"), get_env_id("Walker2D")), budget_factor=3,
                     on_leaderboard=False),
     "tune": replace(QUICK, name="tune", seeds=TUNING_SEEDS, on_leaderboard=False),
+    # the pixel tasks as quick has the low-dim ones: 10 demos, seeds 0-2, the pixel budgets
+    "pixels": replace(QUICK, name="pixels", env_ids=PIXELS),
 }
 
 

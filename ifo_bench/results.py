@@ -21,8 +21,11 @@ COLUMNS = [
     "agent", "agent_version", "protocol", "env_id", "task", "obs_type", "n_demos", "seed",
     "status", "error", "env_steps", "budget", "wall_time_s", "eval_episodes", "mean_return",
     "std_return", "normalized_score", "uses_expert_actions", "ifo_bench_version", "git_commit",
-    "date", "machine",
+    "date", "machine", "uses_env_reward",
 ]
+#: Columns added after files were first written, with the value older files mean.
+_LATER_COLUMNS = {"uses_env_reward": "False"}
+_BOOLEAN_COLUMNS = ("uses_expert_actions", "uses_env_reward")
 KEY = ["agent", "agent_version", "protocol", "env_id", "n_demos", "seed"]
 _TEXT = ["agent", "agent_version", "protocol", "env_id", "task", "obs_type", "status", "error",
          "ifo_bench_version", "git_commit", "date", "machine"]
@@ -44,7 +47,8 @@ def read_results(path: Path, *, strict: bool = False) -> pd.DataFrame:
     Every column is read as text and then converted explicitly. ``strict=True`` (the
     leaderboard record and submitted files) refuses, naming the row and column, what a
     lenient read would coerce: a non-integer where an integer belongs, a missing or
-    non-finite number in a finished run, a ``uses_expert_actions`` other than True/False.
+    non-finite number in a finished run, a ``uses_expert_actions`` or ``uses_env_reward``
+    other than True/False. A file from before ``uses_env_reward`` existed reads as False there.
     """
     path = Path(path)
     if not path.exists():
@@ -57,11 +61,15 @@ def read_results(path: Path, *, strict: bool = False) -> pd.DataFrame:
         raise ResultsError(f"{path} is empty: a results CSV starts with its header line ({','.join(COLUMNS)})") from None
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
         raise ResultsError(f"{path} is not a readable results CSV: {exc}") from None
+    n_fields = len(frame.columns)
+    for column, default in _LATER_COLUMNS.items():
+        if column not in frame.columns:
+            frame[column] = default
     missing = [c for c in COLUMNS if c not in frame.columns]
     if missing:
         raise ResultsError(f"{path} lacks the columns {missing}; expected the columns {COLUMNS}")
     if strict:
-        _check_lines(path, len(frame.columns))
+        _check_lines(path, n_fields)
     frame = frame[COLUMNS].fillna("")  # fields missing from a short line (strict reads refuse those)
     if strict:
         _check_cells(frame, path)
@@ -69,7 +77,8 @@ def read_results(path: Path, *, strict: bool = False) -> pd.DataFrame:
         frame[column] = pd.to_numeric(frame[column], errors="coerce").fillna(0).astype(int)
     for column in _FLOATS:
         frame[column] = pd.to_numeric(frame[column], errors="coerce")
-    frame["uses_expert_actions"] = frame["uses_expert_actions"] == "True"  # (strict reads refuse other values)
+    for column in _BOOLEAN_COLUMNS:
+        frame[column] = frame[column] == "True"  # (strict reads refuse other values)
     return frame
 
 
@@ -95,11 +104,11 @@ def _check_cells(frame: pd.DataFrame, path: Path) -> None:
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise ResultsError(f"{path} row {i + 2}, column {column}: {text.iloc[i]!r} is not {kind}")
-    bad = ~frame["uses_expert_actions"].isin(list(_BOOLEANS)).to_numpy()
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise ResultsError(f"{path} row {i + 2}, column uses_expert_actions: "
-                           f"{frame['uses_expert_actions'].iloc[i]!r} is not True or False")
+    for column in _BOOLEAN_COLUMNS:
+        bad = ~frame[column].isin(list(_BOOLEANS)).to_numpy()
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ResultsError(f"{path} row {i + 2}, column {column}: {frame[column].iloc[i]!r} is not True or False")
 
 
 def write_results(path: Path, frame: pd.DataFrame) -> None:
@@ -230,6 +239,11 @@ def validate(frame: pd.DataFrame, source: str) -> None:
             )
         if task_of(row["env_id"]) != row["task"] or obs_type_of(row["env_id"]) != row["obs_type"]:
             raise ResultsError(f"{where}: task/obs_type do not match env_id")
+        if row["uses_env_reward"]:
+            raise ResultsError(
+                f"{where}: the agent learns from the task's own reward (uses_env_reward), so it is a reference "
+                "line, not an imitation agent; keep its rows apart (leaderboard/diagnostics.csv)"
+            )
         if row["status"] != "ok":
             raise ResultsError(f"{where}: status is {row['status']!r}; only finished runs go on the leaderboard")
         if int(row["env_steps"]) > protocol.budget(row["env_id"]):

@@ -70,8 +70,8 @@ def test_variants_apply_their_options_over_the_paper_defaults():
 def test_config_errors_are_clear():
     with pytest.raises(ValueError, match="unknown keys"):
         rl_config(learning_rat=1.0)
-    with pytest.raises(ValueError, match="low-dim tasks only"):
-        task_config("Hopper", "pixels")
+    with pytest.raises(ValueError, match="obs_type must be 'state' or 'pixels'"):
+        task_config("Hopper", "depth")
     with pytest.raises(ValueError, match="trpo"):
         rl_config(algorithm="sgd")
     with pytest.raises(ValueError, match=r"steps_per_iteration \(1001\) must be a multiple of n_envs \(5\)"):

@@ -208,3 +208,33 @@ def test_submit_and_leaderboard_find_the_checkouts_record_from_anywhere_inside_i
     monkeypatch.chdir(tmp_path)
     assert main(["submit", "whatever.csv"]) == 2
     assert not (tmp_path / "leaderboard").exists(), "no stray one-row record is made"
+
+
+def test_figure4_is_drawn_for_pixel_rows_with_the_rl_reference_line(tmp_path, results_file, monkeypatch):
+    from ifo_bench import leaderboard
+    from ifo_bench.leaderboard import plot, reference_lines
+
+    frame = read_results(results_file)
+    pixel_id = TASK.replace("-v0", "-pixels-v0")
+    pixels = frame.assign(env_id=pixel_id, obs_type="pixels", agent=frame["agent"].map({"random": "bco", "expert": "gaifo"}))
+    line = pixels[pixels["agent"] == "gaifo"].assign(agent="rl-env-reward", uses_env_reward=True, protocol="pixels")
+    write_results(tmp_path / "diagnostics.csv", line)
+    assert reference_lines(read_results(tmp_path / "diagnostics.csv")) == {
+        ("pixels", line["task"].iloc[0]): pytest.approx(line["normalized_score"].mean())}
+    drawn = []
+    original = leaderboard._score_bars
+    monkeypatch.setattr(leaderboard, "_score_bars", lambda *a, **k: drawn.append((a[3].name, a[4])) or original(*a, **k))
+    written = {p.name for p in plot(pd.concat([frame, pixels]), tmp_path)}
+    assert {"figure4_pixels.png", "scores_pixels.png", "scores_state.png"} <= written
+    lines = dict(drawn)
+    assert lines["figure4_pixels.png"] == {line["task"].iloc[0]: pytest.approx(line["normalized_score"].mean())}
+    assert lines["scores_state.png"] == {}, "the pixel line is not drawn on the low-dim plots"
+
+
+def test_a_file_from_before_the_uses_env_reward_column_reads_as_false(tmp_path, results_file):
+    old = tmp_path / "old.csv"
+    pd.read_csv(results_file, dtype=str, keep_default_na=False).drop(columns="uses_env_reward").to_csv(old, index=False)
+    frame = read_results(old, strict=True)
+    assert len(frame) == len(read_results(results_file)) and not frame["uses_env_reward"].any()
+    board = tmp_path / "leaderboard.csv"
+    assert submit(old, board)[0] == len(frame)

@@ -1,0 +1,138 @@
+"""The reference agents on pixel tasks: the paper's networks (its Figure 2), one update of
+each pixel agent, the pixel-RL reference line kept off the leaderboard, and (slow) that
+pixel GAIfO learns on the swing-up."""
+
+import logging
+
+import numpy as np
+import pytest
+import torch
+
+import ifo_bench
+from ifo_bench.agent import TrainContext
+from ifo_bench.envs.registration import task_of
+from ifo_bench_agents.adversarial import GAIL, Discriminator, DiscriminatorConfig, GAIfO, transition_features
+from ifo_bench_agents.bco import BCO, BCOAlpha
+from ifo_bench_agents.config import overridden
+from ifo_bench_agents.networks import GaussianPolicy
+from ifo_bench_agents.reinforcement import EnvRewardRL
+from ifo_bench_agents.tcn import TCN
+from ifo_bench_agents.vision import PolicyCNN, TransitionCNN
+
+PIXEL_ID = "IfO/InvertedPendulumSwingup-pixels-v0"
+STACK = (4, 64, 64)
+
+
+def _shapes_through(layers, x):
+    shapes = []
+    for layer in layers:
+        x = layer(x)
+        if isinstance(layer, (torch.nn.Conv2d, torch.nn.Linear)):
+            shapes.append(tuple(x.shape[1:]))
+    return shapes
+
+
+def test_policy_cnn_is_the_papers():
+    net = PolicyCNN(STACK)
+    convs = [m for m in net.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert [(c.in_channels, c.out_channels, c.kernel_size, c.stride) for c in convs] == [
+        (4, 8, (8, 8), (4, 4)), (8, 16, (4, 4), (2, 2))]
+    assert _shapes_through(net.layers, torch.zeros(2, *STACK, dtype=torch.uint8)) == [(8, 15, 15), (16, 6, 6), (128,)]
+    assert sum(isinstance(m, torch.nn.ReLU) for m in net.modules()) == 3
+
+
+def test_discriminator_cnn_is_the_papers():
+    net = TransitionCNN((3, 64, 64))
+    convs = [m for m in net.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert [(c.in_channels, c.out_channels, c.kernel_size, c.stride) for c in convs] == [
+        (3, 16, (5, 5), (2, 2)), (16, 32, (5, 5), (2, 2)), (32, 64, (5, 5), (2, 2))]
+    assert _shapes_through(net.layers, torch.zeros(2, 3, 64, 64)) == [(16, 30, 30), (32, 13, 13), (64, 5, 5), (1,)]
+    assert sum(isinstance(m, torch.nn.LeakyReLU) for m in net.modules()) == 3
+
+
+def test_frames_stay_uint8_until_the_network_scales_them():
+    frames = torch.full((1, *STACK), 255, dtype=torch.uint8)
+    net = PolicyCNN(STACK)
+    np.testing.assert_allclose(net(frames).detach(), net(torch.ones(1, *STACK)).detach())
+
+
+def test_the_discriminator_sees_frames_t_minus_1_to_t_plus_1():
+    # a stack holds frames (t-3 .. t); the next one (t-2 .. t+1): frame k is filled with k
+    obs = np.stack([np.full(STACK, 0, np.uint8) + np.arange(4, dtype=np.uint8)[:, None, None]])
+    next_obs = obs + 1
+    assert transition_features(obs, next_obs)[0, :, 0, 0].tolist() == [2, 3, 4]
+    assert Discriminator((3, 64, 64), _d_config()).logits(torch.as_tensor(transition_features(obs, next_obs))).shape == (1,)
+
+
+def test_a_pixel_policy_refuses_low_dim_normalization():
+    with pytest.raises(ValueError, match="normalize_obs is for low-dim"):
+        GaussianPolicy(STACK, 1, [8], "tanh", -0.5, normalize_obs=True)
+
+
+def _d_config():
+    return DiscriminatorConfig(hidden=[8], activation="tanh", learning_rate=1e-3, updates_per_iteration=1, batch_size=8)
+
+
+def _context(budget: int, n_demos: int = 1, env_id: str = PIXEL_ID, expert_actions: bool = False) -> TrainContext:
+    return TrainContext(env_id=env_id, task=task_of(env_id), obs_type="pixels",
+                        demos=ifo_bench.load_demos(env_id, n=n_demos), seed=0, budget=budget,
+                        logger=logging.getLogger("test"), _expert_actions=expert_actions)
+
+
+#: Small enough for one quick iteration of each agent (the networks are the paper's).
+SMALL = {"rl": {"steps_per_iteration": 200, "n_envs": 2, "value_epochs": 1},
+         "adversarial": {"updates_per_iteration": 2, "batch_size": 16},
+         "tcn": {"training_steps": 3, "batch_size": 8},
+         "bco": {"pre_demo_steps": 1000, "alpha": 0.2, "rounds": 1, "inverse_epochs": 1, "policy_epochs": 1,
+                 "inverse_refit_epochs": 1, "policy_refit_epochs": 1}}
+
+
+@pytest.mark.parametrize("agent_class, budget", [(GAIfO, 400), (TCN, 400), (EnvRewardRL, 400), (BCO, 1000),
+                                                 (BCOAlpha, 1200)])
+def test_one_update_of_each_pixel_agent_gives_a_policy_of_frames(agent_class, budget):
+    context = _context(budget)
+    with overridden(SMALL):
+        policy = agent_class().train(context)
+    env = ifo_bench.make(PIXEL_ID)
+    obs, _ = env.reset(seed=0)
+    action = policy(obs)
+    env.close()
+    assert obs.dtype == np.uint8 and obs.shape == STACK
+    assert action.shape == (1,) and action.dtype == np.float32 and np.all(np.abs(action) <= 1)
+    assert context.steps_used <= budget and context.progress, "the agent trained and recorded its curve"
+
+
+def test_gail_is_not_run_on_pixels():
+    with pytest.raises(ValueError, match="not run on pixel tasks"):
+        GAIL().train(_context(400, expert_actions=True))
+
+
+def test_the_pixel_rl_reference_line_is_refused_by_submit(tmp_path):
+    from ifo_bench.leaderboard import submit
+    from ifo_bench.results import ResultsError, read_results, write_results
+
+    board = tmp_path / "leaderboard.csv"
+    row = read_results(tmp_path / "none.csv").reindex([0])
+    row.loc[0] = {
+        "agent": "rl-env-reward", "agent_version": "2.0", "protocol": "pixels", "env_id": PIXEL_ID,
+        "task": "InvertedPendulumSwingup", "obs_type": "pixels", "n_demos": 10, "seed": 0, "status": "ok",
+        "error": "", "env_steps": 1000, "budget": 1_000_000, "wall_time_s": 1.0, "eval_episodes": 10,
+        "mean_return": -934.9, "std_return": 0.0,
+        "normalized_score": float(ifo_bench.normalized_score(PIXEL_ID, -934.9)), "uses_expert_actions": False,
+        "ifo_bench_version": "0.1.0", "git_commit": "x", "date": "d", "machine": "m", "uses_env_reward": True,
+    }
+    results = tmp_path / "r.csv"
+    write_results(results, row)
+    with pytest.raises(ResultsError, match="learns from the task's own reward"):
+        submit(results, board)
+    assert not board.exists()
+
+
+@pytest.mark.slow
+def test_pixel_gaifo_learns_the_swingup_on_a_short_budget():
+    """GAIfO from pixels on 100k steps of the swing-up: its training return rises from the
+    random policy's (~-900) by a clear margin. About 5 minutes on one core."""
+    context = _context(100_000, n_demos=5)
+    GAIfO().train(context)
+    returns = [p["train_return"] for p in context.progress if "train_return" in p]
+    assert np.mean(returns[-3:]) > np.mean(returns[:3]) + 200
