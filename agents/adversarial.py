@@ -23,7 +23,7 @@ from ifo_bench_agents.config import section, task_config
 from ifo_bench_agents.networks import RunningNorm, mlp
 from ifo_bench_agents.policy_optimization import train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
-from ifo_bench_agents.vision import TransitionCNN, as_network_input, is_pixels
+from ifo_bench_agents.vision import TransitionCNN, as_network_input, is_pixels, scaled
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,7 @@ class Discriminator(nn.Module):
 def discriminator_loss(model: Discriminator, expert: torch.Tensor, imitator: torch.Tensor,
                        config: DiscriminatorConfig) -> tuple[torch.Tensor, dict[str, float]]:
     """Cross-entropy with expert -> 0 and imitator -> 1, plus the configured options."""
-    expert = expert.clone().requires_grad_(config.gradient_penalty > 0)
+    expert = scaled(expert).clone().requires_grad_(config.gradient_penalty > 0)  # frames: the penalty's inputs are floats
     expert_logits, imitator_logits = model.logits(expert), model.logits(imitator)
     loss = F.binary_cross_entropy_with_logits(expert_logits, torch.zeros_like(expert_logits)) + \
         F.binary_cross_entropy_with_logits(imitator_logits, torch.ones_like(imitator_logits))

@@ -35,11 +35,14 @@ def as_network_input(x: np.ndarray) -> torch.Tensor:
     return torch.as_tensor(x) if x.dtype == np.uint8 else torch.as_tensor(x, dtype=torch.float32)
 
 
-class _Scale(nn.Module):
-    """``uint8`` frames -> float in [0, 1] (float input is taken as already scaled)."""
+def scaled(x: torch.Tensor) -> torch.Tensor:
+    """``uint8`` frames -> float in [0, 1]; anything else as it is (taken as already scaled)."""
+    return x.float() / 255.0 if x.dtype == torch.uint8 else x
 
+
+class _Scale(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return x.float() / 255.0 if x.dtype == torch.uint8 else x
+        return scaled(x)
 
 
 def _flat_size(layers: nn.Module, in_shape: Sequence[int]) -> int:

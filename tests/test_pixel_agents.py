@@ -136,3 +136,15 @@ def test_pixel_gaifo_learns_the_swingup_on_a_short_budget():
     GAIfO().train(context)
     returns = [p["train_return"] for p in context.progress if "train_return" in p]
     assert np.mean(returns[-3:]) > np.mean(returns[:3]) + 200
+
+
+def test_the_gradient_penalty_works_on_frames():
+    from ifo_bench_agents.adversarial import discriminator_loss
+
+    config = DiscriminatorConfig(hidden=[8], activation="tanh", learning_rate=1e-3, updates_per_iteration=1,
+                                 batch_size=4, gradient_penalty=10.0)
+    model = Discriminator((3, 64, 64), config)
+    frames = torch.randint(0, 256, (4, 3, 64, 64), dtype=torch.uint8)
+    penalized, _ = discriminator_loss(model, frames, frames, config)
+    plain, _ = discriminator_loss(model, frames, frames, DiscriminatorConfig(**{**config.__dict__, "gradient_penalty": 0.0}))
+    assert float(penalized.detach()) > float(plain.detach())

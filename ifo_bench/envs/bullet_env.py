@@ -62,11 +62,13 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     """A PyBullet task with a low-dimensional (``obs_type="state"``) or pixel observation.
 
     Each task class's docstring is its spec sheet, in Gymnasium's headings; the sections
-    all tasks share (the pixel observation, the constructor's arguments, the version
-    history) are added to it from :data:`SHARED_SPEC`.
+    its family shares (a class's ``family_spec``) and those all tasks share (the pixel
+    observation, the constructor's arguments, the version history, :data:`SHARED_SPEC`)
+    are added to it.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 60}
+    family_spec: ClassVar[str] = ""  # spec-sheet sections a family of tasks shares
     #: Steps taken by every env of this process; the evaluator checks that an agent's own
     #: count (through its budgeted envs) accounts for all of them.
     steps_in_process: ClassVar[int] = 0
@@ -83,7 +85,8 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         if cls.__doc__ and "## Description" in cls.__doc__:
-            cls.__doc__ = cls.__doc__.rstrip() + "\n" + SHARED_SPEC
+            family = cls.family_spec
+            cls.__doc__ = cls.__doc__.rstrip() + "\n" + family + SHARED_SPEC
 
     def __init__(
         self,

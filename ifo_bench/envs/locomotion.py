@@ -55,6 +55,27 @@ _TRACK_HALF_WIDTH = 0.3
 class WalkerEnv(BulletEnv):
     """Shared by Hopper and Walker2D; a subclass names its robot, feet and motor powers."""
 
+    #: The spec-sheet sections Hopper and Walker2D share (added to their docstrings).
+    family_spec: ClassVar[str] = """    ## Rewards
+    The sum of five terms, each in ``info``: ``reward_alive`` (+1, or -1 once fallen),
+    ``reward_progress`` (the change of the potential ``-distance_to_target / dt``, the walk
+    target 1 km ahead on +x), ``reward_electricity`` (``-2 mean|a · joint speed| - 0.1
+    mean a²``), ``reward_joints_at_limit`` (-0.1 per joint beyond 0.99 of its range) and
+    ``reward_feet_collision`` (always 0, as in the reference).
+
+    ## Starting State
+    Every joint angle ``U(-0.1, 0.1)``, drawn in joint order; the torso's pose and all
+    velocities from the simulator state saved after the first reset.
+
+    ## Episode End
+    Terminates when the torso is lower than 0.8 m or pitched by more than 1 rad (or when
+    the observation is not finite, as in the reference); truncated at 1000 steps.
+
+    ## Info
+    ``reset`` and ``step``: ``x_position``, ``z_position`` (torso, m), ``pitch`` (rad),
+    ``distance_to_target`` (m); ``step`` adds the reward terms.
+    """
+
     timestep: ClassVar[float] = 0.0165 / 4
     frame_skip: ClassVar[int] = 4
     power: ClassVar[float]
@@ -247,24 +268,6 @@ class HopperEnv(WalkerEnv):
     | 8-13  | per joint (thigh, leg, foot): position scaled to [-1, 1], velocity x 0.1 |
     | 14    | foot contact with the floor at the previous step (0 or 1)           |
 
-    ## Rewards
-    The sum of five terms, each in ``info``: ``reward_alive`` (+1, or -1 once fallen),
-    ``reward_progress`` (the change of the potential ``-distance_to_target / dt``, the walk
-    target 1 km ahead on +x), ``reward_electricity`` (``-2 mean|a · joint speed| - 0.1
-    mean a²``), ``reward_joints_at_limit`` (-0.1 per joint beyond 0.99 of its range) and
-    ``reward_feet_collision`` (always 0, as in the reference).
-
-    ## Starting State
-    Every joint angle ``U(-0.1, 0.1)``, drawn in joint order; the torso's pose and all
-    velocities from the simulator state saved after the first reset.
-
-    ## Episode End
-    Terminates when the torso is lower than 0.8 m or pitched by more than 1 rad (or when
-    the observation is not finite, as in the reference); truncated at 1000 steps.
-
-    ## Info
-    ``reset`` and ``step``: ``x_position``, ``z_position`` (torso, m), ``pitch`` (rad),
-    ``distance_to_target`` (m); ``step`` adds the reward terms.
     """
 
     mjcf_file = "hopper.xml"
@@ -299,24 +302,6 @@ class Walker2DEnv(WalkerEnv):
     | 8-19  | per joint (6): position scaled to [-1, 1], velocity x 0.1           |
     | 20-21 | right and left foot contact at the previous step (0 or 1)           |
 
-    ## Rewards
-    The sum of five terms, each in ``info``: ``reward_alive`` (+1, or -1 once fallen),
-    ``reward_progress`` (the change of the potential ``-distance_to_target / dt``, the walk
-    target 1 km ahead on +x), ``reward_electricity`` (``-2 mean|a · joint speed| - 0.1
-    mean a²``), ``reward_joints_at_limit`` (-0.1 per joint beyond 0.99 of its range) and
-    ``reward_feet_collision`` (always 0, as in the reference).
-
-    ## Starting State
-    Every joint angle ``U(-0.1, 0.1)``, drawn in joint order; the torso's pose and all
-    velocities from the simulator state saved after the first reset.
-
-    ## Episode End
-    Terminates when the torso is lower than 0.8 m or pitched by more than 1 rad (or when
-    the observation is not finite, as in the reference); truncated at 1000 steps.
-
-    ## Info
-    ``reset`` and ``step``: ``x_position``, ``z_position`` (torso, m), ``pitch`` (rad),
-    ``distance_to_target`` (m); ``step`` adds the reward terms.
     """
 
     mjcf_file = "walker2d.xml"
