@@ -9,6 +9,7 @@
 - ``leaderboard`` (README.md): leaderboard/leaderboard.md, made by ``ifo-bench leaderboard``;
 - ``efficiency`` (docs/results.md): leaderboard/efficiency.csv (env steps and seconds to 0.9 of expert), made
   by ``ifo-bench leaderboard`` from the runs' learning curves;
+- ``targets`` (docs/results.md): issue 12's targets, met or missed, from the record;
 - ``diagnostics`` (docs/results.md): leaderboard/diagnostics.csv (runs that are not leaderboard rows: the
   env-reward diagnostic, the ``long`` protocol), per agent, protocol, budget and task.
 """
@@ -113,11 +114,51 @@ def diagnostics_table() -> str:
     return "\n".join(lines)
 
 
+def targets_table() -> str:
+    """Issue 12's targets on the state tasks, from the record: GAIfO >= 0.9 (mean over the
+    seeds at 10 demos) and within 0.1 of GAIL, GAIL >= 0.9, GAIfO >= 0.8 at 1, 5 and 25 demos,
+    BCO and TCN below GAIfO."""
+    from ifo_bench.leaderboard import read_record
+
+    path = README.parent / "leaderboard" / "leaderboard.csv"
+    ok = read_record(path).query("status == 'ok' and obs_type == 'state'")
+    cells = ok.groupby(["agent", "task", "n_demos"])["normalized_score"].agg(["mean", "std", "count"])
+
+    def cell(agent, task, n):
+        if (agent, task, n) not in cells.index:
+            return None, "not run"
+        r = cells.loc[(agent, task, n)]
+        return r["mean"], f"{r['mean']:.2f} ± {r['std']:.2f} ({int(r['count'])})" if r["count"] > 1 else f"{r['mean']:.2f} (1)"
+
+    def verdict(ok_: bool | None) -> str:
+        return "not run" if ok_ is None else ("met" if ok_ else "**missed**")
+
+    lines = ["| task | GAIfO, 10 demos (seeds) | GAIL, 10 demos | GAIfO ≥ 0.9 | GAIL ≥ 0.9 | GAIfO within 0.1 of GAIL "
+             "| GAIfO at 1 / 5 / 25 demos | GAIfO ≥ 0.8 at 1, 5, 25 | BCO, TCN below GAIfO |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for task in ifo_bench.TASKS:
+        gaifo, gaifo_text = cell("gaifo", task, 10)
+        gail, gail_text = cell("gail", task, 10)
+        axis = [cell("gaifo", task, n) for n in (1, 5, 25)]
+        axis_ok = None if any(m is None for m, _ in axis) else all(m >= 0.8 for m, _ in axis)
+        below = [cell(a, task, 10)[0] for a in ("bco", "tcn")]
+        below_ok = None if gaifo is None or None in below else all(b < gaifo for b in below)
+        lines.append(
+            f"| {task} | {gaifo_text} | {gail_text} | {verdict(None if gaifo is None else gaifo >= 0.9)} | "
+            f"{verdict(None if gail is None else gail >= 0.9)} | "
+            f"{verdict(None if None in (gaifo, gail) else gaifo >= gail - 0.1)} | "
+            f"{' / '.join('-' if m is None else f'{m:.2f}' for m, _ in axis)} | {verdict(axis_ok)} | "
+            f"{verdict(below_ok)}{'' if None in below else ' (' + ', '.join(f'{b:.2f}' for b in below) + ')'} |"
+        )
+    return "\n".join(lines) + "\n\nMade by `python scripts/update_readme.py` from `leaderboard/leaderboard.csv`: means over every seed on the board (the count in brackets)."
+
+
 #: Which page holds which generated block.
 BLOCKS = {
     README: (("leaderboard", leaderboard_table),),
     ROOT / "docs" / "experts-and-demos.md": (("references", references_table),),
-    ROOT / "docs" / "results.md": (("efficiency", efficiency_table), ("diagnostics", diagnostics_table)),
+    ROOT / "docs" / "results.md": (("targets", targets_table), ("efficiency", efficiency_table),
+                                   ("diagnostics", diagnostics_table)),
 }
 
 

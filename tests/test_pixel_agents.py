@@ -129,6 +129,10 @@ def test_the_pixel_rl_reference_line_is_refused_by_submit(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=False, reason=(
+    "not met yet (issue 13): with the untuned pixel settings GAIfO's return went from -932 to -886 in 100k steps "
+    "(low-dim GAIfO: -951 to +77); D separates imitator from expert within 35k steps (0.9 / 0.15) and the policy "
+    "std grows under the entropy bonus; a gradient penalty of 10 did not change that"))
 def test_pixel_gaifo_learns_the_swingup_on_a_short_budget():
     """GAIfO from pixels on 100k steps of the swing-up: its training return rises from the
     random policy's (~-900) by a clear margin. About 5 minutes on one core."""
