@@ -356,7 +356,7 @@ def cmd_submit(args: argparse.Namespace) -> int:
     if board is None:
         return 2
     try:
-        added, same = submit(Path(args.results), board)
+        added, same = submit(Path(args.results), board, finished_only=args.finished_only)
     except ResultsError as exc:
         console.print(f"[red]refused: {escape(str(exc))}[/red]")
         return 2
@@ -449,6 +449,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     submit = sub.add_parser("submit", help="validate a results CSV and merge it into the leaderboard")
     submit.add_argument("results", help="a results CSV written by ifo-bench evaluate")
+    submit.add_argument("--finished-only", action="store_true",
+                        help="leave out rows of runs still running or failed (a sweep in progress) instead of refusing")
     submit.add_argument("--leaderboard", metavar="CSV", help="the record (default: the checkout's leaderboard/leaderboard.csv)")
     submit.set_defaults(func=cmd_submit)
     return parser

@@ -209,7 +209,9 @@ def sweep(
     def claimed(queue):
         """The next runs of ``queue`` that this process claims (others are skipped)."""
         for env_id, n_demos, seed in queue:
-            base = _base_row(agent.name, str(agent.version), protocol_name, env_id, n_demos, seed)
+            base = {**_base_row(agent.name, str(agent.version), protocol_name, env_id, n_demos, seed),
+                    "uses_expert_actions": bool(getattr(agent, "uses_expert_actions", False)),
+                    "uses_env_reward": bool(getattr(agent, "uses_env_reward", False))}
             if claim_run(output, base):
                 # a partial curve left by an earlier, killed attempt is not this attempt's
                 partial_curve_path(output, base).unlink(missing_ok=True)

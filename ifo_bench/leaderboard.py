@@ -306,7 +306,7 @@ def write_outputs(frame: pd.DataFrame, directory: Path = LEADERBOARD_DIR,
     return written
 
 
-def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV) -> tuple[int, int]:
+def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only: bool = False) -> tuple[int, int]:
     """Validate a results file and merge its rows into the leaderboard.
 
     Nothing is written unless every row is valid. A row whose run is already on the
@@ -315,6 +315,8 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV) -> tuple[int, int
     Args:
         results: a CSV written by ``ifo-bench evaluate``.
         leaderboard: the record to merge into.
+        finished_only: leave out the rows of runs still running or failed (a sweep in
+            progress) instead of refusing the file for them.
 
     Returns:
         ``(added, already there)``: how many rows were new, and how many were on the
@@ -332,6 +334,8 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV) -> tuple[int, int
         raise ResultsError(f"{results} is {size / 2**20:.0f} MiB, over the {MAX_SUBMISSION_BYTES // 2**20} MiB a "
                            "submission may have; submit it in parts (e.g. one file per agent)")
     new = read_results(results, strict=True)
+    if finished_only:
+        new = new[new["status"] == "ok"]
     validate(new, str(results))
     board = read_record(leaderboard)
     known = board.set_index(KEY)["mean_return"].to_dict() if not board.empty else {}

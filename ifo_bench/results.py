@@ -104,8 +104,9 @@ def _check_cells(frame: pd.DataFrame, path: Path) -> None:
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise ResultsError(f"{path} row {i + 2}, column {column}: {text.iloc[i]!r} is not {kind}")
+    claims = (frame["status"] == "running").to_numpy()  # older claims left these empty
     for column in _BOOLEAN_COLUMNS:
-        bad = ~frame[column].isin(list(_BOOLEANS)).to_numpy()
+        bad = ~frame[column].isin(list(_BOOLEANS)).to_numpy() & ~claims
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise ResultsError(f"{path} row {i + 2}, column {column}: {frame[column].iloc[i]!r} is not True or False")
@@ -214,7 +215,7 @@ def validate(frame: pd.DataFrame, source: str) -> None:
     from ifo_bench.references import normalized_score
 
     runs = {name: set(protocol.runs()) for name, protocol in PROTOCOLS.items()}
-    for i, row in enumerate(frame.to_dict("records")):
+    for i, row in zip(frame.index, frame.to_dict("records")):  # i: the row's place in its file
         where = f"{source} row {i + 2} ({row['agent']}, {row['env_id']}, n_demos={row['n_demos']}, seed={row['seed']})"
         try:
             check_agent_name(row["agent"], row["agent_version"])
@@ -259,5 +260,5 @@ def validate(frame: pd.DataFrame, source: str) -> None:
             )
     duplicated = frame.duplicated(subset=KEY, keep=False)
     if duplicated.any():
-        i = int(np.flatnonzero(duplicated.to_numpy())[0])
+        i = int(frame.index[np.flatnonzero(duplicated.to_numpy())[0]])
         raise ResultsError(f"{source} row {i + 2}: duplicate run (same {', '.join(KEY)})")

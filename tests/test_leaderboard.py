@@ -238,3 +238,18 @@ def test_a_file_from_before_the_uses_env_reward_column_reads_as_false(tmp_path, 
     assert len(frame) == len(read_results(results_file)) and not frame["uses_env_reward"].any()
     board = tmp_path / "leaderboard.csv"
     assert submit(old, board)[0] == len(frame)
+
+
+def test_submit_finished_only_leaves_out_a_sweeps_running_and_failed_rows(tmp_path, results_file, capsys):
+    frame = read_results(results_file)
+    claim = frame.iloc[[0]].assign(protocol="full", seed=7, status="running", error="claimed by pid 1 on host", mean_return=np.nan,
+                                   normalized_score=np.nan, uses_expert_actions="", uses_env_reward="")
+    failed = frame.iloc[[1]].assign(protocol="full", seed=8, status="failed", error="boom", mean_return=np.nan, normalized_score=np.nan)
+    mixed = tmp_path / "mixed.csv"
+    write_results(mixed, pd.concat([frame, claim, failed], ignore_index=True))
+    board = tmp_path / "leaderboard.csv"
+    with pytest.raises(ResultsError, match="status is 'running'"):
+        submit(mixed, board)
+    assert submit(mixed, board, finished_only=True) == (len(frame), 0)
+    assert main(["submit", str(mixed), "--leaderboard", str(board), "--finished-only"]) == 0
+    assert f"0 row(s) added to {board}, {len(frame)} already there" in capsys.readouterr().out
