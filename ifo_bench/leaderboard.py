@@ -135,7 +135,7 @@ def reference_lines(diagnostics: pd.DataFrame) -> dict[tuple[str, str], float]:
     task's own reward (``uses_env_reward``: the paper's "TRPO on visual states" line of its
     Figure 4), at each task's budget of the leaderboard protocols."""
     ok = diagnostics[(diagnostics["status"] == "ok") & diagnostics["uses_env_reward"]]
-    ok = ok[ok["protocol"].map(lambda p: p in PROTOCOLS and PROTOCOLS[p].on_leaderboard)]
+    ok = ok[ok["protocol"].isin([name for name, p in PROTOCOLS.items() if p.on_leaderboard])]
     return {key: float(group["normalized_score"].mean()) for key, group in ok.groupby(["obs_type", "task"])}
 
 

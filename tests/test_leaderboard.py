@@ -219,6 +219,7 @@ def test_figure4_is_drawn_for_pixel_rows_with_the_rl_reference_line(tmp_path, re
     pixels = frame.assign(env_id=pixel_id, obs_type="pixels", agent=frame["agent"].map({"random": "bco", "expert": "gaifo"}))
     line = pixels[pixels["agent"] == "gaifo"].assign(agent="rl-env-reward", uses_env_reward=True, protocol="pixels")
     write_results(tmp_path / "diagnostics.csv", line)
+    assert reference_lines(line.assign(uses_env_reward=False)) == {}, "no env-reward runs, no line"
     assert reference_lines(read_results(tmp_path / "diagnostics.csv")) == {
         ("pixels", line["task"].iloc[0]): pytest.approx(line["normalized_score"].mean())}
     drawn = []
