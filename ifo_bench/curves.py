@@ -23,11 +23,13 @@ from ifo_bench.results import read_results
 
 
 def curves_dir(results_path: Path) -> Path:
+    """The folder of a results file's learning curves: ``results/x.csv`` -> ``results/x.curves/``."""
     results_path = Path(results_path)
     return results_path.with_name(results_path.stem + ".curves")
 
 
 def curve_name(row: dict) -> str:
+    """A run's curve file name, from its key (agent, version, protocol, task, demos, seed)."""
     key = f"{row['agent']}-{row['agent_version']}-{row['protocol']}-{row['env_id']}-{row['n_demos']}demos-seed{row['seed']}"
     return re.sub(r"[^A-Za-z0-9._-]+", "_", key) + ".csv"
 
@@ -39,6 +41,7 @@ def partial_curve_path(results_path: Path, row: dict) -> Path:
 
 
 def append_point(results_path: Path, row: dict, point: dict) -> None:
+    """Append one learning-curve point to a running run's partial curve (JSON lines)."""
     path = partial_curve_path(results_path, row)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("a") as handle:

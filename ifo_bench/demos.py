@@ -78,6 +78,7 @@ def _dir(directory: Path | None) -> Path:
 
 
 def manifest_path(task: str, directory: Path | None = None) -> Path:
+    """Where a task's demo manifest is (in ``directory``, default the package's demos)."""
     return _dir(directory) / f"{task}.json"
 
 
@@ -286,6 +287,7 @@ def write_demos(task: str, n_episodes: int = N_DEMOS, directory: Path | None = N
 
 
 def available_tasks(directory: Path | None = None) -> list[str]:
+    """The tasks whose demos are shipped (a manifest exists), in :data:`TASKS` order."""
     return [task for task in TASKS if manifest_path(task, directory).exists()]
 
 

@@ -145,6 +145,7 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
 
 
 def run_key(agent_name: str, agent_version: str, protocol: str, env_id: str, n_demos: int, seed: int) -> tuple:
+    """A run's identity in a results file, with the types normalized for comparison."""
     return (agent_name, str(agent_version), protocol, env_id, int(n_demos), int(seed))
 
 

@@ -55,6 +55,7 @@ class ExpertPolicy(nn.Module):
 
 
 def expert_path(env_id: str) -> Path:
+    """The frozen expert file of an id's task (``ifo_bench/data/experts/<task>.pt``)."""
     return EXPERT_DIR / f"{task_of(env_id)}.pt"
 
 

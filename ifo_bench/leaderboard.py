@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 import pandas as pd
 from rich.table import Table
@@ -68,7 +69,7 @@ def board_curves_dir(leaderboard: Path) -> Path:
     return Path(leaderboard).parent / "curves"
 
 
-def cell_grids(stats: pd.DataFrame, cell) -> list[tuple[str, int, pd.DataFrame]]:
+def cell_grids(stats: pd.DataFrame, cell: Callable[[dict], str]) -> list[tuple[str, int, pd.DataFrame]]:
     """Per observation type and demo count: ``(obs_type, n_demos, grid)`` where ``grid`` is
     agents (sorted) × that group's tasks (in :data:`TASKS` order) of ``cell(stats row)``
     strings, ``"-"`` where an agent has no run of a task."""
@@ -97,7 +98,7 @@ def rich_tables(frame: pd.DataFrame, stats: pd.DataFrame | None = None) -> list[
     return tables
 
 
-def mean_std_cell(stats) -> str:
+def mean_std_cell(stats: pd.Series | dict) -> str:
     """``mean ± std`` over seeds; a single seed has no spread, so it says so instead."""
     if stats["seeds"] == 1:
         return f"{stats['mean']:.2f} (1 seed)"

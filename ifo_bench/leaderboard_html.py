@@ -223,7 +223,7 @@ see its runs.</p>
 """
 
 
-def headless_chromium():
+def headless_chromium() -> "selenium.webdriver.Chrome":  # noqa: F821 (selenium is optional)
     """A Selenium driver of the system's headless Chromium (for the page's browser test and
     its screenshot in docs/), with the browser's console log kept.
 

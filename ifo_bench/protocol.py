@@ -106,6 +106,7 @@ PROTOCOLS = {
 
 
 def get_protocol(name: str) -> Protocol:
+    """The protocol of that name; an unknown one is a ``ValueError`` listing them."""
     if name not in PROTOCOLS:
         raise ValueError(f"unknown protocol {name!r}; the protocols are: {', '.join(PROTOCOLS)}")
     return PROTOCOLS[name]

@@ -45,6 +45,7 @@ def expert_returns(task: str, seeds: Iterable[int] = EXPERT_EVAL_SEEDS) -> list[
 
 
 def load_references() -> dict:
+    """The frozen reference returns, ``{task: {"random": {...}, "expert": {...}}}`` (empty if none)."""
     if not REFERENCES_PATH.exists():
         return {}
     return json.loads(REFERENCES_PATH.read_text())
