@@ -10,6 +10,7 @@
 - ``efficiency`` (docs/results.md): leaderboard/efficiency.csv (env steps and seconds to 0.9 of expert), made
   by ``ifo-bench leaderboard`` from the runs' learning curves;
 - ``targets`` (docs/results.md): issue 12's targets, met or missed, from the record;
+- ``per_seed`` (docs/results.md): GAIfO's and GAIL's score per seed at 10 demos;
 - ``diagnostics`` (docs/results.md): leaderboard/diagnostics.csv (runs that are not leaderboard rows: the
   env-reward diagnostic, the ``long`` protocol), per agent, protocol, budget and task.
 """
@@ -153,11 +154,30 @@ def targets_table() -> str:
     return "\n".join(lines) + "\n\nMade by `python scripts/update_readme.py` from `leaderboard/leaderboard.csv`: means over every seed on the board (the count in brackets)."
 
 
+def per_seed_table() -> str:
+    """GAIfO's and GAIL's score of every seed at 10 demos on the state tasks, from the record."""
+    from ifo_bench.leaderboard import read_record
+
+    ok = read_record(README.parent / "leaderboard" / "leaderboard.csv").query(
+        "status == 'ok' and obs_type == 'state' and n_demos == 10")
+    lines = ["| task | agent | seeds 0-2 | seeds 3-9 | mean ± std |", "|---|---|---|---|---:|"]
+    for task in ifo_bench.TASKS:
+        for agent in ("gaifo", "gail"):
+            runs = ok[(ok["task"] == task) & (ok["agent"] == agent)].sort_values("seed")
+            if runs.empty:
+                continue
+            part = [" / ".join(f"{v:.2f}" for v in runs[cut]["normalized_score"]) or "not run"
+                    for cut in (runs["seed"] < 3, runs["seed"] >= 3)]
+            scores = runs["normalized_score"]
+            lines.append(f"| {task} | {agent} | {part[0]} | {part[1]} | {scores.mean():.2f} ± {scores.std():.2f} ({len(scores)}) |")
+    return "\n".join(lines)
+
+
 #: Which page holds which generated block.
 BLOCKS = {
     README: (("leaderboard", leaderboard_table),),
     ROOT / "docs" / "experts-and-demos.md": (("references", references_table),),
-    ROOT / "docs" / "results.md": (("targets", targets_table), ("efficiency", efficiency_table),
+    ROOT / "docs" / "results.md": (("targets", targets_table), ("per_seed", per_seed_table), ("efficiency", efficiency_table),
                                    ("diagnostics", diagnostics_table)),
 }
 
