@@ -13,8 +13,9 @@ from rich.markup import escape
 from rich.table import Table
 
 import ifo_bench
+from ifo_bench.envs.registration import obs_type_of
 
-# Wide enough for the tables when output goes to a file or a pipe.
+
 def task_name(spelling: str) -> str:
     """The task that ``spelling`` names: any case, with or without the ``IfO/`` id around it
     (``hopper``, ``IfO/Hopper-v0``), or an unambiguous start of a name (``walker``)."""
@@ -33,6 +34,7 @@ def task_name(spelling: str) -> str:
     return matches[0]
 
 
+# Wide enough for the tables when output goes to a file or a pipe.
 console = Console(width=None if sys.stdout.isatty() else 140)
 
 
@@ -247,7 +249,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     except (LookupError, FileNotFoundError, TypeError, ValueError, ImportError) as exc:
         console.print(f"[red]{escape(str(exc))}[/red]")
         return 2
-    env_ids = [ifo_bench.get_env_id(t, args.obs) for t in args.tasks] if args.tasks else None
+    obs = args.obs or ("pixels" if all(obs_type_of(e) == "pixels" for e in protocol.env_ids) else "state")
+    env_ids = [ifo_bench.get_env_id(t, obs) for t in args.tasks] if args.tasks else None
     try:
         runs = protocol.runs(env_ids, args.demos, args.seeds)
     except ValueError as exc:
@@ -426,7 +429,8 @@ def build_parser() -> argparse.ArgumentParser:
                           help="which protocol's runs (default: quick; see docs/protocol.md)")
     evaluate.add_argument("--tasks", "--task", nargs="+", type=task_name, metavar="TASK",
                           help="restrict to these tasks (any case, the full id, or a unique start: hopper, walker)")
-    evaluate.add_argument("--obs", choices=["state", "pixels"], default="state", help="with --tasks: which variant")
+    evaluate.add_argument("--obs", choices=["state", "pixels"],
+                          help="with --tasks: which variant (default: pixels for the pixels protocol, else state)")
     evaluate.add_argument("--demos", nargs="+", type=int, help="restrict to these demo counts")
     evaluate.add_argument("--seeds", nargs="+", type=int, help="restrict to these seeds")
     evaluate.add_argument("--output", help="results CSV (default: results/<agent>-<protocol>.csv); re-running resumes")

@@ -152,3 +152,19 @@ def test_the_gradient_penalty_works_on_frames():
     penalized, _ = discriminator_loss(model, frames, frames, config)
     plain, _ = discriminator_loss(model, frames, frames, DiscriminatorConfig(**{**config.__dict__, "gradient_penalty": 0.0}))
     assert float(penalized.detach()) > float(plain.detach())
+
+
+def test_the_pixels_protocol_runs_and_scores_a_pixel_agent_end_to_end(tmp_path, monkeypatch):
+    from ifo_bench import protocol
+    from ifo_bench.cli import main
+    from ifo_bench.results import read_results
+
+    monkeypatch.setitem(protocol.STEP_BUDGETS, "InvertedPendulumSwingup", 200)  # the pixel budget: 400
+    out = tmp_path / "pixels.csv"
+    with overridden(SMALL):  # the run's process is forked from this one and keeps the options
+        code = main(["evaluate", "gaifo", "--protocol", "pixels", "--tasks", "InvertedPendulumSwingup", "--seeds", "0",
+                     "--output", str(out)])
+    (row,) = read_results(out).to_dict("records")
+    assert code == 0 and row["status"] == "ok", row["error"]
+    assert (row["env_id"], row["obs_type"], row["budget"], row["env_steps"]) == (PIXEL_ID, "pixels", 400, 400)
+    assert np.isfinite(row["normalized_score"]) and not row["uses_env_reward"]
