@@ -73,9 +73,10 @@ def _d_config():
     return DiscriminatorConfig(hidden=[8], activation="tanh", learning_rate=1e-3, updates_per_iteration=1, batch_size=8)
 
 
-def _context(budget: int, n_demos: int = 1, env_id: str = PIXEL_ID, expert_actions: bool = False) -> TrainContext:
+def _context(budget: int, n_demos: int = 1, env_id: str = PIXEL_ID, expert_actions: bool = False,
+             seed: int = 0) -> TrainContext:
     return TrainContext(env_id=env_id, task=task_of(env_id), obs_type="pixels",
-                        demos=ifo_bench.load_demos(env_id, n=n_demos), seed=0, budget=budget,
+                        demos=ifo_bench.load_demos(env_id, n=n_demos), seed=seed, budget=budget,
                         logger=logging.getLogger("test"), _expert_actions=expert_actions)
 
 
@@ -126,6 +127,17 @@ def test_the_pixel_rl_reference_line_is_refused_by_submit(tmp_path):
     with pytest.raises(ResultsError, match="learns from the task's own reward"):
         submit(results, board)
     assert not board.exists()
+
+
+@pytest.mark.slow
+def test_the_core_learns_the_swingup_from_pixels_on_its_true_reward():
+    """The pixel reference line (the core and policy CNN on the task's reward), tuning seed
+    100, 300k steps: measured -963 -> -179 (learning starts near 200k steps; low-dim agents
+    learn the swing-up within 60k). About 25 minutes on one core."""
+    context = _context(300_000, n_demos=1, seed=100)
+    EnvRewardRL().train(context)
+    returns = [p["train_return"] for p in context.progress if "train_return" in p]
+    assert np.mean(returns[-3:]) > np.mean(returns[:3]) + 300
 
 
 @pytest.mark.slow
