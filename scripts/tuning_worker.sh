@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# Works through a queue of tuning commands (one `python scripts/tune.py ...` per line, '#' for
+# Works through a queue of commands (one `python scripts/tune.py ...` or `ifo-bench evaluate ...` per line, '#' for
 # comments), re-reading the file after each run so that lines appended later are picked up.
 # Start one worker per core:  for w in 1 2; do nohup bash scripts/tuning_worker.sh QUEUE > LOG.$w 2>&1 & done
 # Each line is claimed (mkdir is atomic) before it runs; after a kill, remove the claims folder
-# and start again: tune.py skips the runs that finished.
+# and start again: tune.py and ifo-bench evaluate skip the runs that finished.
 set -u
 queue=$1
 claims=${CLAIMS:-/tmp/ifo-tuning-claims}
