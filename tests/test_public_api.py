@@ -64,3 +64,25 @@ def test_public_functions_are_typed_and_document_their_arguments(function):
         assert parameter.annotation is not inspect.Parameter.empty, f"{function.__name__}({parameter.name}) has no type"
     assert signature.return_annotation is not inspect.Signature.empty
     assert "Args:" in function.__doc__ and "Returns:" in function.__doc__
+
+
+PUBLIC_MODULES = ["ifo_bench.agent", "ifo_bench.aggregate", "ifo_bench.curves", "ifo_bench.demos", "ifo_bench.evaluate",
+                  "ifo_bench.experts", "ifo_bench.fileio", "ifo_bench.leaderboard", "ifo_bench.leaderboard_html",
+                  "ifo_bench.minari_export", "ifo_bench.protocol", "ifo_bench.references", "ifo_bench.results",
+                  "ifo_bench.rollout", "ifo_bench.envs.registration"]
+
+
+def test_every_public_function_has_a_docstring_and_type_hints():
+    import importlib
+
+    lacking = []
+    for name in PUBLIC_MODULES:
+        module = importlib.import_module(name)
+        for attr, function in vars(module).items():
+            if attr.startswith("_") or not inspect.isfunction(function) or function.__module__ != name:
+                continue
+            signature = inspect.signature(function)
+            untyped = [p for p, v in signature.parameters.items() if v.annotation is inspect.Parameter.empty]
+            if untyped or signature.return_annotation is inspect.Signature.empty or not function.__doc__:
+                lacking.append(f"{name}.{attr}")
+    assert not lacking, f"public functions without a docstring or full type hints: {lacking}"
