@@ -23,7 +23,7 @@ from ifo_bench_agents.config import section, task_config
 from ifo_bench_agents.networks import RunningNorm, mlp
 from ifo_bench_agents.policy_optimization import train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
-from ifo_bench_agents.vision import TransitionCNN, as_network_input, is_pixels, scaled
+from ifo_bench_agents.vision import TransitionCNN, as_network_input, as_shape, is_pixels, scaled
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,7 @@ class Discriminator(nn.Module):
 
     def __init__(self, in_shape: tuple[int, ...] | int, config: DiscriminatorConfig):
         super().__init__()
-        in_shape = (in_shape,) if isinstance(in_shape, int) else tuple(in_shape)
+        in_shape = as_shape(in_shape)
         if is_pixels(in_shape):
             if config.normalize_inputs:
                 raise ValueError("normalize_inputs is for low-dim inputs; frames are scaled to [0, 1] instead")

@@ -8,7 +8,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ifo_bench_agents.vision import TRUNK_FEATURES, PolicyCNN, is_pixels
+from ifo_bench_agents.vision import TRUNK_FEATURES, PolicyCNN, as_network_input, as_shape, is_pixels
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
@@ -23,19 +23,19 @@ def mlp(in_dim: int, out_dim: int, hidden: Sequence[int], activation: str = "tan
     return nn.Sequential(*layers)
 
 
-def network_for(obs_shape: Sequence[int], out_dim: int, hidden: Sequence[int], activation: str) -> nn.Sequential:
+def network_for(obs_shape: int | Sequence[int], out_dim: int, hidden: Sequence[int], activation: str) -> nn.Sequential:
     """The network from an observation to ``out_dim`` outputs: an MLP for a vector, the
     paper's policy CNN (:class:`~ifo_bench_agents.vision.PolicyCNN`) and a linear output for
     a frame stack. Its last module is the linear output layer either way."""
-    if is_pixels(obs_shape):
-        return nn.Sequential(PolicyCNN(obs_shape), nn.Linear(TRUNK_FEATURES, out_dim))
-    return mlp(int(obs_shape[0]), out_dim, hidden, activation)
+    shape = as_shape(obs_shape)
+    if is_pixels(shape):
+        return nn.Sequential(PolicyCNN(shape), nn.Linear(TRUNK_FEATURES, out_dim))
+    return mlp(int(shape[0]), out_dim, hidden, activation)
 
 
-def _vector_dim(obs_shape: Sequence[int] | int) -> int:
+def _vector_dim(obs_shape: Sequence[int]) -> int:
     """The width a running normalizer needs (1 for frames, which are never normalized so)."""
-    shape = (obs_shape,) if isinstance(obs_shape, int) else tuple(obs_shape)
-    return 1 if is_pixels(shape) else int(shape[0])
+    return 1 if is_pixels(obs_shape) else int(obs_shape[0])
 
 
 class Standardize(nn.Module):
@@ -96,7 +96,7 @@ class GaussianPolicy(nn.Module):
     def __init__(self, obs_shape: Sequence[int] | int, act_dim: int, hidden: Sequence[int], activation: str,
                  log_std_init: float, normalize_obs: bool):
         super().__init__()
-        shape = (obs_shape,) if isinstance(obs_shape, int) else tuple(obs_shape)
+        shape = as_shape(obs_shape)
         if normalize_obs and is_pixels(shape):
             raise ValueError("normalize_obs is for low-dim observations; frames are scaled to [0, 1] instead")
         self.obs_norm = RunningNorm(_vector_dim(shape), enabled=normalize_obs)
@@ -120,7 +120,7 @@ class ValueFunction(nn.Module):
     def __init__(self, obs_shape: Sequence[int] | int, hidden: Sequence[int], activation: str, obs_norm: RunningNorm):
         super().__init__()
         self.obs_norm = obs_norm  # shared with the policy: one set of statistics
-        self.net = network_for((obs_shape,) if isinstance(obs_shape, int) else tuple(obs_shape), 1, hidden, activation)
+        self.net = network_for(obs_shape, 1, hidden, activation)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(self.obs_norm(obs)).squeeze(-1)
@@ -138,9 +138,7 @@ class DeterministicPolicy:
 
     @torch.no_grad()
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        obs = np.asarray(obs)
-        batch = torch.as_tensor(obs if obs.dtype == np.uint8 else obs.astype(np.float32, copy=False)).unsqueeze(0)
-        action = self.forward(batch)[0]
+        action = self.forward(as_network_input(np.asarray(obs)).unsqueeze(0))[0]
         return np.clip(action.numpy(), -1.0, 1.0).astype(np.float32)
 
 

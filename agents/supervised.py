@@ -10,7 +10,7 @@ import torch
 from torch import nn
 
 from ifo_bench_agents.networks import Standardize, network_for
-from ifo_bench_agents.vision import as_network_input, is_pixels
+from ifo_bench_agents.vision import as_network_input, as_shape, is_pixels
 
 
 class Regressor(nn.Module):
@@ -19,7 +19,7 @@ class Regressor(nn.Module):
 
     def __init__(self, in_shape: Sequence[int] | int, out_dim: int, hidden: Sequence[int], activation: str):
         super().__init__()
-        shape = (in_shape,) if isinstance(in_shape, int) else tuple(in_shape)
+        shape = as_shape(in_shape)
         self.net = network_for(shape, out_dim, hidden, activation)
         self.x_norm = nn.Identity() if is_pixels(shape) else Standardize(shape[0])
 

@@ -24,6 +24,11 @@ from torch import nn
 TRUNK_FEATURES = 128
 
 
+def as_shape(shape: int | Sequence[int]) -> tuple[int, ...]:
+    """An observation size (an int, as the low-dim agents give it) or shape, as a shape."""
+    return (shape,) if isinstance(shape, int) else tuple(shape)
+
+
 def is_pixels(obs_shape: Sequence[int]) -> bool:
     """Whether an observation of this shape is a frame stack ``(frames, height, width)``."""
     return len(obs_shape) == 3

@@ -79,6 +79,12 @@ def _base_row(agent: str, version: str, protocol_name: str, env_id: str, n_demos
     }
 
 
+def agent_flags(agent: Agent) -> dict[str, bool]:
+    """What an agent declares it reads beyond state-only demos, as its rows record it."""
+    return {"uses_expert_actions": bool(getattr(agent, "uses_expert_actions", False)),
+            "uses_env_reward": bool(getattr(agent, "uses_env_reward", False))}
+
+
 def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed: int, *,
             on_progress: Callable[[dict], None] | None = None) -> dict:
     """Train and evaluate one run, in this process.
@@ -101,15 +107,13 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
     try:
         agent = resolve_agent(agent_spec)
         row.update(agent=agent.name, agent_version=str(agent.version))
-        uses_actions = bool(getattr(agent, "uses_expert_actions", False))
-        row["uses_expert_actions"] = uses_actions
-        row["uses_env_reward"] = bool(getattr(agent, "uses_env_reward", False))
+        row.update(agent_flags(agent))
         _seed_everything(seed)
         context = TrainContext(
             env_id=env_id, task=task_of(env_id), obs_type=obs_type_of(env_id),
             demos=load_demos(env_id, n=n_demos), seed=seed, budget=protocol.budget(env_id),
             logger=logging.getLogger(f"ifo_bench.run.{agent.name}.{task_of(env_id)}.{seed}"),
-            _expert_actions=uses_actions, _on_progress=on_progress,
+            _expert_actions=row["uses_expert_actions"], _on_progress=on_progress,
         )
         steps_before = BulletEnv.steps_in_process
         with tempfile.TemporaryDirectory(prefix="ifo-bench-ledger-") as folder:
@@ -211,8 +215,7 @@ def sweep(
         """The next runs of ``queue`` that this process claims (others are skipped)."""
         for env_id, n_demos, seed in queue:
             base = {**_base_row(agent.name, str(agent.version), protocol_name, env_id, n_demos, seed),
-                    "uses_expert_actions": bool(getattr(agent, "uses_expert_actions", False)),
-                    "uses_env_reward": bool(getattr(agent, "uses_env_reward", False))}
+                    **agent_flags(agent)}
             if claim_run(output, base):
                 # a partial curve left by an earlier, killed attempt is not this attempt's
                 partial_curve_path(output, base).unlink(missing_ok=True)
@@ -238,9 +241,7 @@ def sweep(
 
         def failed(args, error: str, started: float) -> dict:
             row = _base_row(agent.name, str(agent.version), *args[1:])
-            return {**row, "uses_expert_actions": bool(getattr(agent, "uses_expert_actions", False)),
-                    "uses_env_reward": bool(getattr(agent, "uses_env_reward", False)),
-                    "status": "failed", "error": error, "wall_time_s": round(time.monotonic() - started, 2)}
+            return {**row, **agent_flags(agent), "status": "failed", "error": error, "wall_time_s": round(time.monotonic() - started, 2)}
 
         def on_point(args, point) -> None:
             key = dict(zip(("agent", "agent_version", "protocol", "env_id", "n_demos", "seed"),
