@@ -10,8 +10,9 @@ training-episode returns become the run's learning curve).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Callable, Protocol, Sequence
 
 import numpy as np
 import torch
@@ -21,6 +22,7 @@ from ifo_bench_agents.config import section, task_config
 from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean, RunningNorm, ValueFunction
 from ifo_bench_agents.sampling import Batch, Sampler
 from ifo_bench_agents.timing import PhaseTimer
+from ifo_bench_agents.vision import scaled
 
 
 @dataclass(frozen=True)
@@ -54,6 +56,10 @@ class RLConfig:
     # The fraction of the batch that the Fisher-vector products see (TRPO's paper uses 10%
     # for its large Atari batches); 1.0 is the whole batch (the low-dim setting)
     fisher_subsample: float = 1.0
+    # How the Fisher-vector products are computed: "autograd" (the KL's Hessian by double
+    # backward: the low-dim setting) or "analytic" (TRPO's paper's J^T M J: no second-order
+    # pass through the network, several times cheaper on the paper's CNN)
+    fisher_product: str = "autograd"
     # PPO
     ppo_lr: float = 3e-4
     ppo_epochs: int = 10
@@ -63,6 +69,8 @@ class RLConfig:
     def __post_init__(self):
         if self.algorithm not in ("trpo", "ppo"):
             raise ValueError(f"algorithm must be 'trpo' or 'ppo', not {self.algorithm!r}")
+        if self.fisher_product not in ("autograd", "analytic"):
+            raise ValueError(f"fisher_product must be 'autograd' or 'analytic', not {self.fisher_product!r}")
         if not 0 < self.fisher_subsample <= 1:
             raise ValueError(f"fisher_subsample must be in (0, 1], not {self.fisher_subsample}")
         if self.steps_per_iteration % self.n_envs:
@@ -123,6 +131,48 @@ def _set_flat(params, flat: torch.Tensor) -> None:
         offset += p.numel()
 
 
+def kl_hessian_product(kl: torch.Tensor, params: list[torch.nn.Parameter],
+                       damping: float) -> Callable[[torch.Tensor], torch.Tensor]:
+    """``v -> (H + damping I) v``, ``H`` the Hessian of ``kl`` (at the old policy: the Fisher
+    matrix) by double backward; the KL's gradient graph is built once for all products."""
+    grads = _flat(torch.autograd.grad(kl, params, create_graph=True))
+
+    def product(v: torch.Tensor) -> torch.Tensor:
+        return _flat(torch.autograd.grad(grads @ v, params, retain_graph=True)) + damping * v
+    return product
+
+
+def gaussian_fisher_product(policy: GaussianPolicy, obs: torch.Tensor,
+                            damping: float) -> Callable[[torch.Tensor], torch.Tensor]:
+    """``v -> (F + damping I) v``, ``F`` the Fisher matrix of the diagonal Gaussian policy at
+    its current parameters over ``obs``, computed analytically as TRPO's paper does
+    (Schulman et al. 2015, App. C.1): ``F = J^T M J / N`` for the mean's parameters (``J``
+    the Jacobian of the mean actions, ``M = diag(1 / std^2)``) and 2 on each log std, with
+    no cross terms. ``J v`` is one forward-mode pass, ``J^T u`` one backward pass: no
+    second-order pass through the network (on the paper's CNN several times cheaper than
+    :func:`kl_hessian_product`; the same matrix up to rounding, so not the same run bit for bit)."""
+    params = list(policy.parameters())
+    names, mean_params = zip(*policy.mean_net.named_parameters())
+    in_mean = {id(p) for p in mean_params}
+    inputs = policy.obs_norm(obs)
+    mean = policy.mean_net(inputs)  # its graph serves every product's J^T u
+    precision = (-2 * policy.log_std.detach()).exp() / len(obs)
+
+    def mean_of(*values: torch.Tensor) -> torch.Tensor:
+        return torch.func.functional_call(policy.mean_net, dict(zip(names, values)), (inputs,))
+
+    def product(v: torch.Tensor) -> torch.Tensor:
+        pieces = dict(zip(map(id, params), torch.split(v, [p.numel() for p in params])))
+        tangents = tuple(pieces[id(p)].view_as(p) for p in mean_params)
+        with warnings.catch_warnings():  # torch 2.13's own forward-mode decompositions call its deprecated jit
+            warnings.filterwarnings("ignore", "`torch.jit.script` is deprecated", DeprecationWarning)
+            _, jv = torch.func.jvp(mean_of, tuple(p.detach() for p in mean_params), tangents)
+        jtu = iter(torch.autograd.grad(mean, mean_params, grad_outputs=jv * precision, retain_graph=True))
+        # params and mean_params list the mean's parameters in the same order; the rest are the log stds
+        return _flat(next(jtu) if id(p) in in_mean else 2.0 * pieces[id(p)] for p in params) + damping * v
+    return product
+
+
 def conjugate_gradient(matvec, b: torch.Tensor, iters: int, tol: float = 1e-10) -> torch.Tensor:
     """Approximately solve ``A x = b`` for symmetric positive-definite ``A`` given ``matvec``."""
     x, r = torch.zeros_like(b), b.clone()
@@ -157,10 +207,9 @@ class PolicyOptimizer:
 
     def update(self, batch: Batch, rewards: np.ndarray, generator: torch.Generator) -> dict[str, float]:
         cfg = self.config
-        obs, next_obs = torch.as_tensor(batch.flat("obs")), torch.as_tensor(batch.flat("next_obs"))
+        # frames scaled once here, not again in each of the step's and the value fit's passes
+        obs, next_obs = scaled(torch.as_tensor(batch.flat("obs"))), torch.as_tensor(batch.flat("next_obs"))
         actions = torch.as_tensor(batch.flat("actions"))
-        with torch.no_grad():
-            old_log_probs = self.policy.log_prob(obs, actions)  # the policy that collected the batch
         with torch.no_grad():
             shape = batch.env_rewards.shape
             values = self.value(obs).numpy().reshape(shape)
@@ -171,50 +220,47 @@ class PolicyOptimizer:
         adv = torch.as_tensor(advantages.reshape(-1))
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
         if cfg.algorithm == "trpo":
-            logs = self._trpo_step(obs, actions, adv, old_log_probs, generator)
+            logs = self._trpo_step(obs, actions, adv, generator)
         else:
-            logs = self._ppo_epochs(obs, actions, adv, old_log_probs, generator)
+            logs = self._ppo_epochs(obs, actions, adv, generator)
         logs["value_loss"] = self._fit_value(obs, returns, generator)
         logs["policy_std"] = float(self.policy.log_std.detach().exp().mean())
         self.policy.obs_norm.update(batch.flat("obs"))  # after the step: the step's ratios start at 1
         return logs
 
-    def _surrogate(self, obs, actions, adv, old_log_probs) -> torch.Tensor:
-        dist = self.policy.distribution(obs)
+    def _surrogate(self, dist: Normal, actions, adv, old_log_probs) -> torch.Tensor:
         ratio = torch.exp(dist.log_prob(actions).sum(-1) - old_log_probs)
         return (ratio * adv).mean() + self.config.entropy_coef * dist.entropy().sum(-1).mean()
 
-    def _trpo_step(self, obs, actions, adv, old_log_probs, generator) -> dict[str, float]:
+    def _trpo_step(self, obs, actions, adv, generator) -> dict[str, float]:
         cfg = self.config
         params = list(self.policy.parameters())
-        with torch.no_grad():
-            old = self.policy.distribution(obs)
-            old = Normal(old.mean.clone(), old.stddev.clone(), validate_args=False)
+        # One forward pass of the batch serves the policy that collected it (the old
+        # distribution, its log-probabilities) and the surrogate's gradient.
+        dist = self.policy.distribution(obs)
+        old = Normal(dist.mean.detach().clone(), dist.stddev.detach().clone(), validate_args=False)
+        old_log_probs = old.log_prob(actions).sum(-1)
 
-        def kl(subset=None) -> torch.Tensor:
-            if subset is None:
-                return kl_divergence(old, self.policy.distribution(obs)).sum(-1).mean()
-            reference = Normal(old.mean[subset], old.stddev[subset], validate_args=False)
-            return kl_divergence(reference, self.policy.distribution(obs[subset])).sum(-1).mean()
-
-        surrogate = self._surrogate(obs, actions, adv, old_log_probs)
+        surrogate = self._surrogate(dist, actions, adv, old_log_probs)
         gradient = _flat(torch.autograd.grad(surrogate, params))
-        subset = None
+        subset = slice(None)
         if cfg.fisher_subsample < 1:
             subset = torch.randperm(len(obs), generator=generator)[: max(1, int(cfg.fisher_subsample * len(obs)))]
-
-        def fisher_vector(v: torch.Tensor) -> torch.Tensor:
-            grads = _flat(torch.autograd.grad(kl(subset), params, create_graph=True))
-            return _flat(torch.autograd.grad(grads @ v, params)) + cfg.cg_damping * v
-
+        if cfg.fisher_product == "analytic":
+            fisher_vector = gaussian_fisher_product(self.policy, obs[subset], cfg.cg_damping)
+        else:
+            reference = Normal(old.mean[subset], old.stddev[subset], validate_args=False)
+            kl = kl_divergence(reference, self.policy.distribution(obs[subset])).sum(-1).mean()
+            fisher_vector = kl_hessian_product(kl, params, cfg.cg_damping)
         direction = conjugate_gradient(fisher_vector, gradient, cfg.cg_iters)
         step = direction * torch.sqrt(2 * cfg.max_kl / (direction @ fisher_vector(direction) + 1e-12))
         start = _flat(p.data for p in params)
         with torch.no_grad():
             for fraction in 0.5 ** np.arange(cfg.line_search_steps):
                 _set_flat(params, start + fraction * step)
-                improvement = float(self._surrogate(obs, actions, adv, old_log_probs) - surrogate)
-                divergence = float(kl())
+                candidate = self.policy.distribution(obs)  # one pass for both the gain and the KL
+                improvement = float(self._surrogate(candidate, actions, adv, old_log_probs) - surrogate)
+                divergence = float(kl_divergence(old, candidate).sum(-1).mean())
                 if divergence <= 1.5 * cfg.max_kl and improvement > 0:
                     return {"kl": divergence, "surrogate_gain": improvement, "step_fraction": float(fraction)}
             _set_flat(params, start)  # no acceptable step: keep the old policy
@@ -225,8 +271,10 @@ class PolicyOptimizer:
         for start in range(0, n, self.config.minibatch_size):
             yield order[start: start + self.config.minibatch_size]
 
-    def _ppo_epochs(self, obs, actions, adv, old_log_probs, generator) -> dict[str, float]:
+    def _ppo_epochs(self, obs, actions, adv, generator) -> dict[str, float]:
         cfg = self.config
+        with torch.no_grad():
+            old_log_probs = self.policy.log_prob(obs, actions)  # the policy that collected the batch
         for _ in range(cfg.ppo_epochs):
             for idx in self._minibatches(len(obs), generator):
                 dist = self.policy.distribution(obs[idx])

@@ -42,7 +42,8 @@ def as_network_input(x: np.ndarray) -> torch.Tensor:
 
 def scaled(x: torch.Tensor) -> torch.Tensor:
     """``uint8`` frames -> float in [0, 1]; anything else as it is (taken as already scaled)."""
-    return x.float() / 255.0 if x.dtype == torch.uint8 else x
+    # in place on the fresh float copy: one full-size allocation instead of two (half the time)
+    return x.to(torch.float32).div_(255.0) if x.dtype == torch.uint8 else x
 
 
 class _Scale(nn.Module):

@@ -8,6 +8,7 @@ import logging
 import numpy as np
 import pytest
 import torch
+from torch.distributions import Normal, kl_divergence
 
 import ifo_bench
 from ifo_bench.agent import TrainContext, resolve_agent
@@ -18,7 +19,8 @@ from ifo_bench_agents.adversarial import AdversarialReward, Discriminator, Discr
 from ifo_bench_agents.bco import BCOConfig, _Experience, _explore, infer_actions, transition_inputs
 from ifo_bench_agents.config import overridden, section, task_config
 from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean
-from ifo_bench_agents.policy_optimization import PolicyOptimizer, ReturnScaler, RLConfig, conjugate_gradient, gae
+from ifo_bench_agents.policy_optimization import (PolicyOptimizer, ReturnScaler, RLConfig, conjugate_gradient, gae,
+                                                  gaussian_fisher_product, kl_hessian_product)
 from ifo_bench_agents.sampling import Batch, Sampler
 from ifo_bench_agents.supervised import ClippedOutput, Regressor
 from ifo_bench_agents.tcn import TCNConfig, TimeAlignedReward, fit_embedding, sample_triplets
@@ -270,6 +272,29 @@ def test_a_policy_update_makes_the_better_actions_more_likely(algorithm):
     with torch.no_grad():
         change = optimizer.policy.log_prob(obs, acts) - before
     assert change[best].mean() > change[worst].mean()
+
+
+@pytest.mark.parametrize("obs_shape, normalize_obs", [((OBS_DIM,), False), ((OBS_DIM,), True), ((4, 64, 64), False)])
+def test_the_analytic_fisher_product_equals_the_kl_hessian_product(obs_shape, normalize_obs):
+    torch.manual_seed(0)
+    policy = GaussianPolicy(obs_shape, 2, [16], "tanh", -0.5, normalize_obs)
+    obs = torch.rand(64, *obs_shape) * 3
+    if normalize_obs:
+        policy.obs_norm.update(obs.numpy() + 1.0)  # statistics that are not the identity
+    with torch.no_grad():
+        old = policy.distribution(obs)
+        old = Normal(old.mean.clone(), old.stddev.clone())
+    kl = kl_divergence(old, policy.distribution(obs)).sum(-1).mean()
+    params = list(policy.parameters())
+    hessian, analytic = kl_hessian_product(kl, params, 0.1), gaussian_fisher_product(policy, obs, 0.1)
+    for v in torch.randn(3, sum(p.numel() for p in params), generator=torch.Generator().manual_seed(1)):
+        expected = hessian(v)
+        assert torch.allclose(analytic(v), expected, rtol=1e-4, atol=1e-6 * float(expected.abs().max()))
+
+
+def test_the_fisher_product_option_is_checked():
+    with pytest.raises(ValueError, match="fisher_product must be 'autograd' or 'analytic'"):
+        rl_config(fisher_product="exact")
 
 
 def test_a_trpo_step_that_would_overshoot_the_kl_limit_is_cut_back():

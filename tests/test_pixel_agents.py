@@ -13,9 +13,11 @@ from ifo_bench.agent import TrainContext
 from ifo_bench.envs.registration import task_of
 from ifo_bench_agents.adversarial import GAIL, Discriminator, DiscriminatorConfig, GAIfO, transition_features
 from ifo_bench_agents.bco import BCO, BCOAlpha
-from ifo_bench_agents.config import overridden
+from ifo_bench_agents.config import overridden, section, task_config
 from ifo_bench_agents.networks import GaussianPolicy
+from ifo_bench_agents.policy_optimization import PolicyOptimizer, RLConfig
 from ifo_bench_agents.reinforcement import EnvRewardRL
+from ifo_bench_agents.sampling import Batch
 from ifo_bench_agents.tcn import TCN
 from ifo_bench_agents.vision import PolicyCNN, TransitionCNN
 
@@ -62,6 +64,32 @@ def test_the_discriminator_sees_frames_t_minus_1_to_t_plus_1():
     next_obs = obs + 1
     assert transition_features(obs, next_obs)[0, :, 0, 0].tolist() == [2, 3, 4]
     assert Discriminator((3, 64, 64), _d_config()).logits(torch.as_tensor(transition_features(obs, next_obs))).shape == (1,)
+
+
+def _frame_batch(steps: int = 40, n_envs: int = 5, seed: int = 0) -> Batch:
+    rng = np.random.default_rng(seed)
+    frames = lambda: rng.integers(0, 256, (steps, n_envs, *STACK), dtype=np.uint8)  # noqa: E731
+    return Batch(obs=frames(), actions=rng.normal(size=(steps, n_envs, 1)).astype(np.float32), next_obs=frames(),
+                 env_rewards=np.zeros((steps, n_envs), np.float32), terminated=np.zeros((steps, n_envs), bool),
+                 truncated=np.zeros((steps, n_envs), bool), timesteps=np.zeros((steps, n_envs), np.int64))
+
+
+def test_a_trpo_step_scales_the_frames_once_and_passes_the_batch_once_per_candidate():
+    # the update's cost on pixels is the policy CNN on the whole batch: one pass for the old
+    # policy and the surrogate's gradient, one per line-search candidate, each on frames that
+    # were scaled once before (not converted from uint8 again in every pass)
+    batch = _frame_batch()
+    config = section(task_config("InvertedPendulumSwingup", "pixels"), "rl", RLConfig)
+    torch.manual_seed(0)
+    optimizer = PolicyOptimizer(STACK, 1, config)
+    full_batch_inputs = []
+    optimizer.policy.mean_net.register_forward_pre_hook(
+        lambda _, args: full_batch_inputs.append(args[0].dtype) if len(args[0]) == len(batch) else None)
+    rewards = np.random.default_rng(1).normal(size=batch.env_rewards.shape).astype(np.float32)
+    logs = optimizer.update(batch, rewards, torch.Generator().manual_seed(0))
+    candidates = round(np.log2(1 / logs["step_fraction"])) + 1 if logs["step_fraction"] else config.line_search_steps
+    assert len(full_batch_inputs) == 1 + candidates
+    assert set(full_batch_inputs) == {torch.float32}
 
 
 def test_a_pixel_policy_refuses_low_dim_normalization():
