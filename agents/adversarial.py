@@ -72,7 +72,7 @@ def discriminator_loss(model: Discriminator, expert: torch.Tensor, imitator: tor
         F.binary_cross_entropy_with_logits(imitator_logits, torch.ones_like(imitator_logits))
     if config.gradient_penalty > 0:
         (grad,) = torch.autograd.grad(expert_logits.sum(), expert, create_graph=True)
-        loss = loss + config.gradient_penalty * grad.pow(2).sum(-1).mean()
+        loss = loss + config.gradient_penalty * grad.pow(2).flatten(1).sum(1).mean()  # |grad|^2 of each input
     if config.entropy_coef > 0:
         logits = torch.cat([expert_logits, imitator_logits])
         entropy = F.binary_cross_entropy_with_logits(logits, torch.sigmoid(logits))

@@ -41,14 +41,25 @@ def as_network_input(x: np.ndarray) -> torch.Tensor:
 
 
 def scaled(x: torch.Tensor) -> torch.Tensor:
-    """``uint8`` frames -> float in [0, 1]; anything else as it is (taken as already scaled)."""
+    """``uint8`` frames -> float in [0, 1], a batch of stacks laid out channels-last (see
+    :data:`LAYOUT`); anything else as it is (taken as already scaled)."""
+    if x.dtype != torch.uint8:
+        return x
+    layout = LAYOUT if x.dim() == 4 else torch.preserve_format
     # in place on the fresh float copy: one full-size allocation instead of two (half the time)
-    return x.to(torch.float32).div_(255.0) if x.dtype == torch.uint8 else x
+    return x.to(torch.float32, memory_format=layout).div_(255.0)
+
+
+#: The memory layout of the CNNs' weights and inputs: on a CPU, oneDNN's convolutions run
+#: faster channels-last (measured on one core: the policy trunk's weight gradient 2.3x, a
+#: value-fit step 1.8x, the discriminator's forward and backward 1.4x); the networks'
+#: outputs are the same up to rounding.
+LAYOUT = torch.channels_last
 
 
 class _Scale(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return scaled(x)
+        return scaled(x).contiguous(memory_format=LAYOUT)  # no copy when it already is
 
 
 def _flat_size(layers: nn.Module, in_shape: Sequence[int]) -> int:
@@ -68,6 +79,7 @@ class PolicyCNN(nn.Module):
             nn.Flatten(),
         )
         self.layers = nn.Sequential(*convs, nn.Linear(_flat_size(convs, in_shape), TRUNK_FEATURES), nn.ReLU())
+        self.to(memory_format=LAYOUT)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.layers(x)
@@ -86,6 +98,7 @@ class TransitionCNN(nn.Module):
             nn.Flatten(),
         )
         self.layers = nn.Sequential(*convs, nn.Linear(_flat_size(convs, in_shape), 1))
+        self.to(memory_format=LAYOUT)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.layers(x)

@@ -189,6 +189,11 @@ def test_the_gradient_penalty_works_on_frames():
     penalized, _ = discriminator_loss(model, frames, frames, config)
     plain, _ = discriminator_loss(model, frames, frames, DiscriminatorConfig(**{**config.__dict__, "gradient_penalty": 0.0}))
     assert float(penalized.detach()) > float(plain.detach())
+    # the penalty is the squared norm of each input's whole gradient (all frames and pixels)
+    inputs = (frames.float() / 255).requires_grad_()
+    (grad,) = torch.autograd.grad(model.logits(inputs).sum(), inputs)
+    expected = 10.0 * float(grad.pow(2).sum()) / len(frames)
+    assert float(penalized.detach() - plain.detach()) == pytest.approx(expected, rel=1e-4)
 
 
 def test_the_pixels_protocol_runs_and_scores_a_pixel_agent_end_to_end(tmp_path, monkeypatch):
