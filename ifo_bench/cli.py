@@ -359,11 +359,12 @@ def cmd_submit(args: argparse.Namespace) -> int:
     if board is None:
         return 2
     try:
-        added, same = submit(Path(args.results), board, finished_only=args.finished_only)
+        added, same = submit(Path(args.results), board, finished_only=args.finished_only, diagnostics=args.diagnostics)
     except ResultsError as exc:
         console.print(f"[red]refused: {escape(str(exc))}[/red]")
         return 2
-    console.print(f"{added} row(s) added to {board}, {same} already there")
+    record = board.parent / "diagnostics.csv" if args.diagnostics else board
+    console.print(f"{added} row(s) added to {record}, {same} already there")
     return 0
 
 
@@ -456,6 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
     submit.add_argument("--finished-only", action="store_true",
                         help="leave out rows of runs still running or failed (a sweep in progress) instead of refusing")
     submit.add_argument("--leaderboard", metavar="CSV", help="the record (default: the checkout's leaderboard/leaderboard.csv)")
+    submit.add_argument("--diagnostics", action="store_true",
+                        help="merge rows that the leaderboard refuses (diagnostic protocols such as long, reference "
+                             "lines that read the task's reward) into diagnostics.csv beside the leaderboard")
     submit.set_defaults(func=cmd_submit)
     return parser
 

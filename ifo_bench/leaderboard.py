@@ -307,8 +307,10 @@ def write_outputs(frame: pd.DataFrame, directory: Path = LEADERBOARD_DIR,
     return written
 
 
-def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only: bool = False) -> tuple[int, int]:
-    """Validate a results file and merge its rows into the leaderboard.
+def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only: bool = False,
+           diagnostics: bool = False) -> tuple[int, int]:
+    """Validate a results file and merge its rows into the leaderboard (or, with
+    ``diagnostics``, into the diagnostics record beside it).
 
     Nothing is written unless every row is valid. A row whose run is already on the
     leaderboard with a different result is refused.
@@ -318,6 +320,11 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only:
         leaderboard: the record to merge into.
         finished_only: leave out the rows of runs still running or failed (a sweep in
             progress) instead of refusing the file for them.
+        diagnostics: merge into ``diagnostics.csv`` beside ``leaderboard`` instead: rows
+            that the leaderboard refuses (a diagnostic protocol's, such as ``long``, or a
+            reference line's that reads the task's reward, such as the env-reward
+            diagnostic), checked the same way; their curves go with the leaderboard's, and
+            ``ifo-bench leaderboard`` draws the pixel reference lines from them.
 
     Returns:
         ``(added, already there)``: how many rows were new, and how many were on the
@@ -337,7 +344,9 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only:
     new = read_results(results, strict=True)
     if finished_only:
         new = new[new["status"] == "ok"]
-    validate(new, str(results))
+    validate(new, str(results), diagnostics=diagnostics)
+    if diagnostics:
+        leaderboard = Path(leaderboard).parent / "diagnostics.csv"
     board = read_record(leaderboard)
     known = board.set_index(KEY)["mean_return"].to_dict() if not board.empty else {}
     added, same = [], 0

@@ -207,9 +207,11 @@ def append_row(path: Path, row: dict) -> None:
         write_results(path, frame)
 
 
-def validate(frame: pd.DataFrame, source: str) -> None:
+def validate(frame: pd.DataFrame, source: str, *, diagnostics: bool = False) -> None:
     """Check submitted rows (read with ``strict=True``); raise :class:`ResultsError` naming
-    the first bad row and why."""
+    the first bad row and why. ``diagnostics=True`` checks rows for the diagnostics record
+    instead: the same checks, but each row must be one that the leaderboard refuses (a
+    diagnostic protocol's, or a reference line's that learns from the task's reward)."""
     from ifo_bench.agent import check_agent_name
     from ifo_bench.protocol import PROTOCOLS
     from ifo_bench.references import normalized_score
@@ -226,10 +228,14 @@ def validate(frame: pd.DataFrame, source: str) -> None:
         if row["protocol"] not in PROTOCOLS:
             raise ResultsError(f"{where}: unknown protocol {row['protocol']!r}")
         protocol = PROTOCOLS[row["protocol"]]
-        if not protocol.on_leaderboard:
+        if diagnostics:
+            if protocol.on_leaderboard and not row["uses_env_reward"]:
+                raise ResultsError(f"{where}: an imitation agent's run of the {protocol.name} protocol belongs on the "
+                                   "leaderboard, not among the diagnostics; submit it without --diagnostics")
+        elif not protocol.on_leaderboard:
             raise ResultsError(
                 f"{where}: the {protocol.name} protocol is a diagnostic or tuning protocol, not comparable "
-                "with leaderboard rows; keep its results apart (e.g. leaderboard/diagnostics.csv)"
+                "with leaderboard rows; keep its results apart: ifo-bench submit FILE --diagnostics (leaderboard/diagnostics.csv)"
             )
         if (row["env_id"], int(row["n_demos"]), int(row["seed"])) not in runs[protocol.name]:
             raise ResultsError(f"{where}: not a run of the {row['protocol']} protocol")
@@ -240,10 +246,10 @@ def validate(frame: pd.DataFrame, source: str) -> None:
             )
         if task_of(row["env_id"]) != row["task"] or obs_type_of(row["env_id"]) != row["obs_type"]:
             raise ResultsError(f"{where}: task/obs_type do not match env_id")
-        if row["uses_env_reward"]:
+        if row["uses_env_reward"] and not diagnostics:
             raise ResultsError(
                 f"{where}: the agent learns from the task's own reward (uses_env_reward), so it is a reference "
-                "line, not an imitation agent; keep its rows apart (leaderboard/diagnostics.csv)"
+                "line, not an imitation agent; keep its rows apart: ifo-bench submit FILE --diagnostics (leaderboard/diagnostics.csv)"
             )
         if row["status"] != "ok":
             raise ResultsError(f"{where}: status is {row['status']!r}; only finished runs go on the leaderboard")

@@ -76,6 +76,32 @@ def test_submit_merges_and_is_idempotent(tmp_path, results_file):
         submit(other, board)
 
 
+def test_submit_diagnostics_keeps_reference_lines_and_diagnostic_protocols_beside_the_board(tmp_path, results_file, capsys):
+    frame = read_results(results_file)
+    line = frame.iloc[[0]].assign(agent="rl-env-reward", uses_env_reward=True)  # reads the task's reward
+    board = tmp_path / "leaderboard.csv"
+    for bad in (line, frame.iloc[[1]].assign(protocol="long", budget=3 * frame.loc[1, "budget"])):
+        path = tmp_path / "bad.csv"
+        write_results(path, bad)
+        with pytest.raises(ResultsError, match="submit FILE --diagnostics"):
+            submit(path, board)  # refused by the leaderboard, with the way to keep them
+    diagnostics = tmp_path / "diagnostics.csv"
+    path = tmp_path / "line.csv"
+    write_results(path, line)
+    assert main(["submit", str(path), "--leaderboard", str(board), "--diagnostics"]) == 0
+    assert f"1 row(s) added to {diagnostics}" in capsys.readouterr().out
+    assert not board.exists()
+    kept = read_results(diagnostics, strict=True)
+    assert kept[["agent", "uses_env_reward", "mean_return"]].values.tolist() == [["rl-env-reward", True, line.iloc[0]["mean_return"]]]
+    assert submit(path, board, diagnostics=True) == (0, 1)  # idempotent
+    with pytest.raises(ResultsError, match="belongs on the leaderboard, not among the diagnostics"):
+        submit(results_file, board, diagnostics=True)
+    wrong = tmp_path / "wrong.csv"
+    write_results(wrong, line.assign(seed=77))
+    with pytest.raises(ResultsError, match="not a run of the quick protocol"):  # the other checks still apply
+        submit(wrong, board, diagnostics=True)
+
+
 @pytest.mark.parametrize(
     "column, value, reason",
     [
