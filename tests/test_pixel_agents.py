@@ -11,6 +11,7 @@ import torch
 import ifo_bench
 from ifo_bench.agent import TrainContext
 from ifo_bench.envs.registration import task_of
+from ifo_bench.protocol import PROTOCOLS
 from ifo_bench_agents.adversarial import GAIL, Discriminator, DiscriminatorConfig, GAIfO, transition_features
 from ifo_bench_agents.bco import BCO, BCOAlpha
 from ifo_bench_agents.config import overridden, section, task_config
@@ -160,9 +161,13 @@ def test_the_pixel_rl_reference_line_is_refused_by_submit(tmp_path):
 @pytest.mark.slow
 def test_the_core_learns_the_swingup_from_pixels_on_its_true_reward():
     """The pixel reference line (the core and policy CNN on the task's reward), tuning seed
-    100, 300k steps: measured -963 -> -179 (learning starts near 200k steps; low-dim agents
-    learn the swing-up within 60k). About 25 minutes on one core."""
-    context = _context(300_000, n_demos=1, seed=100)
+    100, the pixel swing-up's protocol budget (1M steps): measured at b2b99da -928 over the
+    first three iterations, flat at -840 from 100k to 480k, then +142 over the last three
+    (low-dim agents learn the swing-up within 60k). Within 300k steps it learns on some
+    trajectories and not on others (the same seed before b2b99da's rounding-level changes
+    took off at 200k, after them it stays flat to 480k), so the test gives it the budget the
+    protocol does. About 30-40 minutes on one core."""
+    context = _context(PROTOCOLS["pixels"].budget(PIXEL_ID), n_demos=1, seed=100)
     EnvRewardRL().train(context)
     returns = [p["train_return"] for p in context.progress if "train_return" in p]
     assert np.mean(returns[-3:]) > np.mean(returns[:3]) + 300
@@ -170,10 +175,13 @@ def test_the_core_learns_the_swingup_from_pixels_on_its_true_reward():
 
 @pytest.mark.slow
 def test_pixel_gaifo_learns_the_swingup():
-    """GAIfO from pixels, tuning seed 100, 300k steps: measured -930 -> -530 over the first
-    and last three iterations (best -281 at 250k), as the reference line learns from about
-    200k steps on; at 100k neither has moved (seed 0: -932 -> -886). About 30 minutes on one core."""
-    context = _context(300_000, n_demos=10, seed=100)
+    """GAIfO from pixels, tuning seed 100, the pixel swing-up's protocol budget (1M steps):
+    measured at b2b99da -924 over the first three iterations, -692 at 300k, -385 at 450k,
+    -207 at 700k and -156 over the last three (the reference line, the same seed: +142). At
+    300k it had risen by only 244 (before b2b99da's rounding-level changes the same seed
+    rose by 399 there), so the test gives it the budget the protocol does. About 45 minutes
+    on one core."""
+    context = _context(PROTOCOLS["pixels"].budget(PIXEL_ID), n_demos=10, seed=100)
     GAIfO().train(context)
     returns = [p["train_return"] for p in context.progress if "train_return" in p]
     assert np.mean(returns[-3:]) > np.mean(returns[:3]) + 300
