@@ -352,7 +352,7 @@ def _leaderboard_file(given: str | None):
 def cmd_submit(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ifo_bench.leaderboard import submit
+    from ifo_bench.leaderboard import diagnostics_record, submit
     from ifo_bench.results import ResultsError
 
     board = _leaderboard_file(args.leaderboard)
@@ -363,7 +363,7 @@ def cmd_submit(args: argparse.Namespace) -> int:
     except ResultsError as exc:
         console.print(f"[red]refused: {escape(str(exc))}[/red]")
         return 2
-    record = board.parent / "diagnostics.csv" if args.diagnostics else board
+    record = diagnostics_record(board) if args.diagnostics else board
     console.print(f"{added} row(s) added to {record}, {same} already there")
     return 0
 

@@ -69,6 +69,12 @@ def board_curves_dir(leaderboard: Path) -> Path:
     return Path(leaderboard).parent / "curves"
 
 
+def diagnostics_record(leaderboard: Path) -> Path:
+    """The record beside the leaderboard that keeps the rows it refuses (diagnostic
+    protocols, reference lines): ``ifo-bench submit --diagnostics`` writes it."""
+    return Path(leaderboard).parent / "diagnostics.csv"
+
+
 def cell_grids(stats: pd.DataFrame, cell: Callable[[dict], str]) -> list[tuple[str, int, pd.DataFrame]]:
     """Per observation type and demo count: ``(obs_type, n_demos, grid)`` where ``grid`` is
     agents (sorted) × that group's tasks (in :data:`TASKS` order) of ``cell(stats row)``
@@ -160,7 +166,7 @@ def plot(frame: pd.DataFrame, directory: Path, stats: pd.DataFrame | None = None
     shown = plotted_agents(frame, agents)
     stats, agg = stats[stats["agent"].isin(shown)], agg[agg["agent"].isin(shown)]
     written = []
-    diagnostics_path = Path(directory) / "diagnostics.csv"
+    diagnostics_path = diagnostics_record(Path(directory) / "leaderboard.csv")
     lines = reference_lines(read_results(diagnostics_path)) if diagnostics_path.exists() else {}
     for obs_type, group in stats.groupby("obs_type"):
         plotted = sorted(group["agent"].unique())
@@ -346,7 +352,7 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only:
         new = new[new["status"] == "ok"]
     validate(new, str(results), diagnostics=diagnostics)
     if diagnostics:
-        leaderboard = Path(leaderboard).parent / "diagnostics.csv"
+        leaderboard = diagnostics_record(leaderboard)
     board = read_record(leaderboard)
     known = board.set_index(KEY)["mean_return"].to_dict() if not board.empty else {}
     added, same = [], 0

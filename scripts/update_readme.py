@@ -97,10 +97,10 @@ def efficiency_table() -> str:
 def diagnostics_table() -> str:
     import pandas as pd
 
-    from ifo_bench.leaderboard import mean_std_cell
+    from ifo_bench.leaderboard import diagnostics_record, mean_std_cell
     from ifo_bench.results import read_results
 
-    path = README.parent / "leaderboard" / "diagnostics.csv"
+    path = diagnostics_record(README.parent / "leaderboard" / "leaderboard.csv")
     if not path.exists():
         return "No diagnostic runs yet."
     ok = read_results(path).query("status == 'ok'")
