@@ -97,6 +97,16 @@ def time_to_threshold(curve: pd.DataFrame, threshold: float = 0.9, window: int =
     return float(first["env_steps"]), float(first["wall_time_s"])
 
 
+def late_means(curve: pd.DataFrame, columns: list[str], fraction: float = 0.1) -> dict[str, float]:
+    """Each column's mean over the last ``fraction`` of one run's curve points (at least the
+    last point): where a run ended up, e.g. ``d_imitator_before`` near 1 shows a discriminator
+    that tells the imitator apart to the end. A column the curve lacks gives NaN."""
+    if not 0 < fraction <= 1:
+        raise ValueError(f"fraction must be in (0, 1], not {fraction}")
+    tail = curve.sort_values("env_steps").tail(max(1, round(len(curve) * fraction)))
+    return {c: float(tail[c].mean()) if c in tail else float("nan") for c in columns}
+
+
 def efficiency(curves: pd.DataFrame, threshold: float = 0.9) -> pd.DataFrame:
     """Per agent, task and demo count: how many runs' training score reached ``threshold``
     and the median env steps and wall-clock seconds they needed (over the runs that did).

@@ -11,6 +11,8 @@
   by ``ifo-bench leaderboard`` from the runs' learning curves;
 - ``targets`` (docs/results.md): issue 12's targets, met or missed, from the record;
 - ``per_seed`` (docs/results.md): GAIfO's and GAIL's score per seed at 10 demos;
+- ``failure_modes`` (docs/results.md): the same runs split at a score of 0.8, with where their learning
+  curves ended (D's scores, the policy's std, the best training score), from leaderboard/curves;
 - ``diagnostics`` (docs/results.md): leaderboard/diagnostics.csv (runs that are not leaderboard rows: the
   env-reward diagnostic, the ``long`` protocol), per agent, protocol, budget and task.
 """
@@ -173,12 +175,48 @@ def per_seed_table() -> str:
     return "\n".join(lines)
 
 
+def failure_modes_table() -> str:
+    """GAIfO's and GAIL's runs at 10 demos on the state tasks, split at a score of 0.8: what
+    their learning curves show at the end of training (the last 10% of the curve's points)."""
+    import numpy as np
+
+    from ifo_bench.curves import late_means, read_curves
+    from ifo_bench.leaderboard import board_curves_dir, read_record
+
+    board = README.parent / "leaderboard" / "leaderboard.csv"
+    runs = read_record(board).query("status == 'ok' and obs_type == 'state' and n_demos == 10 "
+                                    "and agent in ('gaifo', 'gail')")
+    curves = read_curves(board, board_curves_dir(board))
+    if runs.empty or curves.empty:
+        return "No GAIfO or GAIL runs at 10 demos yet."
+    columns = ["d_imitator_before", "d_expert_before", "policy_std"]
+    keys = ["agent", "protocol", "task", "seed"]
+    ends = {key: {**late_means(curve, columns),
+                  "best": curve["train_score"].rolling(5, min_periods=1).mean().max()}
+            for key, curve in curves[curves["n_demos"] == 10].groupby(keys)}
+    lines = ["| task | agent | final score | seeds | mean score | D on imitator / expert | policy std | best training score |",
+             "|---|---|---|---:|---:|---|---:|---:|"]
+    for task in ifo_bench.TASKS:
+        for agent in ("gaifo", "gail"):
+            mine = runs[(runs["task"] == task) & (runs["agent"] == agent)]
+            for label, group in (("≥ 0.8", mine[mine["normalized_score"] >= 0.8]),
+                                 ("< 0.8", mine[mine["normalized_score"] < 0.8])):
+                if group.empty:
+                    continue
+                end = [ends[tuple(r[k] for k in keys)] for _, r in group.iterrows() if tuple(r[k] for k in keys) in ends]
+                mean = {c: np.mean([e[c] for e in end]) for c in columns + ["best"]}
+                lines.append(f"| {task} | {agent} | {label} | {len(group)} | {group['normalized_score'].mean():.2f} | "
+                             f"{mean['d_imitator_before']:.2f} / {mean['d_expert_before']:.2f} | "
+                             f"{mean['policy_std']:.2f} | {mean['best']:.2f} |")
+    return "\n".join(lines)
+
+
 #: Which page holds which generated block.
 BLOCKS = {
     README: (("leaderboard", leaderboard_table),),
     ROOT / "docs" / "experts-and-demos.md": (("references", references_table),),
-    ROOT / "docs" / "results.md": (("targets", targets_table), ("per_seed", per_seed_table), ("efficiency", efficiency_table),
-                                   ("diagnostics", diagnostics_table)),
+    ROOT / "docs" / "results.md": (("targets", targets_table), ("per_seed", per_seed_table), ("failure_modes", failure_modes_table),
+                                   ("efficiency", efficiency_table), ("diagnostics", diagnostics_table)),
 }
 
 

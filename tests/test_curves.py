@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from ifo_bench.cli import main
-from ifo_bench.curves import curves_dir, read_curves, time_to_threshold
+from ifo_bench.curves import curves_dir, late_means, read_curves, time_to_threshold
 from ifo_bench.envs.registration import task_of
 from ifo_bench.evaluate import sweep
 from ifo_bench.leaderboard import submit
@@ -55,6 +55,15 @@ def test_time_to_threshold_uses_the_smoothed_score():
     assert time_to_threshold(curve, 0.9, window=1) == (20.0, 2.0)
     assert time_to_threshold(curve, 0.9, window=2) == (30.0, 3.0)  # (1 + 1) / 2 first at step 30
     assert np.isnan(time_to_threshold(curve.assign(train_score=0.5), 0.9)[0])
+
+
+def test_late_means_average_the_last_part_of_a_run_in_step_order():
+    curve = pd.DataFrame({"env_steps": [40, 10, 30, 20], "d_imitator_before": [1.0, 0.0, 0.5, 0.2]})
+    assert late_means(curve, ["d_imitator_before"], fraction=0.5) == {"d_imitator_before": 0.75}
+    assert late_means(curve, ["d_imitator_before"], fraction=0.1) == {"d_imitator_before": 1.0}  # at least one point
+    assert np.isnan(late_means(curve, ["policy_std"])["policy_std"])
+    with pytest.raises(ValueError, match="fraction"):
+        late_means(curve, ["d_imitator_before"], fraction=0)
 
 
 def test_points_without_training_episodes_get_no_score(tmp_path):
