@@ -135,15 +135,30 @@ def markdown_table(frame: pd.DataFrame, stats: pd.DataFrame | None = None, agg: 
 #: The paper's figure of each observation type: Figure 3 (low-dim states), Figure 4 (pixels).
 PAPER_FIGURES = {"state": "figure3", "pixels": "figure4"}
 REFERENCE_LINE_LABEL = "RL on the true reward"
+#: The agent whose runs draw that line: the reference agents' TRPO core on the task's own
+#: reward (its PPO option, ``rl-env-reward-ppo``, is a diagnostic, not the paper's line).
+REFERENCE_LINE_AGENT = "rl-env-reward"
+
+
+def _version_key(version: str) -> tuple:
+    """``"2.0"`` < ``"2.1"`` < ``"10.0"``: numeric parts compare as numbers."""
+    return tuple((0, int(part), "") if part.isdigit() else (1, 0, part) for part in str(version).split("."))
 
 
 def reference_lines(diagnostics: pd.DataFrame) -> dict[tuple[str, str], float]:
     """``(obs_type, task) -> mean normalized score`` of the runs that learned from the
     task's own reward (``uses_env_reward``: the paper's "TRPO on visual states" line of its
-    Figure 4), at each task's budget of the leaderboard protocols."""
-    ok = diagnostics[(diagnostics["status"] == "ok") & diagnostics["uses_env_reward"]]
+    Figure 4), at each task's budget of the leaderboard protocols: the runs of
+    :data:`REFERENCE_LINE_AGENT` at its newest version on that task, so that a line never
+    averages versions (or agents)."""
+    ok = diagnostics[(diagnostics["status"] == "ok") & diagnostics["uses_env_reward"]
+                     & (diagnostics["agent"] == REFERENCE_LINE_AGENT)]
     ok = ok[ok["protocol"].isin([name for name, p in PROTOCOLS.items() if p.on_leaderboard])]
-    return {key: float(group["normalized_score"].mean()) for key, group in ok.groupby(["obs_type", "task"])}
+    lines = {}
+    for key, group in ok.groupby(["obs_type", "task"]):
+        newest = max(group["agent_version"].astype(str), key=_version_key)
+        lines[key] = float(group[group["agent_version"].astype(str) == newest]["normalized_score"].mean())
+    return lines
 
 
 def plot(frame: pd.DataFrame, directory: Path, stats: pd.DataFrame | None = None,

@@ -258,6 +258,19 @@ def test_figure4_is_drawn_for_pixel_rows_with_the_rl_reference_line(tmp_path, re
     assert lines["scores_state.png"] == {}, "the pixel line is not drawn on the low-dim plots"
 
 
+def test_the_reference_line_is_the_newest_version_of_the_trpo_line_alone(results_file):
+    from ifo_bench.leaderboard import REFERENCE_LINE_AGENT, reference_lines
+
+    run = read_results(results_file).iloc[[0]].assign(agent=REFERENCE_LINE_AGENT, uses_env_reward=True)
+    rows = pd.concat([run.assign(agent_version="1.0", normalized_score=0.2),
+                      run.assign(agent_version="10.0", normalized_score=0.9, seed=1),
+                      run.assign(agent_version="2.0", normalized_score=0.5, seed=2),
+                      run.assign(agent="rl-env-reward-ppo", agent_version="10.0", normalized_score=0.0, seed=3)])
+    key = (run["obs_type"].iloc[0], run["task"].iloc[0])
+    assert reference_lines(rows) == {key: pytest.approx(0.9)}, "10.0 is newer than 2.0; the PPO option is no line"
+    assert reference_lines(rows[rows["agent_version"] != "10.0"]) == {key: pytest.approx(0.5)}
+
+
 def test_a_file_from_before_the_uses_env_reward_column_reads_as_false(tmp_path, results_file):
     old = tmp_path / "old.csv"
     pd.read_csv(results_file, dtype=str, keep_default_na=False).drop(columns="uses_env_reward").to_csv(old, index=False)
