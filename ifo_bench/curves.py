@@ -84,12 +84,18 @@ def read_curves(results_path: Path, directory: Path | None = None) -> pd.DataFra
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
+def smoothed_train_score(curve: pd.DataFrame, window: int = 5) -> pd.Series:
+    """The running mean of one run's ``train_score`` over ``window`` points (fewer at the
+    start): the curve the efficiency table and the failure-mode table read."""
+    return curve["train_score"].rolling(window, min_periods=1).mean()
+
+
 def time_to_threshold(curve: pd.DataFrame, threshold: float = 0.9, window: int = 5) -> tuple[float, float]:
     """``(env_steps, wall_time_s)`` at which the running mean of ``train_score`` over
     ``window`` points first reaches ``threshold``; ``(nan, nan)`` if it never does."""
     if "train_score" not in curve or curve["train_score"].isna().all():
         return float("nan"), float("nan")
-    smooth = curve["train_score"].rolling(window, min_periods=1).mean().to_numpy()
+    smooth = smoothed_train_score(curve, window).to_numpy()
     hits = np.flatnonzero(smooth >= threshold)
     if not len(hits):
         return float("nan"), float("nan")

@@ -154,10 +154,11 @@ def reference_lines(diagnostics: pd.DataFrame) -> dict[tuple[str, str], float]:
     ok = diagnostics[(diagnostics["status"] == "ok") & diagnostics["uses_env_reward"]
                      & (diagnostics["agent"] == REFERENCE_LINE_AGENT)]
     ok = ok[ok["protocol"].isin([name for name, p in PROTOCOLS.items() if p.on_leaderboard])]
+    ok = ok.assign(agent_version=ok["agent_version"].astype(str))
     lines = {}
     for key, group in ok.groupby(["obs_type", "task"]):
-        newest = max(group["agent_version"].astype(str), key=_version_key)
-        lines[key] = float(group[group["agent_version"].astype(str) == newest]["normalized_score"].mean())
+        newest = max(group["agent_version"], key=_version_key)
+        lines[key] = float(group[group["agent_version"] == newest]["normalized_score"].mean())
     return lines
 
 

@@ -180,7 +180,7 @@ def failure_modes_table() -> str:
     their learning curves show at the end of training (the last 10% of the curve's points)."""
     import numpy as np
 
-    from ifo_bench.curves import late_means, read_curves
+    from ifo_bench.curves import late_means, read_curves, smoothed_train_score
     from ifo_bench.leaderboard import board_curves_dir, read_record
 
     board = README.parent / "leaderboard" / "leaderboard.csv"
@@ -192,7 +192,7 @@ def failure_modes_table() -> str:
     columns = ["d_imitator_before", "d_expert_before", "policy_std"]
     keys = ["agent", "protocol", "task", "seed"]
     ends = {key: {**late_means(curve, columns),
-                  "best": curve["train_score"].rolling(5, min_periods=1).mean().max()}
+                  "best": smoothed_train_score(curve).max()}
             for key, curve in curves[curves["n_demos"] == 10].groupby(keys)}
     lines = ["| task | agent | final score | seeds | mean score | D on imitator / expert | policy std | best training score |",
              "|---|---|---|---:|---:|---|---:|---:|"]
@@ -203,7 +203,7 @@ def failure_modes_table() -> str:
                                  ("< 0.8", mine[mine["normalized_score"] < 0.8])):
                 if group.empty:
                     continue
-                end = [ends[tuple(r[k] for k in keys)] for _, r in group.iterrows() if tuple(r[k] for k in keys) in ends]
+                end = [ends[key] for key in group[keys].itertuples(index=False, name=None) if key in ends]
                 mean = {c: np.mean([e[c] for e in end]) for c in columns + ["best"]}
                 lines.append(f"| {task} | {agent} | {label} | {len(group)} | {group['normalized_score'].mean():.2f} | "
                              f"{mean['d_imitator_before']:.2f} / {mean['d_expert_before']:.2f} | "
