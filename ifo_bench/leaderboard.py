@@ -244,7 +244,8 @@ def _save_panels(fig, axes, ylabel: str, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     axes[0][0].set_ylabel(ylabel)
-    axes[0][-1].legend(fontsize=7)
+    # beside the last panel, not over it: with a dozen agents a legend inside hides bars
+    axes[0][-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     fig.tight_layout()
     path = _save(fig, path)
     plt.close(fig)
@@ -294,6 +295,7 @@ def plot_learning_curves(curves: pd.DataFrame, path: Path) -> Path:
             ax.plot(grid, runs.mean(0), label=f"{agent} ({n_demos} demos)")
             ax.fill_between(grid, runs.min(0), runs.max(0), alpha=0.2)
         _mark_panel(ax, task, "env steps")
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))  # 100000200000... ran together
         ax.axhline(EFFICIENCY_THRESHOLD, color="k", lw=0.5, ls="--")
     return _save_panels(fig, axes, "normalized score of training episodes", path)
 
