@@ -13,6 +13,8 @@
 - ``per_seed`` (docs/results.md): GAIfO's and GAIL's score per seed at 10 demos;
 - ``failure_modes`` (docs/results.md): the same runs split at a score of 0.8, with where their learning
   curves ended (D's scores, the policy's std, the best training score), from leaderboard/curves;
+- ``variants`` (docs/results.md): each variant (gaifo-norm, gaifo-ppo, gail-ppo) at 10 demos against its base
+  agent on the same seeds;
 - ``diagnostics`` (docs/results.md): leaderboard/diagnostics.csv (runs that are not leaderboard rows: the
   env-reward diagnostic, the ``long`` protocol), per agent, protocol, budget and task.
 """
@@ -211,24 +213,59 @@ def failure_modes_table() -> str:
     return "\n".join(lines)
 
 
+#: Each variant of a reference agent and the agent whose options it changes.
+VARIANT_BASES = {"gaifo-norm": "gaifo", "gaifo-ppo": "gaifo", "gail-ppo": "gail"}
+
+
+def variants_table() -> str:
+    """Each variant at 10 demos against its base agent on the same seeds, from the record."""
+    from ifo_bench.leaderboard import read_record
+
+    ok = read_record(README.parent / "leaderboard" / "leaderboard.csv").query(
+        "status == 'ok' and obs_type == 'state' and n_demos == 10")
+    scores = ok.set_index(["agent", "task", "seed"])["normalized_score"]
+    lines = ["| task | variant | per seed | mean | its base on the same seeds | difference |",
+             "|---|---|---|---:|---:|---:|"]
+    for task in ifo_bench.TASKS:
+        for variant, base in VARIANT_BASES.items():
+            runs = ok[(ok["agent"] == variant) & (ok["task"] == task)].sort_values("seed")
+            if runs.empty:
+                continue
+            seeds = [s for s in runs["seed"] if (base, task, s) in scores.index]
+            mine = runs["normalized_score"].mean()
+            theirs = scores.loc[[(base, task, s) for s in seeds]].mean() if seeds else None
+            per_seed = " / ".join(f"{v:.2f}" for v in runs["normalized_score"])
+            lines.append(f"| {task} | {variant} | {per_seed} | {mine:.2f} | "
+                         + ("not run |  - |" if theirs is None else
+                            f"{base} {theirs:.2f} (seeds {', '.join(map(str, seeds))}) | {mine - theirs:+.2f} |"))
+    return "\n".join(lines)
+
+
 #: Which page holds which generated block.
 BLOCKS = {
     README: (("leaderboard", leaderboard_table),),
     ROOT / "docs" / "experts-and-demos.md": (("references", references_table),),
     ROOT / "docs" / "results.md": (("targets", targets_table), ("per_seed", per_seed_table), ("failure_modes", failure_modes_table),
+                                   ("variants", variants_table),
                                    ("efficiency", efficiency_table), ("diagnostics", diagnostics_table)),
 }
 
 
+def regenerated(page: Path, blocks) -> str:
+    """``page``'s text with each generated block made again from the record."""
+    text = page.read_text()
+    for name, make in blocks:
+        pattern = re.compile(rf"(<!-- {name} -->\n)(?:.*?\n)?(<!-- /{name} -->)", re.S)
+        if not pattern.search(text):
+            shown = page.relative_to(ROOT) if page.is_relative_to(ROOT) else page
+            raise SystemExit(f"{shown} has no <!-- {name} --> ... <!-- /{name} --> block")
+        text = pattern.sub(lambda m: m.group(1) + make() + "\n" + m.group(2), text)
+    return text
+
+
 def main() -> None:
     for page, blocks in BLOCKS.items():
-        text = page.read_text()
-        for name, make in blocks:
-            pattern = re.compile(rf"(<!-- {name} -->\n)(?:.*?\n)?(<!-- /{name} -->)", re.S)
-            if not pattern.search(text):
-                raise SystemExit(f"{page.relative_to(ROOT)} has no <!-- {name} --> ... <!-- /{name} --> block")
-            text = pattern.sub(lambda m: m.group(1) + make() + "\n" + m.group(2), text)
-        page.write_text(text)
+        page.write_text(regenerated(page, blocks))
 
 
 if __name__ == "__main__":
