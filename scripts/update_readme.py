@@ -237,7 +237,8 @@ def variants_table() -> str:
             per_seed = " / ".join(f"{v:.2f}" for v in runs["normalized_score"])
             lines.append(f"| {task} | {variant} | {per_seed} | {mine:.2f} | "
                          + ("not run |  - |" if theirs is None else
-                            f"{base} {theirs:.2f} (seeds {', '.join(map(str, seeds))}) | {mine - theirs:+.2f} |"))
+                            f"{base} {theirs:.2f} (seeds {', '.join(map(str, seeds))}) | "
+                            f"{runs[runs['seed'].isin(seeds)]['normalized_score'].mean() - theirs:+.2f} |"))
     return "\n".join(lines)
 
 

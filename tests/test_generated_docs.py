@@ -43,7 +43,8 @@ def test_each_variant_is_compared_with_its_base_on_the_same_seeds():
     for (variant, task), runs in ok[ok["agent"].isin(list(update_readme.VARIANT_BASES))].groupby(["agent", "task"]):
         base = ok[(ok["agent"] == update_readme.VARIANT_BASES[variant]) & (ok["task"] == task)
                   & ok["seed"].isin(runs["seed"])]
-        difference = runs["normalized_score"].mean() - base["normalized_score"].mean()
+        matched = runs[runs["seed"].isin(base["seed"])]
+        difference = matched["normalized_score"].mean() - base["normalized_score"].mean()
         [line] = [line for line in table if line.startswith(f"| {task} | {variant} |")]
         assert line.endswith(f"| {difference:+.2f} |")
         compared += 1
