@@ -32,6 +32,20 @@ from ifo_bench.references import load_references
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
+BOARD = ROOT / "leaderboard" / "leaderboard.csv"
+
+
+def _finished_state_runs(n_demos: int | None = None):
+    """The record's finished runs on the low-dim tasks (those at ``n_demos`` demos if given)."""
+    from ifo_bench.leaderboard import read_record
+
+    ok = read_record(BOARD).query("status == 'ok' and obs_type == 'state'")
+    return ok if n_demos is None else ok[ok["n_demos"] == n_demos]
+
+
+def _per_seed(scores) -> str:
+    """``0.97 / 0.68 / 0.93``: scores in the order given."""
+    return " / ".join(f"{v:.2f}" for v in scores)
 
 
 def _mean_std(refs: dict, kind: str) -> str:
@@ -104,7 +118,7 @@ def diagnostics_table() -> str:
     from ifo_bench.leaderboard import diagnostics_record, mean_std_cell
     from ifo_bench.results import read_results
 
-    path = diagnostics_record(README.parent / "leaderboard" / "leaderboard.csv")
+    path = diagnostics_record(BOARD)
     if not path.exists():
         return "No diagnostic runs yet."
     ok = read_results(path).query("status == 'ok'")
@@ -113,9 +127,9 @@ def diagnostics_table() -> str:
     keys = ["agent", "agent_version", "protocol", "budget", "task", "n_demos"]
     for (agent, version, protocol, budget, task, n_demos), group in ok.groupby(keys):
         scores = group.sort_values("seed")["normalized_score"]
-        per_seed = " / ".join(f"{v:.2f}" for v in scores)
         cell = mean_std_cell(pd.Series({"mean": scores.mean(), "std": scores.std(), "seeds": len(scores)}))
-        lines.append(f"| {agent} | {version} | {protocol} | {int(budget) / 1e6:g}M | {task} | {n_demos} | {per_seed} | {cell} |")
+        lines.append(f"| {agent} | {version} | {protocol} | {int(budget) / 1e6:g}M | {task} | {n_demos} | "
+                     f"{_per_seed(scores)} | {cell} |")
     return "\n".join(lines)
 
 
@@ -123,10 +137,7 @@ def targets_table() -> str:
     """Issue 12's targets on the state tasks, from the record: GAIfO >= 0.9 (mean over the
     seeds at 10 demos) and within 0.1 of GAIL, GAIL >= 0.9, GAIfO >= 0.8 at 1, 5 and 25 demos,
     BCO and TCN below GAIfO."""
-    from ifo_bench.leaderboard import read_record
-
-    path = README.parent / "leaderboard" / "leaderboard.csv"
-    ok = read_record(path).query("status == 'ok' and obs_type == 'state'")
+    ok = _finished_state_runs()
     cells = ok.groupby(["agent", "task", "n_demos"])["normalized_score"].agg(["mean", "std", "count"])
 
     def cell(agent, task, n):
@@ -160,17 +171,14 @@ def targets_table() -> str:
 
 def per_seed_table() -> str:
     """GAIfO's and GAIL's score of every seed at 10 demos on the state tasks, from the record."""
-    from ifo_bench.leaderboard import read_record
-
-    ok = read_record(README.parent / "leaderboard" / "leaderboard.csv").query(
-        "status == 'ok' and obs_type == 'state' and n_demos == 10")
+    ok = _finished_state_runs(n_demos=10)
     lines = ["| task | agent | seeds 0-2 | seeds 3-9 | mean ± std |", "|---|---|---|---|---:|"]
     for task in ifo_bench.TASKS:
         for agent in ("gaifo", "gail"):
             runs = ok[(ok["task"] == task) & (ok["agent"] == agent)].sort_values("seed")
             if runs.empty:
                 continue
-            part = [" / ".join(f"{v:.2f}" for v in runs[cut]["normalized_score"]) or "not run"
+            part = [_per_seed(runs[cut]["normalized_score"]) or "not run"
                     for cut in (runs["seed"] < 3, runs["seed"] >= 3)]
             scores = runs["normalized_score"]
             lines.append(f"| {task} | {agent} | {part[0]} | {part[1]} | {scores.mean():.2f} ± {scores.std():.2f} ({len(scores)}) |")
@@ -183,12 +191,10 @@ def failure_modes_table() -> str:
     import numpy as np
 
     from ifo_bench.curves import late_means, read_curves, smoothed_train_score
-    from ifo_bench.leaderboard import board_curves_dir, read_record
+    from ifo_bench.leaderboard import board_curves_dir
 
-    board = README.parent / "leaderboard" / "leaderboard.csv"
-    runs = read_record(board).query("status == 'ok' and obs_type == 'state' and n_demos == 10 "
-                                    "and agent in ('gaifo', 'gail')")
-    curves = read_curves(board, board_curves_dir(board))
+    runs = _finished_state_runs(n_demos=10).query("agent in ('gaifo', 'gail')")
+    curves = read_curves(BOARD, board_curves_dir(BOARD))
     if runs.empty or curves.empty:
         return "No GAIfO or GAIL runs at 10 demos yet."
     columns = ["d_imitator_before", "d_expert_before", "policy_std"]
@@ -219,26 +225,22 @@ VARIANT_BASES = {"gaifo-norm": "gaifo", "gaifo-ppo": "gaifo", "gail-ppo": "gail"
 
 def variants_table() -> str:
     """Each variant at 10 demos against its base agent on the same seeds, from the record."""
-    from ifo_bench.leaderboard import read_record
-
-    ok = read_record(README.parent / "leaderboard" / "leaderboard.csv").query(
-        "status == 'ok' and obs_type == 'state' and n_demos == 10")
-    scores = ok.set_index(["agent", "task", "seed"])["normalized_score"]
+    ok = _finished_state_runs(n_demos=10)
     lines = ["| task | variant | per seed | mean | its base on the same seeds | difference |",
              "|---|---|---|---:|---:|---:|"]
     for task in ifo_bench.TASKS:
+        scores = {agent: runs.set_index("seed")["normalized_score"].sort_index()
+                  for agent, runs in ok[ok["task"] == task].groupby("agent")}
         for variant, base in VARIANT_BASES.items():
-            runs = ok[(ok["agent"] == variant) & (ok["task"] == task)].sort_values("seed")
-            if runs.empty:
+            if variant not in scores:
                 continue
-            seeds = [s for s in runs["seed"] if (base, task, s) in scores.index]
-            mine = runs["normalized_score"].mean()
-            theirs = scores.loc[[(base, task, s) for s in seeds]].mean() if seeds else None
-            per_seed = " / ".join(f"{v:.2f}" for v in runs["normalized_score"])
-            lines.append(f"| {task} | {variant} | {per_seed} | {mine:.2f} | "
-                         + ("not run |  - |" if theirs is None else
-                            f"{base} {theirs:.2f} (seeds {', '.join(map(str, seeds))}) | "
-                            f"{runs[runs['seed'].isin(seeds)]['normalized_score'].mean() - theirs:+.2f} |"))
+            mine = scores[variant]
+            theirs = scores.get(base, mine.iloc[:0])  # no base rows: an empty series
+            both = mine.index.intersection(theirs.index)
+            comparison = ("not run |  - |" if both.empty else
+                          f"{base} {theirs[both].mean():.2f} (seeds {', '.join(map(str, both))}) | "
+                          f"{mine[both].mean() - theirs[both].mean():+.2f} |")
+            lines.append(f"| {task} | {variant} | {_per_seed(mine)} | {mine.mean():.2f} | {comparison}")
     return "\n".join(lines)
 
 
