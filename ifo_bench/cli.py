@@ -109,9 +109,9 @@ def cmd_demos_regenerate(args: argparse.Namespace) -> int:
             console.print(f"{task}: wrote {episodes} episodes, sha256 {next(iter(manifest['files'].values()))}")
             continue
         out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="ifo-bench-demos-"))
-        same, message = regenerate(task, episodes, out)
-        console.print(("[green]" if same else "[red]") + message + f"[/] (written to {out})")
-        status |= 0 if same else 1
+        comparison = regenerate(task, episodes, out)
+        console.print(("[green]" if comparison.same else "[red]") + escape(comparison.message) + f"[/] (written to {out})")
+        status |= 0 if comparison.same else 1
     return status
 
 

@@ -24,6 +24,7 @@ import platform
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import gymnasium as gym
 import numpy as np
@@ -31,6 +32,9 @@ import numpy as np
 from ifo_bench.envs.registration import TASKS, get_env_id, obs_type_of, task_of
 from ifo_bench.fileio import atomic_write_bytes, atomic_write_json, deterministic_npz_bytes, sha256_of
 from ifo_bench.rollout import run_episode
+
+if TYPE_CHECKING:
+    from ifo_bench.demo_check import Comparison
 
 DEMO_DIR = Path(str(resources.files("ifo_bench"))) / "data" / "demos"
 DEMO_SEED_BASE = 10_000  # episode i of every task's demos is reset with seed DEMO_SEED_BASE + i
@@ -155,8 +159,8 @@ def verify_task(task: str, directory: Path | None = None) -> dict[str, np.ndarra
     return arrays
 
 
-def _split(arrays: dict[str, np.ndarray]):
-    """Yield per-episode slices ``(e, obs_slice, step_slice)``."""
+def episode_slices(arrays: dict[str, np.ndarray]):
+    """Yield ``(e, obs_slice, step_slice)`` for each episode of a demo file's arrays."""
     obs_start = step_start = 0
     for e, length in enumerate(arrays["episode_lengths"]):
         yield e, slice(obs_start, obs_start + length + 1), slice(step_start, step_start + length)
@@ -208,7 +212,7 @@ def load_demos(
     if obs_type_of(env_id) == "pixels":
         renderer = gym.make(env_id).unwrapped
     trajectories = []
-    for e, obs_slice, step_slice in _split(arrays):
+    for e, obs_slice, step_slice in episode_slices(arrays):
         if e >= n:
             break
         if renderer is None:
@@ -258,6 +262,23 @@ def _versions() -> dict[str, str]:
     return {"python": platform.python_version(), "platform": f"{platform.system()} {platform.machine()}", **packages}
 
 
+def cpu_kind() -> dict[str, str]:
+    """What decides the expert's float rounding on this machine: the CPU's vendor and model
+    and the instruction set torch's kernels use (e.g. ``AVX2``, ``AVX512``)."""
+    import torch
+
+    fields = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() in ("vendor_id", "model name"):
+                fields.setdefault(key.strip(), value.strip())
+    except OSError:
+        pass
+    return {"vendor": fields.get("vendor_id", platform.processor()), "model": fields.get("model name", ""),
+            "torch_cpu_capability": torch.backends.cpu.get_cpu_capability()}
+
+
 def write_demos(task: str, n_episodes: int = N_DEMOS, directory: Path | None = None) -> dict:
     """Record and write a task's demo file and manifest (npz first, then the manifest)."""
     from ifo_bench.experts import expert_path, expert_sha256
@@ -280,6 +301,7 @@ def write_demos(task: str, n_episodes: int = N_DEMOS, directory: Path | None = N
         },
         "command": f"ifo-bench demos regenerate --task {task} --episodes {n_episodes} --write",
         "versions": _versions(),
+        "made_on": cpu_kind(),
         "files": {name: sha256_of(_dir(directory) / name)},
     }
     atomic_write_json(manifest_path(task, directory), manifest)
@@ -291,20 +313,16 @@ def available_tasks(directory: Path | None = None) -> list[str]:
     return [task for task in TASKS if manifest_path(task, directory).exists()]
 
 
-def regenerate(task: str, n_episodes: int, directory: Path) -> tuple[bool, str]:
-    """Re-roll the frozen expert into ``directory`` and compare with the shipped demos.
+def regenerate(task: str, n_episodes: int, directory: Path, reference_dir: Path | None = None) -> Comparison:
+    """Re-roll the frozen expert into ``directory`` and compare with the shipped demos (or
+    those in ``reference_dir``).
 
-    Returns ``(identical, message)``: for the full episode count the files must be equal
-    byte for byte; for fewer episodes, every array of those episodes must be equal.
+    Byte for byte where this CPU computes the expert bit for bit as the machine that made
+    the reference did (the whole file for the full episode count, else every array of the
+    first episodes); within the cross-CPU tolerances of :mod:`ifo_bench.demo_check` elsewhere.
+    The returned :class:`~ifo_bench.demo_check.Comparison` says which, and why.
     """
-    manifest = write_demos(task, n_episodes, directory)
-    shipped_manifest = read_manifest(task)
-    (name, shipped_hash), = shipped_manifest["files"].items()
-    new_hash = manifest["files"][name]
-    if n_episodes == shipped_manifest["episodes"]:
-        same = new_hash == shipped_hash
-        return same, f"{task}: sha256 {new_hash} {'==' if same else '!='} shipped {shipped_hash}"
-    shipped, new = verify_task(task), verify_task(task, directory)
-    # Every array is episodes concatenated, so the first episodes are a prefix.
-    same = all(np.array_equal(new[key], shipped[key][: len(new[key])]) for key in ARRAYS)
-    return same, f"{task}: first {n_episodes} episodes {'identical to' if same else 'DIFFER from'} the shipped file"
+    from ifo_bench.demo_check import compare_demos
+
+    write_demos(task, n_episodes, directory)
+    return compare_demos(task, directory, reference_dir)

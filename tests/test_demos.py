@@ -7,6 +7,7 @@ import pytest
 
 import ifo_bench
 from ifo_bench import demos as demo_module
+from ifo_bench.demo_check import expert_action_gap
 from ifo_bench.demos import N_DEMOS, DemoIntegrityError, load_demos, read_manifest, regenerate, verify_task
 from ifo_bench.experts import expert_sha256
 
@@ -147,14 +148,104 @@ def test_cli_verify(capsys, monkeypatch, demo_copy):
 
 # ---------------------------------------------------------------- regeneration
 def test_regenerate_short_reproduces_shipped_episodes(tmp_path, shipped_task):
-    same, message = regenerate(shipped_task, 2, tmp_path)
-    assert same, message
+    """On any CPU: byte for byte where this CPU computes the expert bit for bit as the
+    machine that made the shipped file, within the cross-CPU tolerances elsewhere."""
+    comparison = regenerate(shipped_task, 2, tmp_path)
+    assert comparison.same, comparison.message
+    shipped = verify_task(shipped_task)
+    assert comparison.exact == (expert_action_gap(shipped_task, shipped, 2) == 0.0), comparison.message
     first = (tmp_path / f"{shipped_task}.npz").read_bytes()
-    same, _ = regenerate(shipped_task, 2, tmp_path)
-    assert same and (tmp_path / f"{shipped_task}.npz").read_bytes() == first, "regeneration is byte-stable"
+    assert regenerate(shipped_task, 2, tmp_path).same
+    assert (tmp_path / f"{shipped_task}.npz").read_bytes() == first, "regeneration is byte-stable on one machine"
+
+
+def test_regenerated_demos_equal_themselves_byte_for_byte(tmp_path, shipped_task):
+    """The exact tier, on every CPU: a file made on this machine is its own reference."""
+    reference, again = tmp_path / "reference", tmp_path / "again"
+    regenerate(shipped_task, 1, reference)
+    comparison = regenerate(shipped_task, 1, again, reference_dir=reference)
+    assert comparison.same and comparison.exact, comparison.message
+    assert "byte for byte" in comparison.message
+
+
+def _perturbed_expert(monkeypatch, task: str, scale: float) -> None:
+    """Make ``load_expert`` return the frozen expert with its weights scaled by
+    ``1 + scale * N(0, 1)`` (a slightly different expert)."""
+    import torch
+
+    from ifo_bench import experts
+
+    load = experts.load_expert
+
+    def load_perturbed(env_id, **kwargs):
+        policy = load(env_id, **kwargs)
+        generator = torch.Generator().manual_seed(0)
+        with torch.no_grad():
+            for weight in policy.net.parameters():
+                weight.mul_(1 + scale * torch.randn(weight.shape, generator=generator))
+        return policy
+
+    monkeypatch.setattr(experts, "load_expert", load_perturbed)
+
+
+def test_demos_of_a_slightly_perturbed_expert_are_refused(tmp_path, monkeypatch, shipped_task):
+    """A reference file made by an expert whose weights differ by 1e-4 of themselves is not the
+    frozen expert's: refused in the tolerance tier although each episode's start matches."""
+    with monkeypatch.context() as patch:
+        _perturbed_expert(patch, shipped_task, 1e-4)
+        regenerate(shipped_task, 2, tmp_path / "perturbed")
+    comparison = regenerate(shipped_task, 2, tmp_path / "frozen", reference_dir=tmp_path / "perturbed")
+    assert not comparison.same and not comparison.exact, comparison.message
+    assert "OUTSIDE the cross-CPU tolerance" in comparison.message and "did not make" in comparison.message
+
+
+def test_the_tolerance_tier_admits_another_cpus_rounding(tmp_path, shipped_task):
+    """A reference whose actions are off by a few ulps (what another CPU's float kernels make
+    of the same expert on the same states) is accepted in the tolerance tier, not the exact one."""
+    reference = tmp_path / "reference"
+    regenerate(shipped_task, 2, reference)
+    arrays = verify_task(shipped_task, reference)
+    actions = arrays["actions"]
+    for _ in range(3):
+        actions = np.nextafter(actions, np.float32(np.inf), dtype=np.float32)
+    _rewrite(reference, shipped_task, {**arrays, "actions": actions})
+    comparison = regenerate(shipped_task, 2, tmp_path / "new", reference_dir=reference)
+    assert comparison.same and not comparison.exact, comparison.message
+
+
+def _rewrite(directory, task: str, arrays) -> None:
+    """Replace a demo file's arrays and update its manifest's sha256 (a consistent file)."""
+    import json
+
+    from ifo_bench.fileio import deterministic_npz_bytes, sha256_of
+
+    (directory / f"{task}.npz").write_bytes(deterministic_npz_bytes(arrays))
+    path = directory / f"{task}.json"
+    manifest = json.loads(path.read_text())
+    manifest["files"] = {f"{task}.npz": sha256_of(directory / f"{task}.npz")}
+    path.write_text(json.dumps(manifest))
+
+
+def test_a_new_manifest_records_the_cpu_kind_that_made_it(tmp_path):
+    import torch
+
+    regenerate("InvertedDoublePendulum", 1, tmp_path)
+    made_on = read_manifest("InvertedDoublePendulum", tmp_path)["made_on"]
+    assert made_on["torch_cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert made_on["vendor"] and set(made_on) == {"vendor", "model", "torch_cpu_capability"}
 
 
 @pytest.mark.slow
-def test_regenerate_full_is_byte_identical(tmp_path, shipped_task):
-    same, message = regenerate(shipped_task, read_manifest(shipped_task)["episodes"], tmp_path)
-    assert same, message
+def test_regenerate_full_reproduces_the_shipped_file(tmp_path, shipped_task):
+    """All 50 episodes: the whole file byte for byte in the exact tier, else within tolerance."""
+    comparison = regenerate(shipped_task, read_manifest(shipped_task)["episodes"], tmp_path)
+    assert comparison.same, comparison.message
+
+
+def test_cli_regenerate_names_its_tier(tmp_path, capsys):
+    from ifo_bench.cli import main
+
+    assert main(["demos", "regenerate", "--task", "InvertedDoublePendulum", "--episodes", "1", "--out", str(tmp_path)]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "InvertedDoublePendulum, the first 1 episode:" in out
+    assert ("byte for byte" in out) or ("within the cross-CPU tolerance" in out)
