@@ -120,6 +120,18 @@ class AdversarialReward:
             self.optimizer.step()
         return {**logs, **step_logs}
 
+    def state_dict(self) -> dict:
+        """D (with its input statistics), its optimizer, its generator and schedule counter;
+        the expert data is rebuilt from the demos."""
+        return {"model": self.model.state_dict(), "optimizer": self.optimizer.state_dict(),
+                "generator": self.generator.get_state(), "iterations": self.iterations}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.model.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"])
+        self.iterations = state["iterations"]
+
     @torch.no_grad()
     def rewards(self, batch: Batch) -> np.ndarray:
         logits = self.model.logits(as_network_input(self.features(batch)))

@@ -87,6 +87,12 @@ class RewardModel(Protocol):
     def rewards(self, batch: Batch) -> np.ndarray:
         """The learning reward of every transition, shaped ``[T, n_envs]``."""
 
+    def state_dict(self) -> dict:
+        """What the model learned and carries between iterations (for snapshots)."""
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore what :meth:`state_dict` gave."""
+
 
 class ReturnScaler:
     """Divides rewards by the running standard deviation of each env's discounted return,
@@ -106,6 +112,13 @@ class ReturnScaler:
         self.stats.update(discounted.reshape(-1, 1))
         std = float(np.sqrt(float(self.stats.var[0]) + 1e-8))
         return np.clip(rewards / std, -self.clip, self.clip).astype(np.float32)
+
+    def state_dict(self) -> dict:
+        return {"returns": self.returns.copy(), "stats": self.stats.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.returns = state["returns"].copy()
+        self.stats.load_state_dict(state["stats"])
 
 
 def gae(rewards, values, next_values, terminated, done, gamma: float, lam: float) -> np.ndarray:
@@ -204,6 +217,21 @@ class PolicyOptimizer:
 
     def deterministic_policy(self) -> DeterministicPolicy:
         return DeterministicPolicy(PolicyMean(self.policy))
+
+    def state_dict(self) -> dict:
+        """The policy, the value function (with the shared observation statistics) and their optimizers."""
+        state = {"policy": self.policy.state_dict(), "value": self.value.state_dict(),
+                 "value_optimizer": self.value_optimizer.state_dict()}
+        if self.config.algorithm == "ppo":
+            state["policy_optimizer"] = self.policy_optimizer.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        self.policy.load_state_dict(state["policy"])
+        self.value.load_state_dict(state["value"])
+        self.value_optimizer.load_state_dict(state["value_optimizer"])
+        if self.config.algorithm == "ppo":
+            self.policy_optimizer.load_state_dict(state["policy_optimizer"])
 
     def update(self, batch: Batch, rewards: np.ndarray, generator: torch.Generator) -> dict[str, float]:
         cfg = self.config
@@ -332,6 +360,22 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
     scaler = ReturnScaler(config.n_envs, config.gamma, config.reward_clip) if config.normalize_rewards else None
     steps_per_env = config.steps_per_iteration // config.n_envs
     iteration = 0
+
+    def snapshot() -> dict:
+        return {"optimizer": optimizer.state_dict(), "sampler": sampler.state_dict(), "reward_model":
+                reward_model.state_dict(), "generator": generator.get_state(), "iteration": iteration,
+                "scaler": scaler.state_dict() if scaler is not None else None, "timer": dict(timer.seconds)}
+
+    resumed = context.restore_snapshot()  # an interrupted run goes on from its newest snapshot
+    if resumed is not None:
+        optimizer.load_state_dict(resumed["optimizer"])
+        sampler.load_state_dict(resumed["sampler"])
+        reward_model.load_state_dict(resumed["reward_model"])
+        generator.set_state(resumed["generator"])
+        iteration = resumed["iteration"]
+        if scaler is not None:
+            scaler.load_state_dict(resumed["scaler"])
+        timer.seconds.update(resumed["timer"])
     while context.steps_left >= config.steps_per_iteration:
         batch = sampler.collect(optimizer.policy, steps_per_env)
         with timer(reward_phase):
@@ -347,6 +391,7 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
         if batch.finished_returns:
             metrics["train_return"] = float(np.mean(batch.finished_returns))
         context.record_progress(**metrics, **timer.summary())
+        context.checkpoint(snapshot)  # at most every few minutes (the harness decides)
         if iteration % 10 == 0:
             context.logger.info("iteration %d, %d steps: %s", iteration, context.steps_used,
                                 {k: round(v, 3) for k, v in metrics.items()})

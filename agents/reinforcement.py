@@ -31,6 +31,12 @@ class EnvReward:
     def rewards(self, batch: Batch) -> np.ndarray:
         return batch.env_rewards
 
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass
+
 
 class EnvRewardRL:
     """The task's ``[rl]`` config (the paper's TRPO) on the env's own reward."""

@@ -100,3 +100,12 @@ class Sampler:
         cut = ~(out["terminated"][-1] | out["truncated"][-1])
         out["truncated"][-1] |= cut  # the batch cuts running episodes here
         return Batch(**out, finished_returns=finished, cut=cut)
+
+    def state_dict(self) -> dict:
+        """What the sampler carries between batches (the envs' own state is the harness's)."""
+        return {"generator": self.generator.get_state(), "obs": self.obs.copy(), "t": self.t.copy(),
+                "running_return": self.running_return.copy()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.generator.set_state(state["generator"])
+        self.obs, self.t, self.running_return = state["obs"].copy(), state["t"].copy(), state["running_return"].copy()

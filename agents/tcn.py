@@ -114,6 +114,13 @@ class TimeAlignedReward:
     def update(self, batch: Batch) -> dict[str, float]:
         return {}  # the embedding is fixed once learned from the demos
 
+    def state_dict(self) -> dict:
+        return {"embedding": self.embedding.state_dict(), "targets": self.targets.clone()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.embedding.load_state_dict(state["embedding"])
+        self.targets = state["targets"].clone()
+
     @torch.no_grad()
     def rewards(self, batch: Batch) -> np.ndarray:
         t_next = np.minimum(batch.flat("timesteps") + 1, len(self.targets) - 1)

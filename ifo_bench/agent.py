@@ -22,12 +22,14 @@ import time
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Callable, Protocol, runtime_checkable
 
 import gymnasium as gym
 
 from ifo_bench.demos import Trajectory, load_demos
 from ifo_bench.rollout import Policy
+from ifo_bench.snapshot import (RunSnapshots, SnapshotError, global_rng_states, load_wrapped_env_state,
+                                set_global_rng_states, wrapped_env_state)
 
 ENTRY_POINT_GROUP = "ifo_bench.agents"
 #: What an agent's name and version may be: they name result files and go into CSV cells,
@@ -94,6 +96,14 @@ class TrainContext:
     _space_cache: tuple | None = field(repr=False, default=None)
     #: Called with each learning-curve point as it is recorded (the evaluator streams them).
     _on_progress: Any = field(repr=False, default=None)
+    #: The run's snapshots (set by the evaluator; ``None``: this run takes none).
+    _snapshots: RunSnapshots | None = field(repr=False, default=None)
+    #: Times this run was resumed from a snapshot, and the training wall time of its earlier segments.
+    resumes: int = field(default=0)
+    _wall_before: float = field(repr=False, default=0.0)
+    _steps_at_resume: int = field(repr=False, default=0)
+    _envs: list = field(repr=False, default_factory=list)  # the budgeted envs made, in order
+    _last_snapshot: float = field(repr=False, default_factory=time.perf_counter)
 
     def __post_init__(self):
         if self._counter is None:
@@ -105,7 +115,9 @@ class TrainContext:
         Agents must make every env this way: the evaluator fails a run whose process took
         more env steps than its budgeted envs counted.
         """
-        return BudgetedEnv(gym.make(self.env_id, **kwargs), self._counter)
+        env = BudgetedEnv(gym.make(self.env_id, **kwargs), self._counter)
+        self._envs.append(env)
+        return env
 
     def make_vec_env(self, num_envs: int, **kwargs: Any) -> gym.vector.VectorEnv:
         """``num_envs`` budgeted envs in one synchronous vector env (each sub-step counts)."""
@@ -138,17 +150,82 @@ class TrainContext:
         """Env steps the run may still take; a step beyond raises :class:`BudgetExceeded`."""
         return self._counter.budget - self._counter.used
 
+    @property
+    def train_wall_time_s(self) -> float:
+        """Training wall time so far, over every segment of a resumed run."""
+        return self._wall_before + time.perf_counter() - self._start
+
     def record_progress(self, **metrics: float) -> None:
         """Add a learning-curve point at the current env-step count and wall time.
 
         Agents report e.g. ``train_return`` (the env return of their training episodes);
         the evaluator saves the points as the run's curve, adding its normalized score.
         """
-        point = {"env_steps": self.steps_used, "wall_time_s": round(time.perf_counter() - self._start, 3)}
+        point = {"env_steps": self.steps_used, "wall_time_s": round(self.train_wall_time_s, 3)}
         point.update({k: float(v) for k, v in metrics.items()})
         self.progress.append(point)
         if self._on_progress is not None:
             self._on_progress(point)
+
+    # ------------------------------------------------------------ snapshots
+    def restore_snapshot(self) -> Any | None:
+        """Resume an interrupted run: call it once, after making the run's envs (the same
+        number, in the same order, as before) and building the agent from scratch. Returns
+        the agent state that the newest valid snapshot holds (what was passed to
+        :meth:`checkpoint`), or ``None`` on a fresh run; the harness has then put back what
+        it owns: each env's whole state (mid-episode, frame stacks included), the step
+        count, the learning curve so far, the training wall time, and Python's, numpy's and
+        torch's global RNGs. The agent restores the rest (networks, optimizers, its own
+        generators and counters) from the returned state.
+        """
+        snapshots = self._snapshots
+        if snapshots is None or snapshots.payload is None:
+            return None
+        harness, agent_state = snapshots.payload["harness"], snapshots.payload["agent"]
+        snapshots.payload = None  # once
+        if len(harness["envs"]) != len(self._envs):
+            raise SnapshotError(f"the snapshot holds {len(harness['envs'])} envs, this run has made {len(self._envs)}: "
+                                "make the same envs with context.make_env() before restore_snapshot()")
+        for env, state in zip(self._envs, harness["envs"]):
+            if state is not None:
+                load_wrapped_env_state(env, state)
+        self._counter.used = self._steps_at_resume = int(harness["steps_used"])
+        self._wall_before, self._start = float(harness["train_wall_time_s"]), time.perf_counter()
+        self.resumes = int(harness["resumes"]) + 1
+        self.progress = [dict(point) for point in harness["progress"]]
+        if self._on_progress is not None:  # the streamed partial curve starts again from these
+            for point in self.progress:
+                self._on_progress(point)
+        set_global_rng_states(harness["rng"])
+        self._last_snapshot = time.perf_counter()
+        self.logger.info("resumed from %s at %d env steps (resume %d)", snapshots.path.name, self.steps_used, self.resumes)
+        return agent_state
+
+    def checkpoint(self, state: Callable[[], Any]) -> bool:
+        """Offer a snapshot at an iteration boundary: if the run takes snapshots and the
+        interval (``ifo-bench evaluate --snapshot-minutes``, default 10) has passed since the
+        last one, ``state()`` is called for the agent's part (anything ``torch.save`` can
+        write: state dicts, generator states, arrays) and a snapshot is written with the
+        harness's part. Returns whether one was written. The agent part cannot change the
+        harness's: the step count, curve and wall time always come from the harness."""
+        snapshots = self._snapshots
+        if snapshots is None or time.perf_counter() - self._last_snapshot < snapshots.every_s:
+            return False
+        envs = [None if getattr(env.unwrapped, "_closed", False) else wrapped_env_state(env) for env in self._envs]
+        train_wall = self.train_wall_time_s
+        harness = {"envs": envs, "steps_used": self.steps_used, "train_wall_time_s": train_wall,
+                   "progress": [dict(point) for point in self.progress], "resumes": self.resumes,
+                   "rng": global_rng_states()}
+        counters = {"steps_used": self.steps_used, "train_wall_time_s": round(train_wall, 3), "resumes": self.resumes,
+                    "points": len(self.progress)}
+        snapshots.save(counters, harness, state())
+        self._last_snapshot = time.perf_counter()
+        return True
+
+    @property
+    def steps_since_resume(self) -> int:
+        """Env steps taken in this segment of the run (all of them on a fresh run)."""
+        return self._counter.used - self._steps_at_resume
 
     def demos_with_actions(self) -> list[Trajectory]:
         """The demos with the expert's actions: only for agents that declare

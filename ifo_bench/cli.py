@@ -71,6 +71,17 @@ def cmd_tasks(args: argparse.Namespace) -> int:
     return 0
 
 
+def non_negative_minutes(text: str) -> float:
+    """An argparse type: a number of minutes, 0 or more."""
+    try:
+        minutes = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of minutes") from None
+    if not minutes >= 0 or minutes == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r}: give 0 or more minutes (0: a snapshot at every iteration)")
+    return minutes
+
+
 def cmd_demos_verify(args: argparse.Namespace) -> int:
     from ifo_bench.demos import DemoIntegrityError, read_manifest, verify_task
     from ifo_bench.experts import ExpertIntegrityError, verify_expert
@@ -270,7 +281,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     with watch:
         frame = sweep(args.agent, protocol.name, todo, output, workers=args.workers, backend=args.backend,
                       address=args.address, on_row=watch.finished, time_limit_s=args.time_limit,
-                      on_progress=watch.point)
+                      on_progress=watch.point,
+                      snapshot_every_s=None if args.snapshot_minutes is None else 60 * args.snapshot_minutes)
     failed = watch.failed
     mine = frame[(frame["agent"] == agent.name) & (frame["protocol"] == protocol.name)]
     stats = per_task(mine)
@@ -442,6 +454,11 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--retry-failed", action="store_true", help="re-run runs recorded as failed")
     evaluate.add_argument("--time-limit", type=float, metavar="SECONDS",
                           help="wall-clock limit per run (default: the protocol's, 10 min + 1 s per 100 budgeted steps)")
+    evaluate.add_argument("--snapshot-minutes", type=non_negative_minutes, default=10.0, metavar="MINUTES",
+                          help="least wall time between two mid-run snapshots of a run, from which a killed run "
+                               "resumes when the command is run again (default: 10; 0: at every iteration)")
+    evaluate.add_argument("--no-snapshots", dest="snapshot_minutes", action="store_const", const=None,
+                          help="take no mid-run snapshots (a killed run starts again from step 0)")
     evaluate.set_defaults(func=cmd_evaluate)
 
     board = sub.add_parser("leaderboard", help="print the leaderboard and write its tables and plots")

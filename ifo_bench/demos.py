@@ -24,7 +24,7 @@ import platform
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Iterator
 
 import gymnasium as gym
 import numpy as np
@@ -159,7 +159,7 @@ def verify_task(task: str, directory: Path | None = None) -> dict[str, np.ndarra
     return arrays
 
 
-def episode_slices(arrays: dict[str, np.ndarray]):
+def episode_slices(arrays: dict[str, np.ndarray]) -> Iterator[tuple[int, slice, slice]]:
     """Yield ``(e, obs_slice, step_slice)`` for each episode of a demo file's arrays."""
     obs_start = step_start = 0
     for e, length in enumerate(arrays["episode_lengths"]):

@@ -28,13 +28,18 @@ import ifo_bench
 from ifo_bench.agent import Agent, BudgetExceeded, TrainContext, resolve_agent
 from ifo_bench.envs import ledger
 from ifo_bench.envs.bullet_env import BulletEnv
-from ifo_bench.curves import append_point, partial_curve_path, write_curve
+from ifo_bench.curves import append_point, curve_name, partial_curve_path, write_curve
 from ifo_bench.demos import load_demos
 from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.protocol import get_protocol
 from ifo_bench.references import normalized_score
 from ifo_bench.results import KEY, append_row, claim_is_live, claim_run, read_results
 from ifo_bench.rollout import policy_returns
+from ifo_bench.snapshot import (RunIdentity, RunSnapshots, SnapshotError, code_sha256, read_header, remove_snapshots,
+                                snapshot_path)
+
+#: Default minimum wall time between two snapshots of a run (``--snapshot-minutes``).
+SNAPSHOT_EVERY_S = 600.0
 
 
 def _git_commit() -> str:
@@ -75,7 +80,7 @@ def _base_row(agent: str, version: str, protocol_name: str, env_id: str, n_demos
         "budget": protocol.budget(env_id), "eval_episodes": protocol.eval_episodes,
         "ifo_bench_version": ifo_bench.__version__, "git_commit": _git_commit(),
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"), "machine": _machine(),
-        "env_steps": 0, "error": "",
+        "env_steps": 0, "error": "", "resumes": 0,
     }
 
 
@@ -85,7 +90,14 @@ def agent_flags(agent: Agent) -> dict[str, bool]:
             "uses_env_reward": bool(getattr(agent, "uses_env_reward", False))}
 
 
+def run_identity(agent: Agent, protocol_name: str, env_id: str, n_demos: int, seed: int, git_commit: str) -> RunIdentity:
+    """What a snapshot of this run must match: the agent's code and the run's settings."""
+    return RunIdentity(agent.name, str(agent.version), code_sha256(agent), git_commit, protocol_name, env_id,
+                       int(n_demos), int(seed), get_protocol(protocol_name).budget(env_id))
+
+
 def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed: int, *,
+            snapshot: Path | None = None, snapshot_every_s: float = SNAPSHOT_EVERY_S,
             on_progress: Callable[[dict], None] | None = None) -> dict:
     """Train and evaluate one run, in this process.
 
@@ -93,6 +105,9 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
         agent_spec: as for :func:`~ifo_bench.agent.resolve_agent`.
         protocol_name: a key of :data:`~ifo_bench.protocol.PROTOCOLS`.
         env_id: the task's id; n_demos, seed: the run's demo count and seed.
+        snapshot: where the run keeps its snapshot (``None``: it takes none); a valid one
+            found there is resumed from (:mod:`ifo_bench.snapshot`).
+        snapshot_every_s: the least wall time between two snapshots.
         on_progress: called with each learning-curve point as the agent records it.
 
     Returns:
@@ -109,11 +124,18 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
         row.update(agent=agent.name, agent_version=str(agent.version))
         row.update(agent_flags(agent))
         _seed_everything(seed)
+        logger = logging.getLogger(f"ifo_bench.run.{agent.name}.{task_of(env_id)}.{seed}")
+        snapshots = None
+        if snapshot is not None:
+            identity = run_identity(agent, protocol_name, env_id, n_demos, seed, row["git_commit"])
+            snapshots = RunSnapshots(Path(snapshot), identity, snapshot_every_s)
+            for note in snapshots.notes:
+                logger.warning("%s", note)
         context = TrainContext(
             env_id=env_id, task=task_of(env_id), obs_type=obs_type_of(env_id),
             demos=load_demos(env_id, n=n_demos), seed=seed, budget=protocol.budget(env_id),
-            logger=logging.getLogger(f"ifo_bench.run.{agent.name}.{task_of(env_id)}.{seed}"),
-            _expert_actions=row["uses_expert_actions"], _on_progress=on_progress,
+            logger=logger, _expert_actions=row["uses_expert_actions"], _on_progress=on_progress,
+            _snapshots=snapshots,
         )
         steps_before = BulletEnv.steps_in_process
         with tempfile.TemporaryDirectory(prefix="ifo-bench-ledger-") as folder:
@@ -125,7 +147,8 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
                 all_steps = max(ledger.total(folder), BulletEnv.steps_in_process - steps_before)
                 ledger.stop()
         row["env_steps"] = context.steps_used
-        unaccounted = all_steps - context.steps_used
+        row["train_wall_time_s"] = round(context.train_wall_time_s, 2)
+        unaccounted = all_steps - context.steps_since_resume  # the ledger counts this segment's steps
         if unaccounted > 0:
             raise BudgetExceeded(
                 f"the agent's envs took {all_steps:,} steps, {unaccounted:,} of them outside its budgeted envs "
@@ -143,7 +166,14 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
         row.update(status="failed", error=f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:{last.lineno})")
         if context is not None:
             row["env_steps"] = context.steps_used
-    row["wall_time_s"] = round(time.perf_counter() - start, 2)
+    earlier = context._wall_before if context is not None else 0.0
+    row["wall_time_s"] = round(earlier + time.perf_counter() - start, 2)
+    if context is not None:
+        row["resumes"] = context.resumes
+        if context._snapshots is not None and context._snapshots.written:
+            snaps = context._snapshots
+            context.logger.info("%d snapshots in this segment, %.2f s in all, the last %.1f MB", snaps.written,
+                                snaps.seconds, snaps.last_bytes / 1e6)
     row["_progress"] = context.progress if context is not None else []
     return row
 
@@ -178,6 +208,7 @@ def sweep(
     on_row: Callable[[dict], None] | None = None,
     time_limit_s: float | None = None,
     on_progress: Callable[[tuple, dict], None] | None = None,
+    snapshot_every_s: float | None = SNAPSHOT_EVERY_S,
 ) -> pd.DataFrame:
     """Run every ``(env_id, n_demos, seed)`` in ``runs`` and write each row to ``output``.
 
@@ -192,6 +223,8 @@ def sweep(
         on_row: called with each finished row.
         time_limit_s: a run's wall-clock limit (local backend).
         on_progress: called with ``((env_id, n_demos, seed), point)`` per curve point.
+        snapshot_every_s: the least wall time between two snapshots of a run (``None``: no
+            snapshots); a run interrupted after one resumes from it (:mod:`ifo_bench.snapshot`).
 
     Returns:
         Every row of ``output`` after the sweep (earlier runs included).
@@ -207,6 +240,9 @@ def sweep(
     Local runs stream their learning-curve points: appended to the run's partial curve
     as they come (a killed run keeps its curve so far) and passed to
     ``on_progress((env_id, n_demos, seed), point)``.
+    Runs that take snapshots (agents that call ``context.checkpoint``) keep them in
+    ``output``'s ``.snapshots`` folder; a run killed with the sweep resumes from its newest
+    valid snapshot when the sweep is run again, and its time limit counts every segment.
     """
     agent = resolve_agent(agent_spec)
     log = logging.getLogger("ifo_bench.evaluate")
@@ -217,12 +253,29 @@ def sweep(
             base = {**_base_row(agent.name, str(agent.version), protocol_name, env_id, n_demos, seed),
                     **agent_flags(agent)}
             if claim_run(output, base):
-                # a partial curve left by an earlier, killed attempt is not this attempt's
+                # a partial curve left by an earlier, killed attempt is not this attempt's (a resumed
+                # run streams its points up to the snapshot again)
                 partial_curve_path(output, base).unlink(missing_ok=True)
-                yield (agent_spec, protocol_name, env_id, n_demos, seed)
+                snapshot = None if snapshot_every_s is None else snapshot_of(base)
+                yield (agent_spec, protocol_name, env_id, n_demos, seed, snapshot, snapshot_every_s or 0.0)
             else:
                 log.warning("%s demos=%s seed=%s: finished or claimed by another process; skipped",
                             env_id, n_demos, seed)
+
+    def snapshot_of(row) -> Path:
+        return snapshot_path(output, curve_name(row).removesuffix(".csv"))
+
+    def earlier_wall_time(args) -> float:
+        """Training wall time of a run's earlier segments, from its snapshot's header."""
+        if args[5] is None:
+            return 0.0
+        identity = run_identity(agent, *args[1:5], _git_commit())
+        for path in (args[5], args[5].with_name(args[5].name + ".prev")):
+            try:
+                return float(read_header(path, identity)["counters"]["train_wall_time_s"])
+            except (SnapshotError, KeyError, TypeError, ValueError):
+                continue
+        return 0.0
 
     def record(row):
         progress = row.pop("_progress", [])
@@ -231,6 +284,8 @@ def sweep(
         except Exception as exc:  # a curve that cannot be written must not cost the run's result
             log.warning("no learning curve for %s seed %s: %s", row["env_id"], row["seed"], exc)
         append_row(output, row)
+        if snapshot_every_s is not None:
+            remove_snapshots(snapshot_of(row))  # the row is the run's result now
         if on_row is not None:
             on_row(row)
 
@@ -240,24 +295,28 @@ def sweep(
         protocol = get_protocol(protocol_name)
 
         def failed(args, error: str, started: float) -> dict:
-            row = _base_row(agent.name, str(agent.version), *args[1:])
+            row = _base_row(agent.name, str(agent.version), *args[1:5])
             return {**row, **agent_flags(agent), "status": "failed", "error": error, "wall_time_s": round(time.monotonic() - started, 2)}
 
         def on_point(args, point) -> None:
             key = dict(zip(("agent", "agent_version", "protocol", "env_id", "n_demos", "seed"),
-                           (agent.name, str(agent.version), *args[1:])))
+                           (agent.name, str(agent.version), *args[1:5])))
             append_point(output, key, point)
             if on_progress is not None:
-                on_progress(tuple(args[2:]), point)
+                on_progress(tuple(args[2:5]), point)
 
-        _run_isolated(claimed(runs), max(1, workers), lambda env_id: time_limit_s or protocol.time_limit_s(env_id),
-                      record, failed, on_point)
+        def limit_of(args) -> float:
+            """A run's wall-clock limit for this segment: the run's limit less its earlier segments'."""
+            return (time_limit_s or protocol.time_limit_s(args[2])) - earlier_wall_time(args)
+
+        _run_isolated(claimed(runs), max(1, workers), limit_of, record, failed, on_point)
     return read_results(output)
 
 
 def _child(connection, args) -> None:
     _die_with_parent()
-    row = run_one(*args, on_progress=lambda point: connection.send(("point", point)))
+    row = run_one(*args[:5], snapshot=args[5], snapshot_every_s=args[6],
+                  on_progress=lambda point: connection.send(("point", point)))
     connection.send(("row", row))
     connection.close()
 
@@ -277,30 +336,31 @@ def _die_with_parent() -> None:
 def _run_isolated(queue, workers: int, limit_of, record, failed, on_point=None) -> None:
     """Run each ``run_one`` argument tuple of ``queue`` in a fresh process, ``workers`` at a
     time; ``record`` each row, or ``failed(args, why, started)`` for a process that died,
-    hung past ``limit_of(env_id)`` seconds or sent nothing; ``on_point(args, point)`` gets
-    the learning-curve points as they come."""
+    hung past ``limit_of(args)`` seconds (taken when it starts) or sent nothing;
+    ``on_point(args, point)`` gets the learning-curve points as they come."""
     import multiprocessing
     from multiprocessing.connection import wait as wait_for
 
     # fork (as ProcessPoolExecutor did here before): a child starts at once, with the modules and
     # settings of this process; spawn where the platform has no fork
     context = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
-    running: dict = {}  # sentinel -> (process, receiving end, args, started)
+    running: dict = {}  # sentinel -> (process, receiving end, args, started, limit)
 
     def start(args) -> None:
+        limit = limit_of(args)
         receive, send = context.Pipe(duplex=False)
         process = context.Process(target=_child, args=(send, args), name=f"ifo-bench run {args[2]} seed {args[4]}")
         process.start()
         send.close()
-        running[process.sentinel] = (process, receive, args, time.monotonic())
+        running[process.sentinel] = (process, receive, args, time.monotonic(), limit)
 
     for args in itertools.islice(queue, workers):
         start(args)
     while running:
         now = time.monotonic()
-        deadline = min(started + limit_of(args[2]) for _, _, args, started in running.values())
-        ready = set(wait_for([*running, *(r for _, r, _, _ in running.values())], timeout=max(0.0, deadline - now)))
-        for sentinel, (process, receive, args, started) in list(running.items()):
+        deadline = min(started + limit for _, _, _, started, limit in running.values())
+        ready = set(wait_for([*running, *(r for _, r, _, _, _ in running.values())], timeout=max(0.0, deadline - now)))
+        for sentinel, (process, receive, args, started, limit) in list(running.items()):
             row, ended = None, sentinel in ready
             if receive in ready:
                 try:
@@ -319,11 +379,11 @@ def _run_isolated(queue, workers: int, limit_of, record, failed, on_point=None) 
                     why = (f"killed by signal {-code} (out of memory, or killed from outside)" if code is not None and code < 0
                            else f"exit code {code}")
                     row = failed(args, f"the run's process ended without a result ({why})", started)
-            elif time.monotonic() - started >= limit_of(args[2]):
+            elif time.monotonic() - started >= limit:
                 process.kill()
                 process.join()
-                row = failed(args, f"timed out after {limit_of(args[2]):.0f} s (the run's wall-clock limit; "
-                                   "raise it with --time-limit)", started)
+                row = failed(args, f"timed out after {limit:.0f} s (the run's wall-clock limit, less its earlier "
+                                   "segments' if it resumed; raise it with --time-limit)", started)
             else:
                 continue
             receive.close()
@@ -343,7 +403,7 @@ def _sweep_ray(args, address, record) -> None:
         ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
     try:
         remote = ray.remote(num_cpus=1)(run_one)
-        pending = [remote.remote(*a) for a in args]
+        pending = [remote.remote(*a[:5], snapshot=a[5], snapshot_every_s=a[6]) for a in args]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:

@@ -21,10 +21,11 @@ COLUMNS = [
     "agent", "agent_version", "protocol", "env_id", "task", "obs_type", "n_demos", "seed",
     "status", "error", "env_steps", "budget", "wall_time_s", "eval_episodes", "mean_return",
     "std_return", "normalized_score", "uses_expert_actions", "ifo_bench_version", "git_commit",
-    "date", "machine", "uses_env_reward",
+    "date", "machine", "uses_env_reward", "resumes", "train_wall_time_s",
 ]
-#: Columns added after files were first written, with the value older files mean.
-_LATER_COLUMNS = {"uses_env_reward": "False"}
+#: Columns added after files were first written, with the value older files mean (a run from
+#: before snapshots was never resumed; its training time alone was not recorded).
+_LATER_COLUMNS = {"uses_env_reward": "False", "resumes": "0", "train_wall_time_s": ""}
 _BOOLEAN_COLUMNS = ("uses_expert_actions", "uses_env_reward")
 KEY = ["agent", "agent_version", "protocol", "env_id", "n_demos", "seed"]
 _TEXT = ["agent", "agent_version", "protocol", "env_id", "task", "obs_type", "status", "error",
@@ -35,8 +36,9 @@ class ResultsError(ValueError):
     """A results file that cannot be accepted; the message names the row and the reason."""
 
 
-_INTEGERS = ("n_demos", "seed", "env_steps", "budget", "eval_episodes")
+_INTEGERS = ("n_demos", "seed", "env_steps", "budget", "eval_episodes", "resumes")
 _FLOATS = ("wall_time_s", "mean_return", "std_return", "normalized_score")
+_OPTIONAL_FLOATS = ("train_wall_time_s",)  # empty in rows from before it was recorded
 _INTEGER_TEXT = re.compile(r"-?[0-9]+")
 _BOOLEANS = {"True": True, "False": False}
 
@@ -65,6 +67,7 @@ def read_results(path: Path, *, strict: bool = False) -> pd.DataFrame:
     for column, default in _LATER_COLUMNS.items():
         if column not in frame.columns:
             frame[column] = default
+    frame["resumes"] = frame["resumes"].replace("", "0")  # a row made by hand without it was not resumed
     missing = [c for c in COLUMNS if c not in frame.columns]
     if missing:
         raise ResultsError(f"{path} lacks the columns {missing}; expected the columns {COLUMNS}")
@@ -75,7 +78,7 @@ def read_results(path: Path, *, strict: bool = False) -> pd.DataFrame:
         _check_cells(frame, path)
     for column in _INTEGERS:
         frame[column] = pd.to_numeric(frame[column], errors="coerce").fillna(0).astype(int)
-    for column in _FLOATS:
+    for column in _FLOATS + _OPTIONAL_FLOATS:
         frame[column] = pd.to_numeric(frame[column], errors="coerce")
     for column in _BOOLEAN_COLUMNS:
         frame[column] = frame[column] == "True"  # (strict reads refuse other values)

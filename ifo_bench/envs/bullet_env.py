@@ -9,7 +9,10 @@ the simulator state.
 
 from __future__ import annotations
 
+import copy
 import math
+import os
+import tempfile
 from abc import abstractmethod
 from typing import Any, ClassVar
 
@@ -139,6 +142,7 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self._p.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
         self._robot: MJCFRobot | None = None
         self._saved_state: int | None = None
+        self._initial_bullet: bytes | None = None
         self._frames: np.ndarray | None = None
         self._episode_over = False  # terminated: reset before stepping again
         self._closed = False
@@ -232,6 +236,7 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self._after_reset(state)
         if first_reset:
             self._saved_state = self._p.saveState()
+            self._initial_bullet = self._bullet_bytes()  # what get_state needs of the state resets restore
         info: dict[str, Any] = self._diagnostics(state)
         return self._observe(state, info, new_episode=True), info
 
@@ -347,6 +352,62 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         self._p.resetBaseVelocity(body, velocities[0:3].tolist(), velocities[3:6].tolist())
         for j in range(n):
             self._p.resetJointState(body, j, float(sim_state[7 + j]), float(velocities[6 + j]))
+
+    # Attributes that are not the episode's state: the physics client and what is bound to it,
+    # the spaces and the constructor's arguments (checked, not restored).
+    _NOT_STATE = frozenset({
+        "_p", "_robot", "_step_simulation", "_get_joint_states", "_get_link_states", "_set_torques", "_saved_state",
+        "_initial_bullet", "_ezpickle_args", "_ezpickle_kwargs", "_closed", "spec", "action_space",
+        "observation_space", "state_space", "metadata",
+    })
+    _ARGUMENTS = ("obs_type", "frame_size", "frame_stack", "render_width", "render_height", "render_mode")
+
+    def get_state(self) -> dict[str, Any]:
+        """Everything that decides the env's future, for :meth:`set_state` in a fresh env of
+        the same class and arguments (in this or another process): the simulator's whole
+        dynamic state (Bullet's serialization, contact cache included) now and at the first
+        reset (which later resets return to), and the Python-side state (``np_random``, the
+        progress potential, contact flags, the frame stack, ...). Unlike
+        :meth:`get_sim_state`, resuming from it reproduces the original bit for bit.
+        Requires a reset first."""
+        self._refuse_if_closed()
+        if self._initial_bullet is None:
+            raise gym.error.ResetNeeded("get_state() before the first reset(); reset the env first")
+        python = {k: copy.deepcopy(v) for k, v in vars(self).items() if k not in self._NOT_STATE}
+        return {"class": type(self).__name__, "arguments": {k: getattr(self, k) for k in self._ARGUMENTS},
+                "bullet": self._bullet_bytes(), "initial_bullet": self._initial_bullet, "python": python}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Put this env in a state from :meth:`get_state` (of an env of the same class and
+        arguments); raises ``ValueError`` for another env's state."""
+        self._refuse_if_closed()
+        arguments = {k: getattr(self, k) for k in self._ARGUMENTS}
+        if state.get("class") != type(self).__name__ or state.get("arguments") != arguments:
+            raise ValueError(f"this state is of a {state.get('class')} made with {state.get('arguments')}, not of "
+                             f"this {type(self).__name__} made with {arguments}")
+        self._ensure_loaded()
+        self._restore_bullet(state["initial_bullet"])
+        if self._saved_state is not None:
+            self._p.removeState(self._saved_state)
+        self._saved_state = self._p.saveState()
+        self._initial_bullet = state["initial_bullet"]
+        self._restore_bullet(state["bullet"])
+        for name, value in state["python"].items():
+            setattr(self, name, copy.deepcopy(value))
+
+    def _bullet_bytes(self) -> bytes:
+        with tempfile.TemporaryDirectory(prefix="ifo-bench-state-") as folder:
+            path = os.path.join(folder, "state.bullet")
+            self._p.saveBullet(path)
+            with open(path, "rb") as f:
+                return f.read()
+
+    def _restore_bullet(self, data: bytes) -> None:
+        with tempfile.TemporaryDirectory(prefix="ifo-bench-state-") as folder:
+            path = os.path.join(folder, "state.bullet")
+            with open(path, "wb") as f:
+                f.write(data)
+            self._p.restoreState(fileName=path)
 
     def render_sim_state(self, sim_state: np.ndarray) -> np.ndarray:
         """The grayscale frame an env shows in ``sim_state`` (leaves the env in that state)."""

@@ -1,0 +1,245 @@
+"""Mid-run snapshots: what lets a killed training run resume where it stopped.
+
+A snapshot has a harness part and an agent part. The harness part is what an agent must not
+be able to forge or forget: the env-step count, the steps its ledger saw, the training wall
+time used so far, the learning-curve points recorded, the number of resumes, every budgeted
+env's whole state (:meth:`~ifo_bench.envs.bullet_env.BulletEnv.get_state` and its wrappers'
+counters) and the process's global RNGs (Python, numpy, torch). The agent part is whatever
+the agent passes to :meth:`~ifo_bench.agent.TrainContext.checkpoint`.
+
+One file per run, ``results/<file>.snapshots/<run>.snapshot``::
+
+    ifo-bench snapshot 1\\n
+    {JSON header: the run's identity, the harness's counters, the payload's size, a sha256 of it all}\\n
+    payload (torch.save of {"harness": ..., "agent": ...})
+
+written atomically (temporary file, fsync, rename) after the previous snapshot is kept as
+``<run>.snapshot.prev``; the run's row replaces both. A snapshot is read only if its magic
+line, size and sha256 are intact and its identity (agent, version, code hash, commit,
+protocol, task, demos, seed, budget) is this run's; otherwise it is refused with a one-line
+reason and the previous one, or a fresh start, is used.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import random
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ifo_bench.fileio import atomic_write_bytes
+
+MAGIC = b"ifo-bench snapshot 1\n"
+#: Gymnasium wrapper attributes that are episode state (``gym.make`` adds these wrappers).
+_WRAPPER_STATE = ("_elapsed_steps", "_has_reset")
+
+
+class SnapshotError(ValueError):
+    """A snapshot that cannot be used; the message says why in one line."""
+
+
+@dataclass(frozen=True)
+class RunIdentity:
+    """What a snapshot must match to be resumed: the same agent code and the same run."""
+
+    agent: str
+    agent_version: str
+    code_sha256: str
+    git_commit: str
+    protocol: str
+    env_id: str
+    n_demos: int
+    seed: int
+    budget: int
+
+
+def snapshot_path(results_path: Path, run_name: str) -> Path:
+    """Where a run's snapshot lives: ``results/x.csv`` -> ``results/x.snapshots/<run>.snapshot``."""
+    results_path = Path(results_path)
+    return results_path.with_name(results_path.stem + ".snapshots") / f"{run_name}.snapshot"
+
+
+def previous_path(path: Path) -> Path:
+    """Where the snapshot before the newest is kept (``<run>.snapshot.prev``)."""
+    return path.with_name(path.name + ".prev")
+
+
+# ---------------------------------------------------------------- envs and RNGs
+def wrapped_env_state(env: Any) -> dict[str, Any]:
+    """An env's whole state: the base env's :meth:`get_state` and its wrappers' counters."""
+    wrappers, layer = [], env
+    while hasattr(layer, "env"):
+        wrappers.append({k: getattr(layer, k) for k in _WRAPPER_STATE if hasattr(layer, k)})
+        layer = layer.env
+    return {"wrappers": wrappers, "env": layer.get_state()}
+
+
+def load_wrapped_env_state(env: Any, state: dict[str, Any]) -> None:
+    """Put ``env`` (made the same way) in a state from :func:`wrapped_env_state`."""
+    layer = env
+    for saved in state["wrappers"]:
+        if not hasattr(layer, "env"):
+            raise SnapshotError("the env has fewer wrappers than the snapshot's; make it with context.make_env()")
+        for name, value in saved.items():
+            setattr(layer, name, value)
+        layer = layer.env
+    layer.set_state(state["env"])
+
+
+def global_rng_states() -> dict[str, Any]:
+    """The states of Python's, numpy's and torch's global random generators."""
+    import torch
+
+    return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
+
+
+def set_global_rng_states(states: dict[str, Any]) -> None:
+    """Restore what :func:`global_rng_states` gave."""
+    import torch
+
+    random.setstate(states["python"])
+    np.random.set_state(states["numpy"])
+    torch.set_rng_state(states["torch"])
+
+
+# ---------------------------------------------------------------- the file
+def write_snapshot(path: Path, identity: RunIdentity, counters: dict[str, Any], payload: Any) -> int:
+    """Write a snapshot atomically, keeping the one before it; returns its size in bytes."""
+    import torch
+
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
+    data = buffer.getvalue()
+    header = {"identity": asdict(identity), "counters": counters, "payload_bytes": len(data)}
+    header["sha256"] = _digest(header, data)
+    blob = MAGIC + json.dumps(header, sort_keys=True).encode() + b"\n" + data
+    path = Path(path)
+    if path.exists():
+        os.replace(path, previous_path(path))  # a kill now leaves the previous one to resume from
+    atomic_write_bytes(path, blob)
+    return len(blob)
+
+
+def _split(path: Path) -> tuple[dict, bytes]:
+    try:
+        blob = Path(path).read_bytes()
+    except OSError as exc:
+        raise SnapshotError(f"snapshot {path} cannot be read ({exc.strerror})") from None
+    if not blob.startswith(MAGIC):
+        raise SnapshotError(f"{path} is not an ifo-bench snapshot (no '{MAGIC.decode().strip()}' line)")
+    line, newline, data = blob[len(MAGIC):].partition(b"\n")
+    try:
+        header = json.loads(line) if newline else None
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        header = None
+    if not isinstance(header, dict) or not {"identity", "counters", "sha256", "payload_bytes"} <= set(header):
+        raise SnapshotError(f"snapshot {path} has a corrupt header")
+    if len(data) != header["payload_bytes"]:
+        raise SnapshotError(f"snapshot {path} is truncated ({len(data):,} of {header['payload_bytes']:,} bytes)")
+    if _digest({k: v for k, v in header.items() if k != "sha256"}, data) != header["sha256"]:
+        raise SnapshotError(f"snapshot {path} is corrupt or was modified (its sha256 does not match its contents)")
+    return header, data
+
+
+def _digest(header: dict, payload: bytes) -> str:
+    """The sha256 over the header (less the digest itself) and the payload."""
+    return hashlib.sha256(json.dumps(header, sort_keys=True).encode() + b"\n" + payload).hexdigest()
+
+
+def _check_identity(path: Path, header: dict, identity: RunIdentity) -> None:
+    saved = header["identity"]
+    for name, value in asdict(identity).items():
+        if saved.get(name) != value:
+            raise SnapshotError(f"snapshot {path} is of another run or code: its {name} is {saved.get(name)!r}, "
+                                f"this run's {value!r}")
+
+
+def read_header(path: Path, identity: RunIdentity) -> dict:
+    """The header of a valid snapshot of this run (raises :class:`SnapshotError`)."""
+    header, _ = _split(path)
+    _check_identity(path, header, identity)
+    return header
+
+
+def read_snapshot(path: Path, identity: RunIdentity) -> tuple[dict, Any]:
+    """``(header, payload)`` of a valid snapshot of this run (raises :class:`SnapshotError`).
+    The payload is unpickled only after its sha256 and identity are checked."""
+    import torch
+
+    header, data = _split(path)
+    _check_identity(path, header, identity)
+    try:
+        payload = torch.load(io.BytesIO(data), map_location="cpu", weights_only=False)
+    except Exception as exc:  # a payload that passed its digest but does not load: another torch, say
+        raise SnapshotError(f"snapshot {path} does not load ({type(exc).__name__}: {exc})") from None
+    if not isinstance(payload, dict) or set(payload) != {"harness", "agent"}:
+        raise SnapshotError(f"snapshot {path} does not hold a harness and an agent part")
+    return header, payload
+
+
+def newest_snapshot(path: Path, identity: RunIdentity) -> tuple[dict | None, Any, list[str]]:
+    """The newest valid snapshot of this run: ``(header, payload, notes)``, trying the
+    snapshot and then the one before it; ``(None, None, notes)`` if neither is usable, with
+    one note per refusal saying why and what is used instead."""
+    notes = []
+    candidates = [p for p in (Path(path), previous_path(Path(path))) if p.exists()]
+    for i, candidate in enumerate(candidates):
+        try:
+            header, payload = read_snapshot(candidate, identity)
+            return header, payload, notes
+        except SnapshotError as exc:
+            fallback = "the previous snapshot" if i + 1 < len(candidates) else "a fresh start"
+            notes.append(f"{exc}; resuming from {fallback} instead")
+    return None, None, notes
+
+
+def remove_snapshots(path: Path) -> None:
+    """Delete a run's snapshots (once its row is written)."""
+    for candidate in (Path(path), previous_path(Path(path))):
+        candidate.unlink(missing_ok=True)
+    try:
+        Path(path).parent.rmdir()  # the folder goes with its last snapshot
+    except OSError:
+        pass
+
+
+# ---------------------------------------------------------------- the agent's code
+def code_sha256(agent: object) -> str:
+    """A hash of the code and settings that make an agent's runs: every ``.py``, ``.toml``
+    and ``.json`` file of the top-level package that defines its class (the reference
+    agents: all of ``agents/``, configs included), or its one file."""
+    cls = type(agent)
+    source = Path(cls.train.__code__.co_filename).resolve()
+    depth = cls.__module__.count(".")
+    root = source.parents[depth - 1] if depth else source.parent
+    files = sorted(p for p in root.rglob("*") if p.suffix in (".py", ".toml", ".json")
+                   and "__pycache__" not in p.parts) if depth else [source]
+    digest = hashlib.sha256()
+    for file in files:
+        digest.update(str(file.relative_to(root)).encode() + b"\0" + file.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+class RunSnapshots:
+    """One run's snapshots as the harness keeps them: the newest valid one found when the
+    run starts (``header``/``payload``, ``None`` for a fresh start; ``notes`` say what was
+    refused), and the writes of this segment (their count, seconds and last size)."""
+
+    def __init__(self, path: Path, identity: RunIdentity, every_s: float):
+        self.path, self.identity, self.every_s = Path(path), identity, float(every_s)
+        self.header, self.payload, self.notes = newest_snapshot(self.path, identity)
+        self.written, self.seconds, self.last_bytes = 0, 0.0, 0
+
+    def save(self, counters: dict[str, Any], harness: dict[str, Any], agent: Any) -> None:
+        import time
+
+        start = time.perf_counter()
+        self.last_bytes = write_snapshot(self.path, self.identity, counters, {"harness": harness, "agent": agent})
+        self.written += 1
+        self.seconds += time.perf_counter() - start
