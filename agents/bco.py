@@ -101,8 +101,6 @@ class BCO:
         if context.steps_left < 1000:
             raise ValueError(f"BCO needs env steps to explore; only {context.steps_left} of the budget are left")
         experience = _Experience()
-        uniform = lambda obs: rng.uniform(-1, 1, act_dim).astype(np.float32)  # noqa: E731
-        _explore(env, uniform, min(cfg.pre_demo_steps, context.steps_left), context.seed, experience, timer)
         inverse = Regressor(transition_inputs(demo_s[:1], demo_next[:1]).shape[1:], act_dim, cfg.hidden, cfg.activation)
         policy = Regressor(obs_shape, act_dim, cfg.hidden, cfg.activation)
         policy.set_input_statistics(demo_s)
@@ -124,8 +122,30 @@ class BCO:
             context.logger.info("round %d: %d transitions, inverse loss %.4f, BC loss %.4f", round_,
                                 len(states), inverse_loss, policy_loss)
 
+        def snapshot(next_round: int) -> dict:
+            """What a resume needs at a round's end (each round starts with a seeded reset)."""
+            states, actions, next_states = experience.arrays()
+            return {"next_round": next_round, "inverse": inverse.state_dict(), "policy": policy.state_dict(),
+                    "experience": (states, actions, next_states), "returns": list(returns),
+                    "rng": rng.bit_generator.state, "generator": generator.get_state(), "timer": dict(timer.seconds)}
+
         returns: list[float] = []
-        refit(0)
+        resumed = context.restore_snapshot()
+        if resumed is None:
+            uniform = lambda obs: rng.uniform(-1, 1, act_dim).astype(np.float32)  # noqa: E731
+            _explore(env, uniform, min(cfg.pre_demo_steps, context.steps_left), context.seed, experience, timer)
+            refit(0)
+            first_round = 1
+            context.checkpoint(lambda: snapshot(1))
+        else:
+            inverse.load_state_dict(resumed["inverse"])
+            policy.load_state_dict(resumed["policy"])
+            experience.states, experience.actions, experience.next_states = (list(a) for a in resumed["experience"])
+            returns = resumed["returns"]
+            rng.bit_generator.state = resumed["rng"]
+            generator.set_state(resumed["generator"])
+            timer.seconds.update(resumed["timer"])
+            first_round = resumed["next_round"]
         if self.post_demo:
             acting = DeterministicPolicy(ClippedOutput(policy))
             steps = int(cfg.alpha * cfg.pre_demo_steps)
@@ -133,11 +153,12 @@ class BCO:
             def noisy(obs):
                 return np.clip(acting(obs) + cfg.exploration_std * rng.standard_normal(act_dim), -1, 1).astype(np.float32)
 
-            for round_ in range(1, cfg.rounds + 1):
+            for round_ in range(first_round, cfg.rounds + 1):
                 if steps <= 0 or context.steps_left < steps:
                     break
                 returns = _explore(env, noisy, steps, context.seed + round_, experience, timer)
                 refit(round_)
+                context.checkpoint(lambda: snapshot(round_ + 1))
         context.logger.info("%s done after %d env steps; time split %s", self.name, context.steps_used, timer.summary())
         return DeterministicPolicy(ClippedOutput(policy))
 

@@ -17,6 +17,7 @@ import pytest
 
 import ifo_bench
 from ifo_bench import protocol as protocol_module
+from ifo_bench_agents import config as config_module
 from ifo_bench.envs.registration import task_of
 from ifo_bench.evaluate import sweep
 from ifo_bench.results import read_results
@@ -208,15 +209,22 @@ def _interrupted(agent: str, env_id: str, out: Path, kills: int, seed: int) -> N
     assert process.exitcode == 0
 
 
+#: BCO's settings shrunk to a test's budget (its rounds then take a second, not minutes).
+BCO_SHORT = {"pre_demo_steps": 2000, "inverse_epochs": 3, "policy_epochs": 3, "inverse_refit_epochs": 1,
+             "policy_refit_epochs": 1}
+
+
 @pytest.mark.parametrize("agent, env_id, budget, kills", [
     ("gaifo", "IfO/InvertedDoublePendulum-v0", 15_000, 2),
     ("gaifo", "IfO/Hopper-v0", 6_144, 2),
     ("gaifo-ppo", "IfO/Hopper-v0", 6_144, 2),
     ("tcn", "IfO/InvertedDoublePendulum-v0", 10_000, 1),  # each segment fits the embedding again
     ("ifo_bench_agents.reinforcement:EnvRewardRL", "IfO/InvertedPendulumSwingup-v0", 15_000, 2),
+    ("bco-alpha", "IfO/InvertedDoublePendulum-v0", 4_400, 2),  # with BCO_SHORT: exploration, then 6 rounds
 ])
 def test_a_run_killed_at_random_points_resumes_to_the_same_score(tmp_path, monkeypatch, agent, env_id, budget, kills):
     monkeypatch.setitem(protocol_module.STEP_BUDGETS, task_of(env_id), budget)
+    monkeypatch.setattr(config_module, "_OVERRIDES", {"bco": BCO_SHORT})  # the forked sweeps inherit it
     straight = tmp_path / "straight.csv"
     process = _sweep_in_child(agent, env_id, straight)
     process.join(timeout=300)
