@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# The Figure 4 campaign (issue 25) across sessions. A session's results/ does not survive it, so the campaign's
+# state (rows, curves, snapshots of the runs in progress) is saved into scripts/campaign_runs/ and committed.
+#
+#   . .venv/bin/activate && bash scripts/figure4_campaign.sh start COMMIT   # at a session's start
+#   bash scripts/figure4_campaign.sh save                                   # before it ends; then commit
+#
+# start: (WORKERS=1 for one worker) puts the saved state back into results/ (never over newer files there), makes a worktree of COMMIT beside
+#        the checkout (its results/ and scripts/tuning_runs are the checkout's), and starts two workers on
+#        scripts/figure4_queue.txt in it: finished runs are skipped, and runs killed at the last session's end
+#        resume from their snapshots (they must run at the commit that wrote them: a snapshot of other code is
+#        refused and the run starts again).
+# save:  copies results/pixels-*.csv (less the claims of runs in progress), their curves and snapshots into
+#        scripts/campaign_runs/.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root=$PWD
+saved=scripts/campaign_runs
+case "${1:-}" in
+  start)
+    commit=$(git rev-parse --short "${2:?give the commit the campaign runs at}")
+    mkdir -p results
+    if [ -d "$saved" ]; then cp -rn "$saved"/. results/; fi
+    tree=$(dirname "$root")/campaign-$commit
+    if [ ! -d "$tree" ]; then
+      git worktree add --detach "$tree" "$commit"
+      (cd "$tree" && rm -rf results scripts/tuning_runs && ln -s "$root/results" results \
+        && ln -s "$root/scripts/tuning_runs" scripts/tuning_runs && ln -s agents ifo_bench_agents)
+    fi
+    claims=${CLAIMS:-/tmp/figure4-claims-$commit}  # workers started later share the claims
+    mkdir -p "$claims"
+    for w in $(seq "${WORKERS:-2}"); do
+      (cd "$tree" && CLAIMS=$claims PYTHONPATH=$tree nohup bash scripts/tuning_worker.sh \
+        "$root/scripts/figure4_queue.txt" >> "/tmp/figure4-worker-$commit-$w.log" 2>&1 &)
+    done
+    echo "${WORKERS:-2} worker(s) on scripts/figure4_queue.txt in $tree (logs: /tmp/figure4-worker-$commit-*.log)"
+    ;;
+  save)
+    rm -rf "$saved"
+    mkdir -p "$saved"
+    shopt -s nullglob
+    for path in results/pixels-*.curves results/pixels-*.snapshots; do cp -r "$path" "$saved"/; done
+    for csv in results/pixels-*.csv; do
+      python - "$csv" "$saved/$(basename "$csv")" <<'EOF'
+import sys
+
+from ifo_bench.results import read_results, write_results
+
+frame = read_results(sys.argv[1])
+write_results(sys.argv[2], frame[frame["status"] != "running"])  # a claim's pid means nothing in another session
+EOF
+    done
+    echo "saved into $saved: $(ls "$saved" | tr '\n' ' ')"
+    ;;
+  *)
+    echo "usage: bash scripts/figure4_campaign.sh start COMMIT | save" >&2
+    exit 2
+    ;;
+esac
