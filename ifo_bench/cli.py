@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -268,6 +269,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         console.print(f"[red]{escape(str(exc))}[/red]")
         return 2
     output = Path(args.output or f"results/{agent.name}-{protocol.name}.csv")
+    refusal = _record_refusal(output)
+    if refusal:
+        console.print(f"[red]{escape(refusal)}[/red]")
+        return 2
     todo = pending_runs(output, agent, protocol.name, runs, retry_failed=args.retry_failed)
     recorded_failed = len(pending_runs(output, agent, protocol.name, runs, retry_failed=True)) - len(todo)
     console.print(
@@ -299,28 +304,48 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _record_refusal(output) -> str | None:
+    """Why ``evaluate`` may not write its results to ``output`` (``None``: it may): the record
+    and everything in the leaderboard's folder change only through ``ifo-bench submit``, and
+    a folder is not a results file."""
+    from pathlib import Path
+
+    from ifo_bench.leaderboard import LEADERBOARD_DIR
+
+    real = Path(os.path.realpath(output))
+    if real.is_dir():
+        return f"--output {output} is a folder; give a results CSV, e.g. {Path(output) / 'my-agent-quick.csv'}"
+    inside = Path(os.path.realpath(LEADERBOARD_DIR)) in real.parents
+    if inside or real.name in ("leaderboard.csv", "diagnostics.csv"):
+        return (f"--output {output} is {'in the leaderboard folder' if inside else 'a leaderboard record'}: evaluate "
+                "writes to results/ (the default) and rows reach the board only through ifo-bench submit FILE, "
+                "which checks them")
+    return None
+
+
 def cmd_leaderboard(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ifo_bench.leaderboard import read_record, rich_tables, write_outputs
-    from ifo_bench.results import ResultsError
+    from ifo_bench.results import ResultsError, exclusive
 
     board = _leaderboard_file(args.leaderboard)
     if board is None:
         return 2
 
-    try:
-        frame = read_record(board)
-    except ResultsError as exc:
-        console.print(f"[red]{escape(str(exc))}[/red]")
-        return 2
-    if frame.empty:
-        console.print(f"{board} has no rows yet; add some with: ifo-bench submit results.csv")
-        return 0
-    for table in rich_tables(frame):
-        console.print(table)
-    for path in write_outputs(frame, board.parent, args.plot_agents):
-        console.print(f"wrote {path}")
+    with exclusive(board):  # no submit changes the record while its tables and plots are made
+        try:
+            frame = read_record(board)
+        except ResultsError as exc:
+            console.print(f"[red]{escape(str(exc))}[/red]")
+            return 2
+        if frame.empty:
+            console.print(f"{board} has no rows yet; add some with: ifo-bench submit results.csv")
+            return 0
+        for table in rich_tables(frame):
+            console.print(table)
+        for path in write_outputs(frame, board.parent, args.plot_agents):
+            console.print(f"wrote {path}")
     return 0
 
 

@@ -26,8 +26,9 @@ def sha256_of(path: Path) -> str:
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename."""
-    path = Path(path)
+    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename. A
+    symlink is followed (its target is rewritten), never replaced by a regular file."""
+    path = Path(os.path.realpath(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
     umask = os.umask(0)

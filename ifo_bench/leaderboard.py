@@ -14,7 +14,7 @@ from ifo_bench.envs.registration import TASKS
 from ifo_bench.fileio import atomic_write_bytes
 from ifo_bench.leaderboard_html import render_html
 from ifo_bench.protocol import PROTOCOLS
-from ifo_bench.results import KEY, ResultsError, read_results, validate, write_results
+from ifo_bench.results import KEY, ResultsError, exclusive, read_results, validate, write_results
 
 LEADERBOARD_DIR = Path("leaderboard")
 LEADERBOARD_CSV = LEADERBOARD_DIR / "leaderboard.csv"
@@ -371,6 +371,12 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only:
     validate(new, str(results), diagnostics=diagnostics)
     if diagnostics:
         leaderboard = diagnostics_record(leaderboard)
+    with exclusive(leaderboard):  # concurrent submits wait for each other; a killed one's temp file is removed
+        return _merge(results, new, leaderboard)
+
+
+def _merge(results: Path, new: pd.DataFrame, leaderboard: Path) -> tuple[int, int]:
+    """Merge validated rows into the record (under its lock): see :func:`submit`."""
     board = read_record(leaderboard)
     known = board.set_index(KEY)["mean_return"].to_dict() if not board.empty else {}
     added, same = [], 0

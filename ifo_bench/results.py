@@ -123,11 +123,13 @@ def write_results(path: Path, frame: pd.DataFrame) -> None:
 
 
 @contextmanager
-def _exclusive(path: Path):
-    """Hold an exclusive lock on the results file's folder (POSIX ``flock``; elsewhere no
-    lock), so that two processes appending to one results file cannot drop each other's rows.
-    The folder, not the file: the file is replaced on every write, and a lock file would be
-    left beside it."""
+def exclusive(path: Path):
+    """Hold an exclusive lock on the file's folder (POSIX ``flock``; elsewhere no lock) while
+    it is read, changed and written, so that two processes writing one results file or the
+    leaderboard record cannot drop each other's rows: the second waits. The folder, not the
+    file: the file is replaced on every write, and a lock file would be left beside it. A
+    symlinked file is locked (and written) where it points."""
+    path = Path(os.path.realpath(path))
     try:
         import fcntl
     except ImportError:  # not POSIX: one writer per file, as documented
@@ -181,7 +183,7 @@ def claim_run(path: Path, row: dict) -> bool:
     (``error``: ``claimed by pid N on HOST``) unless the run has finished or a live claim.
     Returns whether this process got it; the finished row replaces the claim."""
     path = Path(path)
-    with _exclusive(path):
+    with exclusive(path):
         frame = read_results(path)
         same = _same_run(frame, row) if not frame.empty else np.zeros(0, dtype=bool)
         existing = frame[same]
@@ -201,7 +203,7 @@ def append_row(path: Path, row: dict) -> None:
     under a lock, so that concurrent ``ifo-bench evaluate`` runs can share one file). A
     ``failed`` row of the same run (a re-run with ``--retry-failed``) or its ``running``
     claim is replaced."""
-    with _exclusive(Path(path)):
+    with exclusive(Path(path)):
         frame = read_results(path)
         if not frame.empty:
             frame = frame[~(_same_run(frame, row) & (frame["status"] != "ok").to_numpy())]
