@@ -86,6 +86,7 @@ def non_negative_minutes(text: str) -> float:
 def cmd_demos_verify(args: argparse.Namespace) -> int:
     from ifo_bench.demos import DemoIntegrityError, read_manifest, verify_task
     from ifo_bench.experts import ExpertIntegrityError, verify_expert
+    from ifo_bench.references import ReferencesIntegrityError
 
     table = Table(title="ifo-bench demos (and the experts they were recorded with)")
     for column in ("task", "episodes", "mean return", "sha256", "status"):
@@ -104,6 +105,14 @@ def cmd_demos_verify(args: argparse.Namespace) -> int:
             console.print(f"[red]{task}: {escape(str(exc))}[/red]")
         table.add_row(*row)
     console.print(table)
+    try:
+        from ifo_bench.references import checksum_path, load_references
+
+        load_references()
+        console.print(f"references: ok (sha256 as in {checksum_path().name})")
+    except ReferencesIntegrityError as exc:
+        failures += 1
+        console.print(f"[red]references: {escape(str(exc))}[/red]")
     return 1 if failures else 0
 
 
@@ -512,7 +521,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
-    return args.func(args)
+    from ifo_bench.demos import DemoIntegrityError
+    from ifo_bench.experts import ExpertIntegrityError
+    from ifo_bench.references import ReferencesIntegrityError
+
+    try:
+        return args.func(args)
+    except (ReferencesIntegrityError, DemoIntegrityError, ExpertIntegrityError) as exc:  # the frozen data: one line
+        console.print(f"[red]{escape(str(exc))}[/red]")
+        return 2
 
 
 if __name__ == "__main__":

@@ -1,7 +1,9 @@
 """Reference returns (random policy and frozen expert) and the normalized score.
 
 The numbers are frozen in ``ifo_bench/data/references.json``, each with the command that
-computed it; ``ifo-bench references compute`` recomputes them.
+computed it, and checksummed in ``references.json.sha256`` beside it (``sha256sum -c``'s
+format) like the demos and experts: every load verifies it, so an edited expert mean cannot
+quietly rescale every score. ``ifo-bench references compute`` recomputes them and writes both.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ifo_bench.envs.registration import TASKS, get_env_id, task_of
-from ifo_bench.fileio import atomic_write_json
+from ifo_bench.fileio import atomic_write_bytes, atomic_write_json, sha256_of
 from ifo_bench.rollout import UniformRandomPolicy, policy_returns, run_episode
 
 #: Reset seeds of the reference evaluations (disjoint from demo and protocol seeds).
@@ -44,11 +46,50 @@ def expert_returns(task: str, seeds: Iterable[int] = EXPERT_EVAL_SEEDS) -> list[
     return policy_returns(get_env_id(task), load_expert(get_env_id(task)), seeds)
 
 
+class ReferencesIntegrityError(RuntimeError):
+    """The frozen references are missing their checksum, corrupt, modified or malformed."""
+
+
+def checksum_path() -> Path:
+    """Where the references' sha256 is kept: ``references.json.sha256`` beside them."""
+    return REFERENCES_PATH.with_name(REFERENCES_PATH.name + ".sha256")
+
+
+def _refuse(problem: str) -> ReferencesIntegrityError:
+    return ReferencesIntegrityError(
+        f"the frozen references {REFERENCES_PATH} {problem}; restore them with git checkout -- "
+        f"ifo_bench/data/references.json ifo_bench/data/references.json.sha256 (or reinstall ifo-bench); "
+        f"ifo-bench references compute recomputes and re-checksums them on purpose"
+    )
+
+
 def load_references() -> dict:
-    """The frozen reference returns, ``{task: {"random": {...}, "expert": {...}}}`` (empty if none)."""
+    """The frozen reference returns, ``{task: {"random": {...}, "expert": {...}}}`` (empty if
+    none), after checking them against their checksum.
+
+    Raises:
+        ReferencesIntegrityError: no checksum, a sha256 that does not match, or a file that
+            is not a table of finite mean returns; the one-line message says how to restore it.
+    """
     if not REFERENCES_PATH.exists():
         return {}
-    return json.loads(REFERENCES_PATH.read_text())
+    checksum = checksum_path()
+    if not checksum.exists():
+        raise _refuse(f"have no checksum file ({checksum.name})")
+    expected = (checksum.read_text(errors="replace").split() or [""])[0]
+    actual = sha256_of(REFERENCES_PATH)
+    if actual != expected:
+        raise _refuse(f"are corrupt or were modified: expected sha256 {expected[:64]}, got {actual}")
+    try:
+        table = json.loads(REFERENCES_PATH.read_bytes())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise _refuse(f"are not valid JSON ({exc.msg})") from None
+    for task, kinds in table.items() if isinstance(table, dict) else [("(top level)", None)]:
+        entries = kinds.values() if isinstance(kinds, dict) else [None]
+        if not all(isinstance(e, dict) and isinstance(e.get("mean"), (int, float)) and np.isfinite(e["mean"])
+                   for e in entries):
+            raise _refuse(f"have a malformed entry for {task} (each needs a finite 'mean')")
+    return table
 
 
 def reference_returns(env_id: str) -> tuple[float, float]:
@@ -119,5 +160,11 @@ def compute_references(tasks: Iterable[str], which: Iterable[str]) -> dict:
                 "machine": f"{platform.machine()} {platform.system()}, python {platform.python_version()}",
                 "wall_s": round(time.time() - start, 1),
             }
-            atomic_write_json(REFERENCES_PATH, {t: table[t] for t in TASKS if t in table})
+            write_references({t: table[t] for t in TASKS if t in table})
     return table
+
+
+def write_references(table: dict) -> None:
+    """Write the references and then their checksum (both atomically)."""
+    atomic_write_json(REFERENCES_PATH, table)
+    atomic_write_bytes(checksum_path(), f"{sha256_of(REFERENCES_PATH)}  {REFERENCES_PATH.name}\n".encode())

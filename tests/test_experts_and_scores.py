@@ -100,7 +100,62 @@ def test_normalized_score_bad_input():
 
 def test_missing_reference_says_how_to_compute_it(monkeypatch, tmp_path):
     path = tmp_path / "references.json"
-    path.write_text('{"Hopper": {"random": {"mean": 1.0, "std": 0.0}}}')
     monkeypatch.setattr(references, "REFERENCES_PATH", path)
+    references.write_references({"Hopper": {"random": {"mean": 1.0, "std": 0.0}}})
     with pytest.raises(LookupError, match="ifo-bench references compute --task Hopper"):
         ifo_bench.normalized_score("IfO/Hopper-v0", [1.0])
+
+
+@pytest.fixture
+def reference_copy(monkeypatch, tmp_path):
+    """The shipped references and their checksum, copied and used instead of the package's."""
+    import shutil
+
+    path = tmp_path / "references.json"
+    shutil.copy(references.REFERENCES_PATH, path)
+    shutil.copy(references.checksum_path(), tmp_path / "references.json.sha256")
+    monkeypatch.setattr(references, "REFERENCES_PATH", path)
+    return path
+
+
+def test_the_shipped_references_pass_their_checksum():
+    assert set(references.load_references()) == set(ifo_bench.TASKS)
+
+
+def test_an_edited_expert_mean_is_refused(reference_copy):
+    """Editing the swing-up's expert mean to -890 made the random policy score 0.759."""
+    import json
+
+    table = json.loads(reference_copy.read_text())
+    table["InvertedPendulumSwingup"]["expert"]["mean"] = -890.0
+    reference_copy.write_text(json.dumps(table, indent=2))
+    with pytest.raises(references.ReferencesIntegrityError, match="are corrupt or were modified: expected sha256"):
+        ifo_bench.normalized_score("IfO/InvertedPendulumSwingup-v0", -934.85)
+
+
+@pytest.mark.parametrize("damage, reason", [
+    (lambda path: path.with_name("references.json.sha256").unlink(), "have no checksum file"),
+    (lambda path: path.write_bytes(path.read_bytes()[:100]), "are corrupt or were modified"),
+])
+def test_a_damaged_reference_file_is_a_one_line_refusal(reference_copy, damage, reason):
+    damage(reference_copy)
+    with pytest.raises(references.ReferencesIntegrityError, match=reason) as error:
+        references.load_references()
+    assert "\n" not in str(error.value) and "git checkout -- ifo_bench/data/references.json" in str(error.value)
+
+
+def test_a_malformed_but_checksummed_table_is_refused(reference_copy):
+    references.write_references({"Hopper": {"random": {"mean": "a lot"}}})
+    with pytest.raises(references.ReferencesIntegrityError, match="malformed entry for Hopper"):
+        references.load_references()
+
+
+def test_the_cli_refuses_in_one_line_and_demos_verify_reports_it(reference_copy, capsys):
+    from ifo_bench.cli import main
+
+    reference_copy.write_text("{}")
+    assert main(["demos", "verify", "--task", "Hopper"]) == 1
+    assert "references: the frozen references" in capsys.readouterr().out
+    assert main(["references", "show"]) == 2
+    out = capsys.readouterr().out
+    assert "are corrupt or were modified" in out and "Traceback" not in out
