@@ -37,6 +37,8 @@ ENTRY_POINT_GROUP = "ifo_bench.agents"
 #: version), starting with a letter or digit (no ``=``: spreadsheet formulas), at most 64.
 AGENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 AGENT_VERSION = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,63}")
+#: What a learning-curve metric may be called (``context.record_progress(name=...)``).
+METRIC_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
 
 
 def check_agent_name(name: object, version: object) -> None:
@@ -161,6 +163,10 @@ class TrainContext:
         Agents report e.g. ``train_return`` (the env return of their training episodes);
         the evaluator saves the points as the run's curve, adding its normalized score.
         """
+        bad = [name for name in metrics if not METRIC_NAME.fullmatch(name)]
+        if bad:
+            raise ValueError(f"learning-curve metric name {bad[0]!r} is not allowed: use 1-64 letters, digits and '_', "
+                             "starting with a letter (names become CSV headers and table columns)")
         point = {"env_steps": self.steps_used, "wall_time_s": round(self.train_wall_time_s, 3)}
         point.update({k: float(v) for k, v in metrics.items()})
         self.progress.append(point)

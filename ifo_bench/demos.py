@@ -113,6 +113,9 @@ def read_manifest(task: str, directory: Path | None = None) -> dict:
         raise DemoIntegrityError(f"demo manifest {path}: 'files' should name one file and its sha256; {_restore_hint(task)}")
     if not isinstance(manifest["expert"].get("sha256"), str):
         raise DemoIntegrityError(f"demo manifest {path}: 'expert' lacks its 'sha256'; {_restore_hint(task)}")
+    if (manifest["task"], manifest["env_id"]) != (task, get_env_id(task)):
+        raise DemoIntegrityError(f"demo manifest {path} is {manifest['task']}'s ({manifest['env_id']}), not {task}'s "
+                                 f"(swapped or copied files?); {_restore_hint(task)}")
     return manifest
 
 

@@ -212,6 +212,26 @@ def append_row(path: Path, row: dict) -> None:
         write_results(path, frame)
 
 
+#: Free-text cells of a row: a value may not start a spreadsheet formula, hold control
+#: characters (terminal escapes) or markup, or run past this many characters.
+FREE_TEXT = ("ifo_bench_version", "git_commit", "date", "machine", "error")
+MAX_TEXT = 2000
+_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+_CONTROL_OR_MARKUP = re.compile(r"[\x00-\x1f\x7f<>]")
+
+
+def text_problem(value: str) -> str | None:
+    """Why a free-text cell is refused (``None``: it is fine)."""
+    if len(value) > MAX_TEXT:
+        return f"is {len(value):,} characters long, over {MAX_TEXT:,}"
+    if value.startswith(_FORMULA_START):
+        return f"starts with {value[0]!r}, which a spreadsheet reads as a formula"
+    found = _CONTROL_OR_MARKUP.search(value)
+    if found:
+        return f"holds {found.group()!r} (control characters and markup are not allowed)"
+    return None
+
+
 def validate(frame: pd.DataFrame, source: str, *, diagnostics: bool = False) -> None:
     """Check submitted rows (read with ``strict=True``); raise :class:`ResultsError` naming
     the first bad row and why. ``diagnostics=True`` checks rows for the diagnostics record
@@ -230,6 +250,10 @@ def validate(frame: pd.DataFrame, source: str, *, diagnostics: bool = False) -> 
             raise ResultsError(f"{source} row {i + 2}: {exc}") from None
         if row["env_id"] not in ENV_IDS:
             raise ResultsError(f"{where}: unknown task {row['env_id']!r}")
+        for column in FREE_TEXT:
+            problem = text_problem(str(row[column]))
+            if problem:
+                raise ResultsError(f"{where}, column {column}: {str(row[column])[:40]!r}... {problem}")
         if row["protocol"] not in PROTOCOLS:
             raise ResultsError(f"{where}: unknown protocol {row['protocol']!r}")
         protocol = PROTOCOLS[row["protocol"]]

@@ -386,3 +386,59 @@ def test_an_honest_agent_is_not_charged_for_the_evaluation_episodes(tmp_path):
 
     frame = sweep("random", "quick", [(CHEAP_ENV_ID, 10, 0)], tmp_path / "r.csv")
     assert frame["status"].tolist() == ["ok"] and frame["env_steps"].tolist() == [0]
+
+
+# ---------------------------------------------------------------- plausible values (issue 24, Deliver 6)
+def test_a_manifest_of_another_task_is_refused(demo_copy):
+    """Swapped manifests made the swing-up's load_demos return the double pendulum's 9-dim demos."""
+    import shutil
+
+    from ifo_bench.demos import DemoIntegrityError, _dir, load_demos
+
+    for suffix in (".json", ".npz"):
+        shutil.copy2(_dir(None) / f"InvertedPendulumSwingup{suffix}", demo_copy)
+    for name in ("InvertedPendulumSwingup", "InvertedDoublePendulum"):
+        for suffix in (".json", ".npz"):
+            (demo_copy / f"{name}{suffix}").rename(demo_copy / f"{name}{suffix}.swap")
+    for a, b in (("InvertedPendulumSwingup", "InvertedDoublePendulum"), ("InvertedDoublePendulum", "InvertedPendulumSwingup")):
+        for suffix in (".json", ".npz"):
+            (demo_copy / f"{b}{suffix}.swap").rename(demo_copy / f"{a}{suffix}")
+    with pytest.raises(DemoIntegrityError, match="is InvertedDoublePendulum's .* not InvertedPendulumSwingup's"):
+        load_demos("IfO/InvertedPendulumSwingup-v0", directory=demo_copy)
+
+
+@pytest.mark.parametrize("name", ["=cmd|' /C calc'!A0", "<script>", "train return", "", "x" * 65, "1st"])
+def test_a_curve_metric_name_that_is_not_an_identifier_is_refused(name):
+    import logging
+
+    from ifo_bench.agent import TrainContext
+
+    context = TrainContext(env_id=CHEAP_ENV_ID, task="InvertedDoublePendulum", obs_type="state", demos=[], seed=0,
+                           budget=10, logger=logging.getLogger("test"))
+    with pytest.raises(ValueError, match="metric name .* is not allowed"):
+        context.record_progress(**{name: 1.0})
+    context.record_progress(train_return=1.0, d_loss_2=0.5)
+    assert len(context.progress) == 1
+
+
+@pytest.mark.parametrize("column, value, reason", [
+    ("machine", "=HYPERLINK(\"http://x\")", "reads as a formula"),
+    ("git_commit", "@SUM(A1)", "reads as a formula"),
+    ("date", "+1", "reads as a formula"),
+    ("machine", "host <b>bold</b>", "markup are not allowed"),
+    ("ifo_bench_version", "0.1\x1b]0;pwned\x07", "control characters"),
+    ("machine", "m" * 3000, "over 2,000"),
+])
+def test_a_row_with_a_forged_free_text_cell_is_refused(tmp_path, column, value, reason):
+    from ifo_bench.evaluate import run_one
+    from ifo_bench.leaderboard import submit
+    from ifo_bench.results import ResultsError, write_results
+
+    row = run_one("random", "quick", CHEAP_ENV_ID, 10, 0)
+    row.pop("_progress")
+    row[column] = value
+    results = tmp_path / "r.csv"
+    write_results(results, pd.DataFrame([row]))
+    with pytest.raises(ResultsError, match=f"column {column}: .*{reason}"):
+        submit(results, tmp_path / "leaderboard.csv")
+    assert not (tmp_path / "leaderboard.csv").exists()
