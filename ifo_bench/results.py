@@ -232,6 +232,16 @@ def text_problem(value: str) -> str | None:
     return None
 
 
+def return_bounds(env_id: str) -> tuple[float, float]:
+    """The least and most an episode of the task can return (its env class's ``return_bounds``)."""
+    import importlib
+
+    from ifo_bench.envs.registration import TASKS
+
+    module, _, name = TASKS[task_of(env_id)].partition(":")
+    return getattr(importlib.import_module(module), name).return_bounds
+
+
 def validate(frame: pd.DataFrame, source: str, *, diagnostics: bool = False) -> None:
     """Check submitted rows (read with ``strict=True``); raise :class:`ResultsError` naming
     the first bad row and why. ``diagnostics=True`` checks rows for the diagnostics record
@@ -282,6 +292,10 @@ def validate(frame: pd.DataFrame, source: str, *, diagnostics: bool = False) -> 
             )
         if row["status"] != "ok":
             raise ResultsError(f"{where}: status is {row['status']!r}; only finished runs go on the leaderboard")
+        low, high = return_bounds(row["env_id"])
+        if not low <= float(row["mean_return"]) <= high:
+            raise ResultsError(f"{where}: mean_return {row['mean_return']} is outside what the task allows "
+                               f"[{low:,.0f}, {high:,.0f}] (per-step reward bounds times the episode length)")
         if int(row["env_steps"]) > protocol.budget(row["env_id"]):
             raise ResultsError(f"{where}: {row['env_steps']} env steps exceed the budget {protocol.budget(row['env_id'])}")
         for column in ("env_steps", "wall_time_s", "std_return"):

@@ -442,3 +442,32 @@ def test_a_row_with_a_forged_free_text_cell_is_refused(tmp_path, column, value, 
     with pytest.raises(ResultsError, match=f"column {column}: .*{reason}"):
         submit(results, tmp_path / "leaderboard.csv")
     assert not (tmp_path / "leaderboard.csv").exists()
+
+
+@pytest.mark.parametrize("env_id, mean_return", [("IfO/InvertedDoublePendulum-v0", 1e308),
+                                                 ("IfO/InvertedDoublePendulum-v0", 10_000.5),
+                                                 ("IfO/InvertedDoublePendulum-v0", -1e308)])
+def test_a_return_the_task_cannot_give_is_refused(tmp_path, env_id, mean_return):
+    """mean_return 1e308 was accepted (the board showed '0.17 ± inf')."""
+    import ifo_bench
+    from ifo_bench.evaluate import run_one
+    from ifo_bench.leaderboard import submit
+    from ifo_bench.results import ResultsError, write_results
+
+    row = run_one("random", "quick", env_id, 10, 0)
+    row.pop("_progress")
+    row.update(mean_return=mean_return, normalized_score=float(ifo_bench.normalized_score(env_id, mean_return)))
+    results = tmp_path / "r.csv"
+    write_results(results, pd.DataFrame([row]))
+    with pytest.raises(ResultsError, match="is outside what the task allows"):
+        submit(results, tmp_path / "leaderboard.csv")
+
+
+def test_every_task_declares_the_returns_it_allows_and_its_references_lie_within():
+    import ifo_bench
+    from ifo_bench.results import return_bounds
+
+    for task in ifo_bench.TASKS:
+        low, high = return_bounds(ifo_bench.get_env_id(task))
+        random, expert = ifo_bench.reference_returns(ifo_bench.get_env_id(task))
+        assert low < random < expert <= high

@@ -80,6 +80,10 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     mjcf_file: ClassVar[str]
     state_dim: ClassVar[int]
     state_bound: ClassVar[float] = np.inf  # |state| never exceeds it
+    #: The least and most an episode (at most 1000 steps) can return: per-step reward bounds
+    #: times the episode length, exact where the reward is bounded, generous where it is not
+    #: (a return outside is a forged or broken result; ``ifo-bench submit`` refuses it).
+    return_bounds: ClassVar[tuple[float, float]]
     action_dim: ClassVar[int]
     timestep: ClassVar[float]  # physics sub-step, seconds
     frame_skip: ClassVar[int]  # physics sub-steps per env step

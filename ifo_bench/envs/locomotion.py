@@ -80,6 +80,9 @@ class WalkerEnv(BulletEnv):
     frame_skip: ClassVar[int] = 4
     power: ClassVar[float]
     state_bound = 5.0  # the observation is clipped
+    # alive +-1 and small costs a step, and progress, the torso's speed toward the target in
+    # m/s: 30 a step is far beyond any gait (the experts average 2.2-2.6)
+    return_bounds = (-30_000.0, 30_000.0)
     foot_links: ClassVar[tuple[str, ...]]
     joint_power: ClassVar[dict[str, float]] = {}  # per-joint power coefficient, default 100
     camera = SideCamera(target=(0.0, 0.0, 0.8), distance=2.2, pitch=-10.0, follow_x=True)

@@ -100,6 +100,8 @@ class InvertedPendulumSwingupEnv(_CartPoleEnv):
     pole_joints = ("hinge",)
     camera = SideCamera(target=(0.0, 0.0, 0.0), distance=2.7, pitch=0.0)
 
+    return_bounds = (-1000.0, 1000.0)  # the reward is cos(angle), in [-1, 1]
+
     def _reset_robot(self) -> None:
         self._set_pole_angles([3.1415 + self.np_random.uniform(low=-0.1, high=0.1)])
 
@@ -159,6 +161,9 @@ class InvertedDoublePendulumEnv(_CartPoleEnv):
 
     mjcf_file = "inverted_double_pendulum.xml"
     state_dim = 9
+    # at most the alive bonus 10 a step, less a non-negative distance penalty; the penalty
+    # grows with the cart's distance, so the floor is a generous -100 a step
+    return_bounds = (-100_000.0, 10_000.0)
     action_dim = 1
     slider_gear = 200.0
     pole_joints = ("hinge", "hinge2")
