@@ -60,9 +60,24 @@ def stratified_bootstrap_ci(
     return point, float(min(low, point)), float(max(high, point))
 
 
+def _one_version_each(ok: pd.DataFrame) -> None:
+    """Refuse a frame that holds two versions of one agent: a table never averages them."""
+    if "agent_version" not in ok:
+        return
+    versions = ok.groupby("agent")["agent_version"].nunique()
+    mixed = versions[versions > 1]
+    if not mixed.empty:
+        agent = mixed.index[0]
+        found = sorted(ok.loc[ok["agent"] == agent, "agent_version"].astype(str).unique())
+        raise ValueError(f"the rows hold versions {', '.join(found)} of {agent}; scores of different versions are "
+                         "never averaged: keep one version's rows (retire the others to leaderboard/archive/)")
+
+
 def per_task(frame: pd.DataFrame) -> pd.DataFrame:
-    """Mean and std of the normalized score over seeds, per agent, task and demo count."""
+    """Mean and std of the normalized score over seeds, per agent, task and demo count
+    (a ``ValueError`` for rows of two versions of one agent)."""
     ok = frame[frame["status"] == "ok"]
+    _one_version_each(ok)
     grouped = ok.groupby(["agent", "obs_type", "task", "n_demos"])["normalized_score"]
     return grouped.agg(mean="mean", std="std", seeds="count").reset_index().fillna({"std": 0.0})
 
@@ -72,6 +87,7 @@ def across_tasks(frame: pd.DataFrame, reps: int = 2000) -> pd.DataFrame:
     group's tasks in name order: the order in which the bootstrap draws them)."""
     columns = ["agent", "obs_type", "n_demos", "tasks", "runs", "iqm", "ci_low", "ci_high"]
     ok = frame[frame["status"] == "ok"]
+    _one_version_each(ok)
     scores = ok["normalized_score"].to_numpy(dtype=np.float64)
     by_task: dict[tuple, list[np.ndarray]] = {}
     # one pass over the sorted (agent, obs_type, n_demos, task) groups, row positions only

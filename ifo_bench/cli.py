@@ -278,7 +278,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         console.print(f"[red]{escape(str(exc))}[/red]")
         return 2
     output = Path(args.output or f"results/{agent.name}-{protocol.name}.csv")
-    refusal = _record_refusal(output)
+    from ifo_bench.evaluate import code_change
+
+    refusal = _record_refusal(output) or code_change(output, agent)
     if refusal:
         console.print(f"[red]{escape(refusal)}[/red]")
         return 2
@@ -298,7 +300,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                       on_progress=watch.point,
                       snapshot_every_s=None if args.snapshot_minutes is None else 60 * args.snapshot_minutes)
     failed = watch.failed
-    mine = frame[(frame["agent"] == agent.name) & (frame["protocol"] == protocol.name)]
+    mine = frame[(frame["agent"] == agent.name) & (frame["agent_version"] == str(agent.version))
+                 & (frame["protocol"] == protocol.name)]  # a table never averages versions
     stats = per_task(mine)
     summary = Table(title=f"{agent.name}: normalized score, mean ± std over seeds ({output})")
     for column in ("task", "obs", "demos", "score", "seeds", "on the leaderboard"):
@@ -405,7 +408,8 @@ def cmd_submit(args: argparse.Namespace) -> int:
     if board is None:
         return 2
     try:
-        added, same = submit(Path(args.results), board, finished_only=args.finished_only, diagnostics=args.diagnostics)
+        added, same = submit(Path(args.results), board, finished_only=args.finished_only, diagnostics=args.diagnostics,
+                             archive_old=args.archive_old, on_archive=lambda line: console.print(escape(line)))
     except ResultsError as exc:
         console.print(f"[red]refused: {escape(str(exc))}[/red]")
         return 2
@@ -508,6 +512,9 @@ def build_parser() -> argparse.ArgumentParser:
     submit.add_argument("--finished-only", action="store_true",
                         help="leave out rows of runs still running or failed (a sweep in progress) instead of refusing")
     submit.add_argument("--leaderboard", metavar="CSV", help="the record (default: the checkout's leaderboard/leaderboard.csv)")
+    submit.add_argument("--archive-old", action="store_true",
+                        help="a new version of an agent moves the record's rows of its other versions to "
+                             "leaderboard/archive/ (without it such a submission is refused)")
     submit.add_argument("--diagnostics", action="store_true",
                         help="merge rows that the leaderboard refuses (diagnostic protocols such as long, reference "
                              "lines that read the task's reward) into diagnostics.csv beside the leaderboard")

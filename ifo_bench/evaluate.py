@@ -121,7 +121,7 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
     context = None
     try:
         agent = resolve_agent(agent_spec)
-        row.update(agent=agent.name, agent_version=str(agent.version))
+        row.update(agent=agent.name, agent_version=str(agent.version), code_sha256=code_sha256(agent))
         row.update(agent_flags(agent))
         _seed_everything(seed)
         logger = logging.getLogger(f"ifo_bench.run.{agent.name}.{task_of(env_id)}.{seed}")
@@ -181,6 +181,20 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
 def run_key(agent_name: str, agent_version: str, protocol: str, env_id: str, n_demos: int, seed: int) -> tuple:
     """A run's identity in a results file, with the types normalized for comparison."""
     return (agent_name, str(agent_version), protocol, env_id, int(n_demos), int(seed))
+
+
+def code_change(output: Path, agent: Agent) -> str | None:
+    """Why ``output``'s rows of this agent and version cannot be resumed or added to by the
+    agent's code as it is now (``None``: they can): rows made by other code under the same
+    version, which a table would average with the new ones."""
+    frame = read_results(output)
+    mine = frame[(frame["agent"] == agent.name) & (frame["agent_version"] == str(agent.version))]
+    other = set(mine["code_sha256"]) - {"", code_sha256(agent)}
+    if not other:
+        return None
+    return (f"{output} holds rows of {agent.name} {agent.version} made by other code (code_sha256 "
+            f"{sorted(other)[0][:12]}, now {code_sha256(agent)[:12]}): bump the agent's version when its code or "
+            "settings change, or write to another --output")
 
 
 def pending_runs(output: Path, agent: Agent, protocol_name: str, runs: list[tuple[str, int, int]], *,
@@ -245,13 +259,14 @@ def sweep(
     valid snapshot when the sweep is run again, and its time limit counts every segment.
     """
     agent = resolve_agent(agent_spec)
+    code = code_sha256(agent)
     log = logging.getLogger("ifo_bench.evaluate")
 
     def claimed(queue):
         """The next runs of ``queue`` that this process claims (others are skipped)."""
         for env_id, n_demos, seed in queue:
             base = {**_base_row(agent.name, str(agent.version), protocol_name, env_id, n_demos, seed),
-                    **agent_flags(agent)}
+                    **agent_flags(agent), "code_sha256": code}
             if claim_run(output, base):
                 # a partial curve left by an earlier, killed attempt is not this attempt's (a resumed
                 # run streams its points up to the snapshot again)
@@ -296,7 +311,8 @@ def sweep(
 
         def failed(args, error: str, started: float) -> dict:
             row = _base_row(agent.name, str(agent.version), *args[1:5])
-            return {**row, **agent_flags(agent), "status": "failed", "error": error, "wall_time_s": round(time.monotonic() - started, 2)}
+            return {**row, **agent_flags(agent), "code_sha256": code, "status": "failed", "error": error,
+                    "wall_time_s": round(time.monotonic() - started, 2)}
 
         def on_point(args, point) -> None:
             key = dict(zip(("agent", "agent_version", "protocol", "env_id", "n_demos", "seed"),

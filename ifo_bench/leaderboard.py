@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
 import pandas as pd
 from rich.table import Table
 
@@ -331,8 +332,34 @@ def write_outputs(frame: pd.DataFrame, directory: Path = LEADERBOARD_DIR,
     return written
 
 
+def archive_rows(leaderboard: Path, board: pd.DataFrame, retire: np.ndarray) -> pd.DataFrame:
+    """Move the rows of ``board`` (the record at ``leaderboard``) where ``retire`` is true,
+    and their learning curves, into ``archive/`` beside it; returns the rows that stay. The
+    archive is written first, so a kill between the two writes loses no row."""
+    moving = board[retire]
+    if moving.empty:
+        return board
+    archive_path = Path(leaderboard).parent / "archive" / "leaderboard.csv"
+    archive = read_results(archive_path, strict=True)
+    merged = pd.concat([archive, moving], ignore_index=True) if not archive.empty else moving
+    if merged.duplicated(subset=KEY).any():
+        raise ResultsError(f"{archive_path} already holds some of the retired runs; nothing was moved")
+    source, target = board_curves_dir(leaderboard), board_curves_dir(archive_path)
+    for row in moving.to_dict("records"):
+        curve = source / curve_name(row)
+        if curve.exists():
+            atomic_write_bytes(target / curve.name, curve.read_bytes())
+    write_results(archive_path, merged)
+    staying = board[~retire]
+    write_results(leaderboard, staying)
+    for row in moving.to_dict("records"):
+        (source / curve_name(row)).unlink(missing_ok=True)
+    return staying
+
+
 def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only: bool = False,
-           diagnostics: bool = False) -> tuple[int, int]:
+           diagnostics: bool = False, archive_old: bool = False,
+           on_archive: Callable[[str], None] | None = None) -> tuple[int, int]:
     """Validate a results file and merge its rows into the leaderboard (or, with
     ``diagnostics``, into the diagnostics record beside it).
 
@@ -349,6 +376,10 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only:
             reference line's that reads the task's reward, such as the env-reward
             diagnostic), checked the same way; their curves go with the leaderboard's, and
             ``ifo-bench leaderboard`` draws the pixel reference lines from them.
+        archive_old: a new version of an agent moves the record's rows of its other
+            versions to ``archive/`` (without it, such a submission is refused: a table
+            shows one version of each agent).
+        on_archive: called with a line saying what was archived.
 
     Returns:
         ``(added, already there)``: how many rows were new, and how many were on the
@@ -372,12 +403,44 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only:
     if diagnostics:
         leaderboard = diagnostics_record(leaderboard)
     with exclusive(leaderboard):  # concurrent submits wait for each other; a killed one's temp file is removed
-        return _merge(results, new, leaderboard)
+        return _merge(results, new, leaderboard, archive_old, on_archive)
 
 
-def _merge(results: Path, new: pd.DataFrame, leaderboard: Path) -> tuple[int, int]:
+def _one_version(new: pd.DataFrame, results: Path) -> None:
+    versions = new.groupby("agent")["agent_version"].unique()
+    for agent, found in versions.items():
+        if len(found) > 1:
+            raise ResultsError(f"{results} holds versions {', '.join(sorted(found))} of {agent}; a table shows one "
+                               "version of each agent: submit one version's rows (the file of a re-run version)")
+
+
+def _merge(results: Path, new: pd.DataFrame, leaderboard: Path, archive_old: bool,
+           on_archive: Callable[[str], None] | None) -> tuple[int, int]:
     """Merge validated rows into the record (under its lock): see :func:`submit`."""
     board = read_record(leaderboard)
+    _one_version(new, results)
+    if not board.empty and not new.empty:
+        incoming = dict(zip(new["agent"], new["agent_version"].astype(str)))
+        older = board["agent"].map(incoming).notna().to_numpy() & (
+            board["agent_version"].astype(str) != board["agent"].map(incoming)).to_numpy()
+        if older.any():
+            stale = board[older].groupby(["agent", "agent_version"]).size()
+            listing = ", ".join(f"{a} {v} ({n} rows)" for (a, v), n in stale.items())
+            if not archive_old:
+                raise ResultsError(f"the record holds other versions of these agents: {listing}; a table shows one "
+                                   "version of each agent: submit again with --archive-old to move those rows to "
+                                   "leaderboard/archive/, or submit rows of the version on the record")
+            board = archive_rows(leaderboard, board, older)
+            if on_archive is not None:
+                on_archive(f"moved {listing} to {Path(leaderboard).parent / 'archive'}")
+        codes = board.set_index(["agent", "agent_version"])["code_sha256"] if "code_sha256" in board else None
+        for i, row in new.iterrows():
+            known = set() if codes is None else set(codes.get((row["agent"], str(row["agent_version"])), pd.Series(
+                dtype=str)).astype(str)) - {""}
+            if row["code_sha256"] and known and row["code_sha256"] not in known:
+                raise ResultsError(f"{results} row {i + 2}: {row['agent']} {row['agent_version']}'s code changed "
+                                   f"(code_sha256 {row['code_sha256'][:12]} against the record's "
+                                   f"{sorted(known)[0][:12]}) under the same version; bump the agent's version")
     known = board.set_index(KEY)["mean_return"].to_dict() if not board.empty else {}
     added, same = [], 0
     for i, row in new.iterrows():

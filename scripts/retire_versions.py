@@ -14,16 +14,11 @@ else's) are left alone. Both files are rewritten atomically, the archive first::
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
 from pathlib import Path
 
-import pandas as pd
-
 from ifo_bench.agent import registered_agents, resolve_agent
-from ifo_bench.curves import curve_name
-from ifo_bench.leaderboard import board_curves_dir, find_leaderboard, read_record
-from ifo_bench.results import KEY, ResultsError, read_results, write_results
+from ifo_bench.leaderboard import archive_rows, find_leaderboard, read_record
 
 
 def current_versions(agents) -> dict[str, str]:
@@ -47,21 +42,8 @@ def main() -> int:
         print(f"{agent} {version}: {len(rows)} rows retire (current version {versions[agent]})")
     if moving.empty or args.dry_run:
         return 0
+    archive_rows(board_path, board, retired.to_numpy())
     archive_path = board_path.parent / "archive" / "leaderboard.csv"
-    archive = read_results(archive_path, strict=True)
-    merged = pd.concat([archive, moving], ignore_index=True) if not archive.empty else moving
-    if merged.duplicated(subset=KEY).any():
-        raise ResultsError(f"{archive_path} already holds some of these runs; nothing was moved")
-    source, target = board_curves_dir(board_path), board_curves_dir(archive_path)
-    target.mkdir(parents=True, exist_ok=True)
-    for row in moving.to_dict("records"):
-        curve = source / curve_name(row)
-        if curve.exists():
-            shutil.copy2(curve, target / curve.name)
-    write_results(archive_path, merged)  # the archive first: a kill between the two loses no row
-    write_results(board_path, board[~retired])
-    for row in moving.to_dict("records"):
-        (source / curve_name(row)).unlink(missing_ok=True)
     print(f"moved {len(moving)} rows to {archive_path}; {len(board) - len(moving)} stay on {board_path}")
     return 0
 

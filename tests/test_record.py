@@ -96,3 +96,78 @@ def test_evaluate_refuses_to_write_into_the_record(tmp_path, monkeypatch, capsys
 def test_evaluate_refuses_a_folder_as_output(tmp_path, capsys):
     assert main(["evaluate", "random", "--tasks", "InvertedDoublePendulum", "--seeds", "0", "--output", str(tmp_path)]) == 2
     assert "is a folder; give a results CSV" in " ".join(capsys.readouterr().out.split())
+
+
+# ---------------------------------------------------------------- one version per agent
+def test_a_new_version_is_refused_until_the_old_is_archived(tmp_path, random_rows):
+    board = tmp_path / "leaderboard.csv"
+    submit(_file_of(random_rows.assign(agent_version="0.1"), tmp_path / "old.csv", "mine"), board)
+    newer = _file_of(random_rows.assign(agent_version="0.2"), tmp_path / "new.csv", "mine")
+    from ifo_bench.results import ResultsError
+
+    with pytest.raises(ResultsError, match=r"other versions of these agents: mine 0.1 \(3 rows\).*--archive-old"):
+        submit(newer, board)
+    said = []
+    assert submit(newer, board, archive_old=True, on_archive=said.append) == (3, 0)
+    record, archive = read_results(board), read_results(tmp_path / "archive" / "leaderboard.csv")
+    assert set(record["agent_version"]) == {"0.2"} and set(archive["agent_version"]) == {"0.1"}
+    assert len(said) == 1 and "moved mine 0.1 (3 rows)" in said[0]
+
+
+def test_a_submission_of_two_versions_is_refused(tmp_path, random_rows):
+    from ifo_bench.results import ResultsError
+
+    mixed = pd.concat([random_rows.assign(agent_version="0.1"), random_rows.assign(agent_version="0.2")])
+    with pytest.raises(ResultsError, match="holds versions 0.1, 0.2 of mine"):
+        submit(_file_of(mixed, tmp_path / "mixed.csv", "mine"), tmp_path / "leaderboard.csv")
+
+
+def test_changed_code_under_the_same_version_is_refused(tmp_path, random_rows):
+    from ifo_bench.results import ResultsError
+
+    board = tmp_path / "leaderboard.csv"
+    first = random_rows.iloc[:2]
+    submit(_file_of(first, tmp_path / "a.csv", "mine"), board)
+    changed = random_rows.iloc[2:].assign(code_sha256="f" * 64)
+    with pytest.raises(ResultsError, match="code changed .* under the same version; bump the agent's version"):
+        submit(_file_of(changed, tmp_path / "b.csv", "mine"), board)
+
+
+def test_tables_never_average_versions(random_rows):
+    from ifo_bench.aggregate import across_tasks, per_task
+
+    mixed = pd.concat([random_rows.assign(agent_version="0.1"), random_rows.assign(agent_version="0.2")])
+    for table in (per_task, across_tasks):
+        with pytest.raises(ValueError, match="versions 0.1, 0.2 of random; .* never averaged"):
+            table(mixed)
+
+
+AGENT = '''
+import numpy as np
+
+class Mine:
+    name = "mine"
+    version = "{version}"
+
+    def train(self, context):
+        return lambda obs: np.zeros(1, np.float32)  # {comment}
+'''
+
+
+def test_evaluate_shows_one_version_and_refuses_changed_code(tmp_path, capsys):
+    path, out = tmp_path / "mine.py", tmp_path / "r.csv"
+    args = ["evaluate", str(path), "--tasks", "InvertedDoublePendulum", "--output", str(out)]
+    path.write_text(AGENT.format(version="0.1", comment="first"))
+    assert main([*args, "--seeds", "0", "1"]) == 0
+    path.write_text(AGENT.format(version="0.2", comment="second"))
+    capsys.readouterr()
+    assert main([*args, "--seeds", "0"]) == 0
+    import re
+
+    seeds = re.search(r"InvertedDoublePendulum\s*│\s*state\s*│\s*10\s*│[^│]*│\s*(\d+)\s*│", capsys.readouterr().out)
+    assert seeds and seeds.group(1) == "1", "0.2's one seed, not averaged with 0.1's two"
+    path.write_text(AGENT.format(version="0.2", comment="edited without a new version"))
+    assert main([*args, "--seeds", "1"]) == 2
+    message = " ".join(capsys.readouterr().out.split())
+    assert "made by other code" in message and "bump the agent's version" in message
+    assert len(read_results(out)) == 3

@@ -221,6 +221,8 @@ BCO_SHORT = {"pre_demo_steps": 2000, "inverse_epochs": 3, "policy_epochs": 3, "i
     ("tcn", "IfO/InvertedDoublePendulum-v0", 10_000, 1),  # each segment fits the embedding again
     ("ifo_bench_agents.reinforcement:EnvRewardRL", "IfO/InvertedPendulumSwingup-v0", 15_000, 2),
     ("bco-alpha", "IfO/InvertedDoublePendulum-v0", 4_400, 2),  # with BCO_SHORT: exploration, then 6 rounds
+    # from pixels: the budget is twice the task's (10,000 steps, two iterations of the paper's CNNs)
+    pytest.param("gaifo", "IfO/InvertedPendulumSwingup-pixels-v0", 5_000, 1, marks=pytest.mark.slow),
 ])
 def test_a_run_killed_at_random_points_resumes_to_the_same_score(tmp_path, monkeypatch, agent, env_id, budget, kills):
     monkeypatch.setitem(protocol_module.STEP_BUDGETS, task_of(env_id), budget)
