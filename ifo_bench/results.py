@@ -9,6 +9,7 @@ import os
 import platform
 import re
 from contextlib import contextmanager
+from typing import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -123,7 +124,7 @@ def write_results(path: Path, frame: pd.DataFrame) -> None:
 
 
 @contextmanager
-def exclusive(path: Path):
+def exclusive(path: Path) -> Iterator[None]:
     """Hold an exclusive lock on the file's folder (POSIX ``flock``; elsewhere no lock) while
     it is read, changed and written, so that two processes writing one results file or the
     leaderboard record cannot drop each other's rows: the second waits. The folder, not the

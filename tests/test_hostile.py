@@ -471,3 +471,45 @@ def test_every_task_declares_the_returns_it_allows_and_its_references_lie_within
         low, high = return_bounds(ifo_bench.get_env_id(task))
         random, expert = ifo_bench.reference_returns(ifo_bench.get_env_id(task))
         assert low < random < expert <= high
+
+
+# ---------------------------------------------------------------- env edge cases (issue 24, Deliver 8)
+@pytest.mark.parametrize("action", ["0.5", ["a", "b", "c"], [1 + 2j, 0, 0], [object(), 0, 0]])
+def test_a_string_complex_or_object_action_is_refused_and_not_stepped(make_env, action):
+    env = make_env("IfO/Hopper-v0")
+    env.reset(seed=0)
+    before = env.unwrapped.get_sim_state()
+    with pytest.raises(ValueError, match="real-valued numeric array of shape \\(3,\\).*the env was not stepped"):
+        env.step(action)
+    assert (env.unwrapped.get_sim_state() == before).all()
+
+
+def test_set_sim_state_refuses_nan(make_env):
+    import numpy as np
+
+    env = make_env("IfO/Hopper-v0")
+    env.reset(seed=0)
+    state = env.unwrapped.get_sim_state()
+    with pytest.raises(ValueError, match="NaN or inf.*the env was not changed"):
+        env.unwrapped.set_sim_state(np.full_like(state, np.nan))
+    assert (env.unwrapped.get_sim_state() == state).all()
+
+
+def test_render_after_close_is_gymnasiums_closed_error(make_env):
+    import gymnasium as gym
+
+    env = make_env("IfO/Hopper-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.close()
+    with pytest.raises(gym.error.ClosedEnvironmentError, match="was closed"):
+        env.render()
+
+
+@pytest.mark.parametrize("task, obs_type, message", [("Hopper", "rgb", "obs_type must be 'state' or 'pixels'"),
+                                                      ("Hoppr", "state", "unknown task 'Hoppr'; the tasks are")])
+def test_get_env_id_refuses_what_is_not_an_id(task, obs_type, message):
+    import ifo_bench
+
+    with pytest.raises(ValueError, match=message):
+        ifo_bench.get_env_id(task, obs_type)
+    assert ifo_bench.get_env_id("hopper", "pixels") == "IfO/Hopper-pixels-v0"

@@ -262,6 +262,7 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         return self._observe(state, info, new_episode=False), reward, terminated, False, info
 
     def render(self) -> np.ndarray | None:
+        self._refuse_if_closed()
         if self.render_mode != "rgb_array":
             return None
         self._ensure_loaded()
@@ -283,11 +284,15 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     def _validate_action(self, action: Any) -> np.ndarray:
         if not (isinstance(action, np.ndarray) and action.dtype == np.float32):
             try:
-                action = np.asarray(action, dtype=np.float32)
+                given = np.asarray(action)
             except (TypeError, ValueError) as exc:
                 raise ValueError(
                     f"action must be a numeric array of shape {self.action_space.shape}: {exc}"
                 ) from None
+            if given.dtype.kind not in "biuf":  # strings, complex numbers, objects: never converted and stepped
+                raise ValueError(f"action must be a real-valued numeric array of shape {self.action_space.shape}, got "
+                                 f"{given.dtype} values {str(action)[:80]}; the env was not stepped")
+            action = given.astype(np.float32)
         if action.shape != self.action_space.shape:
             raise ValueError(
                 f"action has shape {action.shape}, expected {self.action_space.shape} for {type(self).__name__}"
@@ -310,6 +315,7 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
 
     def render_frame(self) -> np.ndarray:
         """The grayscale ``(frame_size, frame_size)`` frame of the current simulator state."""
+        self._refuse_if_closed()
         if not self.renders_images:
             raise RuntimeError(
                 f"{type(self).__name__} was made without images; make it with obs_type='pixels' "
@@ -351,6 +357,8 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
                 f"sim_state has shape {sim_state.shape}, expected ({7 + n},) or ({13 + 2 * n},) "
                 f"for {type(self).__name__} (see get_sim_state)"
             )
+        if not np.isfinite(sim_state).all():
+            raise ValueError(f"sim_state holds NaN or inf: {sim_state.tolist()[:8]}...; the env was not changed")
         velocities = sim_state[7 + n :] if len(sim_state) > 7 + n else np.zeros(6 + n)
         self._p.resetBasePositionAndOrientation(body, sim_state[0:3].tolist(), sim_state[3:7].tolist())
         self._p.resetBaseVelocity(body, velocities[0:3].tolist(), velocities[3:6].tolist())

@@ -26,8 +26,17 @@ def get_env_id(task: str, obs_type: str = "state") -> str:
 
     Returns:
         The id to pass to ``gym.make``, e.g. ``"IfO/Hopper-v0"`` or ``"IfO/Hopper-pixels-v0"``.
+
+    Raises:
+        ValueError: an unknown task (any case is accepted: ``"hopper"``) or ``obs_type``; the
+            message lists the valid ones.
     """
-    return f"IfO/{task}-v0" if obs_type == "state" else f"IfO/{task}-pixels-v0"
+    if obs_type not in ("state", "pixels"):
+        raise ValueError(f"obs_type must be 'state' or 'pixels', not {obs_type!r}")
+    canonical = {name.lower(): name for name in TASKS}.get(str(task).lower())
+    if canonical is None:
+        raise ValueError(f"unknown task {task!r}; the tasks are: {', '.join(TASKS)}")
+    return f"IfO/{canonical}-v0" if obs_type == "state" else f"IfO/{canonical}-pixels-v0"
 
 
 def env_id(task: str, obs_type: str = "state") -> str:
