@@ -188,7 +188,7 @@ def cmd_agents(args: argparse.Namespace) -> int:
         try:
             version = str(getattr(ep.load(), "version", "?"))
         except Exception as exc:  # a broken plug-in is listed, not fatal
-            version = f"[red]cannot load: {exc}[/red]"
+            version = f"[red]cannot load: {escape(str(exc))}[/red]"
         table.add_row(name, ep.value, version)
     console.print(table)
     console.print("Any agent also runs as module:Class or path/to/agent.py.")
@@ -278,7 +278,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         console.print(f"[red]{escape(str(exc))}[/red]")
         return 2
     output = Path(args.output or f"results/{agent.name}-{protocol.name}.csv")
-    from ifo_bench.evaluate import code_change
+    from ifo_bench.evaluate import code_change, errors_dir
 
     refusal = _record_refusal(output) or code_change(output, agent)
     if refusal:
@@ -294,11 +294,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if recorded_failed:
         console.print(f"[yellow]{recorded_failed} of the recorded runs failed; re-run them with --retry-failed[/yellow]")
     watch = RunProgress(console, protocol, len(todo))
-    with watch:
-        frame = sweep(args.agent, protocol.name, todo, output, workers=args.workers, backend=args.backend,
-                      address=args.address, on_row=watch.finished, time_limit_s=args.time_limit,
-                      on_progress=watch.point,
-                      snapshot_every_s=None if args.snapshot_minutes is None else 60 * args.snapshot_minutes)
+    try:
+        with watch:
+            frame = sweep(args.agent, protocol.name, todo, output, workers=args.workers, backend=args.backend,
+                          address=args.address, on_row=watch.finished, time_limit_s=args.time_limit,
+                          on_progress=watch.point,
+                          snapshot_every_s=None if args.snapshot_minutes is None else 60 * args.snapshot_minutes)
+    except KeyboardInterrupt:
+        console.print(f"[yellow]interrupted: {watch.done} run(s) finished and {watch.failed} failed in this sweep, "
+                      f"all kept in {output}; run the same command again to resume (runs in progress go on from "
+                      "their last snapshot)[/yellow]")
+        return 130
     failed = watch.failed
     mine = frame[(frame["agent"] == agent.name) & (frame["agent_version"] == str(agent.version))
                  & (frame["protocol"] == protocol.name)]  # a table never averages versions
@@ -312,8 +318,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                         board.get((row.task, row.obs_type, row.n_demos), "-"))
     console.print(summary)
     if failed:
-        console.print(f"[red]{failed} run(s) failed; their errors are in {output}[/red]")
-    return 1 if failed else 0
+        console.print(f"[red]{failed} run(s) failed; their errors are in {output}, their tracebacks in "
+                      f"{errors_dir(output)}[/red]")
+    still_failed = recorded_failed if not args.retry_failed else 0
+    if still_failed and not failed:
+        console.print(f"[red]{still_failed} recorded run(s) of these failed; re-run them with --retry-failed[/red]")
+    return 1 if failed or still_failed else 0
 
 
 def _record_refusal(output) -> str | None:

@@ -31,6 +31,7 @@ from ifo_bench.envs.bullet_env import BulletEnv
 from ifo_bench.curves import append_point, curve_name, partial_curve_path, write_curve
 from ifo_bench.demos import load_demos
 from ifo_bench.envs.registration import obs_type_of, task_of
+from ifo_bench.fileio import atomic_write_bytes
 from ifo_bench.protocol import get_protocol
 from ifo_bench.references import normalized_score
 from ifo_bench.results import KEY, append_row, claim_is_live, claim_run, read_results
@@ -161,9 +162,11 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
             status="ok", mean_return=float(np.mean(returns)), std_return=float(np.std(returns)),
             normalized_score=float(normalized_score(env_id, float(np.mean(returns)))),
         )
-    except Exception as exc:  # the sweep goes on; the error is kept in the row
+    except Exception as exc:  # the sweep goes on; the error is kept in the row, the traceback beside it
         last = traceback.extract_tb(exc.__traceback__)[-1]
-        row.update(status="failed", error=f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:{last.lineno})")
+        row.update(status="failed", error=one_line(f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:"
+                                                   f"{last.lineno})"))
+        row["_traceback"] = "".join(traceback.format_exception(exc))
         if context is not None:
             row["env_steps"] = context.steps_used
     earlier = context._wall_before if context is not None else 0.0
@@ -176,6 +179,23 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
                                 snaps.seconds, snaps.last_bytes / 1e6)
     row["_progress"] = context.progress if context is not None else []
     return row
+
+
+#: The most characters of an error message that a results row keeps (the full traceback
+#: goes to a file beside the results).
+MAX_ERROR = 500
+
+
+def one_line(text: str, limit: int = MAX_ERROR) -> str:
+    """An error message as one bounded, printable line: control characters (terminal
+    escapes, line breaks) shown as ``\\xNN`` escapes, cut at ``limit`` characters."""
+    printable = "".join(c if c.isprintable() else f"\\x{ord(c):02x}" for c in text)
+    return printable if len(printable) <= limit else printable[: limit - 30] + f"... ({len(printable):,} characters)"
+
+
+def errors_dir(results_path: Path) -> Path:
+    """Where a results file keeps its failed runs' tracebacks: ``results/x.csv`` -> ``results/x.errors/``."""
+    return Path(results_path).with_name(Path(results_path).stem + ".errors")
 
 
 def run_key(agent_name: str, agent_version: str, protocol: str, env_id: str, n_demos: int, seed: int) -> tuple:
@@ -294,6 +314,12 @@ def sweep(
 
     def record(row):
         progress = row.pop("_progress", [])
+        trace = row.pop("_traceback", None)
+        if trace is not None:  # the whole traceback, which the row's one line points to
+            path = errors_dir(output) / curve_name(row).replace(".csv", ".log")
+            atomic_write_bytes(path, trace.encode("utf-8", "replace"))
+            where = f" (traceback: {path.parent.name}/{path.name} beside the results)"
+            row["error"] = one_line(row["error"], max(80, MAX_ERROR - len(where))) + where
         try:
             write_curve(output, row, progress)  # before the row: a row implies its curve
         except Exception as exc:  # a curve that cannot be written must not cost the run's result
@@ -330,7 +356,10 @@ def sweep(
 
 
 def _child(connection, args) -> None:
+    import signal
+
     _die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the sweep's to handle: one line, no traceback per run
     row = run_one(*args[:5], snapshot=args[5], snapshot_every_s=args[6],
                   on_progress=lambda point: connection.send(("point", point)))
     connection.send(("row", row))
@@ -355,7 +384,6 @@ def _run_isolated(queue, workers: int, limit_of, record, failed, on_point=None) 
     hung past ``limit_of(args)`` seconds (taken when it starts) or sent nothing;
     ``on_point(args, point)`` gets the learning-curve points as they come."""
     import multiprocessing
-    from multiprocessing.connection import wait as wait_for
 
     # fork (as ProcessPoolExecutor did here before): a child starts at once, with the modules and
     # settings of this process; spawn where the platform has no fork
@@ -370,8 +398,23 @@ def _run_isolated(queue, workers: int, limit_of, record, failed, on_point=None) 
         send.close()
         running[process.sentinel] = (process, receive, args, time.monotonic(), limit)
 
-    for args in itertools.islice(queue, workers):
-        start(args)
+    try:
+        for args in itertools.islice(queue, workers):
+            start(args)
+        _drain(queue, running, start, record, failed, on_point)
+    except BaseException:  # Ctrl-C or an error of the sweep's own: no run outlives it (they ignore SIGINT)
+        for process, receive, *_ in running.values():
+            process.kill()
+            process.join()
+            receive.close()
+        raise
+
+
+def _drain(queue, running: dict, start, record, failed, on_point) -> None:
+    """:func:`_run_isolated`'s loop: collect the running runs' points and rows, fail the ones
+    that die or overrun, and start the next run as each ends, until none is left."""
+    from multiprocessing.connection import wait as wait_for
+
     while running:
         now = time.monotonic()
         deadline = min(started + limit for _, _, _, started, limit in running.values())

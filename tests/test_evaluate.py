@@ -227,7 +227,7 @@ def test_retry_failed_reruns_the_failed_runs_and_only_those(tmp_path, capsys):
     assert list(first["status"]) == ["ok", "failed"]
     marker.unlink()  # the agent is fixed
     capsys.readouterr()
-    assert main(command) == 0, "without --retry-failed nothing runs"
+    assert main(command) == 1, "without --retry-failed nothing runs, and a failed run remains: exit 1"
     assert "1 of the recorded runs failed; re-run them with --retry-failed" in capsys.readouterr().out
     assert read_results(out).set_index("seed")["status"].to_dict() == {0: "ok", 1: "failed"}
     assert main(command + ["--retry-failed"]) == 0

@@ -513,3 +513,49 @@ def test_get_env_id_refuses_what_is_not_an_id(task, obs_type, message):
     with pytest.raises(ValueError, match=message):
         ifo_bench.get_env_id(task, obs_type)
     assert ifo_bench.get_env_id("hopper", "pixels") == "IfO/Hopper-pixels-v0"
+
+
+# ---------------------------------------------------------------- messages a person can act on
+def test_an_agents_error_is_one_escaped_bounded_line_with_the_traceback_beside(tmp_path):
+    from ifo_bench.evaluate import MAX_ERROR, errors_dir, sweep
+
+    agent = _agent_module(tmp_path, "raise RuntimeError('\\x1b]0;pwned\\x07\\x1b[31m' + 'x' * 100_000)")
+    out = tmp_path / "r.csv"
+    row = sweep(agent, "quick", [(CHEAP_ENV_ID, 10, 0)], out).iloc[0]
+    assert row["status"] == "failed" and len(row["error"]) <= MAX_ERROR
+    assert "\x1b" not in row["error"] and "\n" not in row["error"] and "\\x1b]0;pwned" in row["error"]
+    (trace,) = errors_dir(out).glob("*.log")
+    assert f"(traceback: {trace.parent.name}/{trace.name} beside the results)" in row["error"]
+    text = trace.read_text()
+    assert "Traceback (most recent call last)" in text and "x" * 100_000 in text
+
+
+def test_a_rerun_that_still_finds_failed_runs_exits_non_zero(tmp_path, capsys):
+    agent = _agent_module(tmp_path, "raise RuntimeError('broken')")
+    args = ["evaluate", agent, "--tasks", CHEAP_TASK, "--seeds", "0", "--output", str(tmp_path / "r.csv")]
+    assert main(args) == 1
+    assert main(args) == 1  # nothing ran, but the run it asked for is still failed (it exited 0)
+    assert "re-run them with --retry-failed" in capsys.readouterr().out
+
+
+def test_ctrl_c_is_one_line_that_says_how_to_resume(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    agent = _agent_module(tmp_path, "time.sleep(3600)")
+    out = tmp_path / "r.csv"
+    process = subprocess.Popen([sys.executable, "-m", "ifo_bench", "evaluate", agent, "--tasks", CHEAP_TASK,
+                                "--seeds", "0", "--output", str(out)], stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while not (out.exists() and "running" in out.read_text()) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    os.killpg(process.pid, signal.SIGINT)  # what Ctrl-C in a terminal sends: the whole process group
+    output, _ = process.communicate(timeout=60)
+    assert process.returncode == 130, output
+    assert "Traceback" not in output and output.count("interrupted:") == 1
+    assert "run the same command again to resume" in " ".join(output.split())
