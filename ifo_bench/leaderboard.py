@@ -339,7 +339,7 @@ def archive_rows(leaderboard: Path, board: pd.DataFrame, retire: np.ndarray) -> 
     moving = board[retire]
     if moving.empty:
         return board
-    archive_path = Path(leaderboard).parent / "archive" / "leaderboard.csv"
+    archive_path = Path(leaderboard).parent / "archive" / Path(leaderboard).name
     archive = read_results(archive_path, strict=True)
     merged = pd.concat([archive, moving], ignore_index=True) if not archive.empty else moving
     if merged.duplicated(subset=KEY).any():
@@ -378,7 +378,8 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only:
             ``ifo-bench leaderboard`` draws the pixel reference lines from them.
         archive_old: a new version of an agent moves the record's rows of its other
             versions to ``archive/`` (without it, such a submission is refused: a table
-            shows one version of each agent).
+            shows one version of each agent). The diagnostics record keeps versions side
+            by side (its table shows each apart), so neither applies there.
         on_archive: called with a line saying what was archived.
 
     Returns:
@@ -403,7 +404,8 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only:
     if diagnostics:
         leaderboard = diagnostics_record(leaderboard)
     with exclusive(leaderboard):  # concurrent submits wait for each other; a killed one's temp file is removed
-        return _merge(results, new, leaderboard, archive_old, on_archive)
+        return _merge(results, new, leaderboard, archive_old and not diagnostics, on_archive,
+                      one_version=not diagnostics)
 
 
 def _one_version(new: pd.DataFrame, results: Path) -> None:
@@ -415,11 +417,14 @@ def _one_version(new: pd.DataFrame, results: Path) -> None:
 
 
 def _merge(results: Path, new: pd.DataFrame, leaderboard: Path, archive_old: bool,
-           on_archive: Callable[[str], None] | None) -> tuple[int, int]:
-    """Merge validated rows into the record (under its lock): see :func:`submit`."""
+           on_archive: Callable[[str], None] | None, one_version: bool) -> tuple[int, int]:
+    """Merge validated rows into the record (under its lock): see :func:`submit`. The
+    diagnostics record (``one_version=False``) keeps its versions side by side: its table
+    shows each version apart."""
     board = read_record(leaderboard)
-    _one_version(new, results)
-    if not board.empty and not new.empty:
+    if one_version:
+        _one_version(new, results)
+    if one_version and not board.empty and not new.empty:
         incoming = dict(zip(new["agent"], new["agent_version"].astype(str)))
         older = board["agent"].map(incoming).notna().to_numpy() & (
             board["agent_version"].astype(str) != board["agent"].map(incoming)).to_numpy()
@@ -433,10 +438,11 @@ def _merge(results: Path, new: pd.DataFrame, leaderboard: Path, archive_old: boo
             board = archive_rows(leaderboard, board, older)
             if on_archive is not None:
                 on_archive(f"moved {listing} to {Path(leaderboard).parent / 'archive'}")
-        codes = board.set_index(["agent", "agent_version"])["code_sha256"] if "code_sha256" in board else None
+    if not board.empty and not new.empty:
+        hashes = board.astype({"agent_version": str}).groupby(["agent", "agent_version"])["code_sha256"].agg(
+            lambda codes: set(codes.astype(str)) - {""}).to_dict()
         for i, row in new.iterrows():
-            known = set() if codes is None else set(codes.get((row["agent"], str(row["agent_version"])), pd.Series(
-                dtype=str)).astype(str)) - {""}
+            known = hashes.get((row["agent"], str(row["agent_version"])), set())
             if row["code_sha256"] and known and row["code_sha256"] not in known:
                 raise ResultsError(f"{results} row {i + 2}: {row['agent']} {row['agent_version']}'s code changed "
                                    f"(code_sha256 {row['code_sha256'][:12]} against the record's "

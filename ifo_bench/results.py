@@ -293,10 +293,6 @@ def validate(frame: pd.DataFrame, source: str, *, diagnostics: bool = False) -> 
             )
         if row["status"] != "ok":
             raise ResultsError(f"{where}: status is {row['status']!r}; only finished runs go on the leaderboard")
-        low, high = return_bounds(row["env_id"])
-        if not low <= float(row["mean_return"]) <= high:
-            raise ResultsError(f"{where}: mean_return {row['mean_return']} is outside what the task allows "
-                               f"[{low:,.0f}, {high:,.0f}] (per-step reward bounds times the episode length)")
         if int(row["env_steps"]) > protocol.budget(row["env_id"]):
             raise ResultsError(f"{where}: {row['env_steps']} env steps exceed the budget {protocol.budget(row['env_id'])}")
         for column in ("env_steps", "wall_time_s", "std_return"):
@@ -308,6 +304,10 @@ def validate(frame: pd.DataFrame, source: str, *, diagnostics: bool = False) -> 
                 f"{where}: normalized_score {row['normalized_score']} does not match its mean_return "
                 f"{row['mean_return']} under the frozen references (expected {expected:.6f})"
             )
+        low, high = return_bounds(row["env_id"])
+        if not low <= float(row["mean_return"]) <= high:
+            raise ResultsError(f"{where}: mean_return {row['mean_return']} is outside what the task allows "
+                               f"[{low:,.0f}, {high:,.0f}] (per-step reward bounds times the episode length)")
     duplicated = frame.duplicated(subset=KEY, keep=False)
     if duplicated.any():
         i = int(frame.index[np.flatnonzero(duplicated.to_numpy())[0]])

@@ -171,3 +171,22 @@ def test_evaluate_shows_one_version_and_refuses_changed_code(tmp_path, capsys):
     message = " ".join(capsys.readouterr().out.split())
     assert "made by other code" in message and "bump the agent's version" in message
     assert len(read_results(out)) == 3
+
+
+def test_the_diagnostics_record_keeps_versions_side_by_side(tmp_path, random_rows):
+    """Its table shows each version apart, so a new version of a diagnostic is added, not refused."""
+    board = tmp_path / "leaderboard.csv"
+    line = random_rows.assign(agent="rl-line", uses_env_reward=True)
+    submit(_file_of(line.assign(agent_version="1.0"), tmp_path / "a.csv", "rl-line"), board, diagnostics=True)
+    submit(_file_of(line.assign(agent_version="2.0"), tmp_path / "b.csv", "rl-line"), board, diagnostics=True)
+    assert sorted(read_results(tmp_path / "diagnostics.csv")["agent_version"].unique()) == ["1.0", "2.0"]
+
+
+def test_code_hashes_are_compared_per_version_when_the_record_holds_one_row(tmp_path, random_rows):
+    from ifo_bench.results import ResultsError
+
+    board = tmp_path / "leaderboard.csv"
+    submit(_file_of(random_rows.iloc[:1].assign(code_sha256="a" * 64), tmp_path / "a.csv", "mine"), board)
+    submit(_file_of(random_rows.iloc[1:2].assign(code_sha256="a" * 64), tmp_path / "b.csv", "mine"), board)
+    with pytest.raises(ResultsError, match="code changed"):
+        submit(_file_of(random_rows.iloc[2:].assign(code_sha256="b" * 64), tmp_path / "c.csv", "mine"), board)
