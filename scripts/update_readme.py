@@ -15,6 +15,8 @@
   curves ended (D's scores, the policy's std, the best training score), from leaderboard/curves;
 - ``variants`` (docs/results.md): each variant (gaifo-norm, gaifo-ppo, gail-ppo) at 10 demos against its base
   agent on the same seeds;
+- ``figure4`` (docs/results.md): Figure 4 against the paper: the pixel-RL line, GAIfO, BCO and TCN on the pixel
+  tasks at 10 demos and issue 25's targets, from the record and the diagnostics record;
 - ``diagnostics`` (docs/results.md): leaderboard/diagnostics.csv (runs that are not leaderboard rows: the
   env-reward diagnostic, the ``long`` protocol), per agent, protocol, budget and task.
 """
@@ -244,13 +246,53 @@ def variants_table() -> str:
     return "\n".join(lines)
 
 
+def figure4_table() -> str:
+    """Figure 4 against the paper (issue 25's targets), from the record: per pixel task, the
+    pixel-RL line (TRPO on frames with the task's reward: the diagnostics record's newest
+    ``rl-env-reward`` on the ``pixels`` protocol) and GAIfO, BCO and TCN at 10 demos."""
+    from ifo_bench.leaderboard import REFERENCE_LINE_AGENT, diagnostics_record, read_record
+    from ifo_bench.results import read_results
+
+    board = read_record(BOARD).query("status == 'ok' and obs_type == 'pixels' and n_demos == 10")
+    line = read_results(diagnostics_record(BOARD)).query(
+        f"status == 'ok' and obs_type == 'pixels' and agent == '{REFERENCE_LINE_AGENT}' and protocol == 'pixels'")
+    if not line.empty:
+        newest = max(line["agent_version"], key=lambda v: [int(p) if p.isdigit() else p for p in v.split(".")])
+        line = line[line["agent_version"] == newest]
+
+    def cell(rows, task):
+        scores = rows[rows["task"] == task].sort_values("seed")["normalized_score"]
+        if scores.empty:
+            return None, None, "not run"
+        std = float(scores.std()) if len(scores) > 1 else 0.0
+        return float(scores.mean()), std, f"{scores.mean():.2f} ± {std:.2f} ({len(scores)}): {_per_seed(scores)}"
+
+    def verdict(ok_: bool | None) -> str:
+        return "not run" if ok_ is None else ("met" if ok_ else "**missed**")
+
+    lines = ["| task | pixel-RL line (seeds) | GAIfO, 10 demos | BCO | TCN | line ≥ 0.3 | GAIfO ≥ line − std "
+             "| GAIfO above BCO and TCN |", "|---|---|---|---|---|---|---|---|"]
+    for task in ifo_bench.TASKS:
+        rl, rl_std, rl_text = cell(line, task)
+        gaifo, _, gaifo_text = cell(board[board["agent"] == "gaifo"], task)
+        below = [cell(board[board["agent"] == agent], task) for agent in ("bco", "tcn")]
+        above_ok = None if gaifo is None or any(b[0] is None for b in below) else all(gaifo > b[0] for b in below)
+        lines.append(f"| {task} | {rl_text} | {gaifo_text} | {below[0][2]} | {below[1][2]} | "
+                     f"{verdict(None if rl is None else rl >= 0.3)} | "
+                     f"{verdict(None if None in (rl, gaifo) else gaifo >= rl - rl_std)} | {verdict(above_ok)} |")
+    return ("\n".join(lines) + "\n\nMade by `python scripts/update_readme.py` from `leaderboard/leaderboard.csv` (GAIfO, "
+            "BCO, TCN on the `pixels` protocol) and `leaderboard/diagnostics.csv` (the line): mean ± std (seeds): per "
+            "seed. The figure: `leaderboard/figure4_pixels.png` (`ifo-bench leaderboard`).")
+
+
 #: Which page holds which generated block.
 BLOCKS = {
     README: (("leaderboard", leaderboard_table),),
     ROOT / "docs" / "experts-and-demos.md": (("references", references_table),),
     ROOT / "docs" / "results.md": (("targets", targets_table), ("per_seed", per_seed_table), ("failure_modes", failure_modes_table),
                                    ("variants", variants_table),
-                                   ("efficiency", efficiency_table), ("diagnostics", diagnostics_table)),
+                                   ("efficiency", efficiency_table), ("diagnostics", diagnostics_table),
+                                   ("figure4", figure4_table)),
 }
 
 
