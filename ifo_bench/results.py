@@ -261,6 +261,9 @@ def validate(frame: pd.DataFrame, source: str, *, diagnostics: bool = False) -> 
             raise ResultsError(f"{source} row {i + 2}: {exc}") from None
         if row["env_id"] not in ENV_IDS:
             raise ResultsError(f"{where}: unknown task {row['env_id']!r}")
+        if str(row["git_commit"]).endswith("-dirty"):
+            raise ResultsError(f"{where}: it was made from a checkout with uncommitted changes to ifo_bench/ or "
+                               f"agents/ ({row['git_commit']}), so no commit reproduces it; commit them and run it again")
         for column in FREE_TEXT:
             problem = text_problem(str(row[column]))
             if problem:

@@ -40,3 +40,15 @@ def make_env():
     yield make
     for env in made:
         env.close()
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _rows_name_a_clean_tree():
+    """Rows made by tests name HEAD as if the checkout were clean: submit refuses rows of a
+    dirty tree, and no test's outcome may depend on uncommitted work in the checkout it runs in."""
+    from ifo_bench import evaluate
+
+    real = evaluate._git_commit
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(evaluate, "_git_commit", lambda: real().removesuffix("-dirty"))
+        yield

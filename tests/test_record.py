@@ -190,3 +190,11 @@ def test_code_hashes_are_compared_per_version_when_the_record_holds_one_row(tmp_
     submit(_file_of(random_rows.iloc[1:2].assign(code_sha256="a" * 64), tmp_path / "b.csv", "mine"), board)
     with pytest.raises(ResultsError, match="code changed"):
         submit(_file_of(random_rows.iloc[2:].assign(code_sha256="b" * 64), tmp_path / "c.csv", "mine"), board)
+
+
+def test_a_row_from_a_dirty_tree_is_refused(tmp_path, random_rows):
+    from ifo_bench.results import ResultsError
+
+    dirty = random_rows.assign(git_commit="25d3a48ad12ff0c48df63904d265aff11289faa2-dirty")
+    with pytest.raises(ResultsError, match="uncommitted changes to ifo_bench/ or agents/ .* commit them and run it again"):
+        submit(_file_of(dirty, tmp_path / "r.csv", "mine"), tmp_path / "leaderboard.csv")
