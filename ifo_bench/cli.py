@@ -326,6 +326,48 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 1 if failed or still_failed else 0
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifo_bench.reproduce import choose_rows, load_rows, reproduce, summary
+    from ifo_bench.results import ResultsError
+
+    source = Path(args.results) if args.results else _leaderboard_file(None)
+    if source is None:
+        return 2
+    try:
+        frame = load_rows(source)
+    except ResultsError as exc:
+        console.print(f"[red]{escape(str(exc))}[/red]")
+        return 2
+    repo = Path(subprocess_output(["git", "rev-parse", "--show-toplevel"]) or ".")
+    rows = choose_rows(frame, args.agents, args.sample, args.seed)
+    console.print(f"re-running {len(rows)} of the {len(frame)} rows of {source} at their commits (in worktrees of {repo})")
+    table = Table(title=f"ifo-bench reproduce {source}")
+    for column in ("agent", "version", "task", "obs", "demos", "seed", "commit", "recorded", "now", "verdict"):
+        table.add_column(column)
+    results = reproduce(frame, rows, repo, timeout_s=args.timeout)
+    for r in results:
+        row = r.row
+        table.add_row(row["agent"], str(row["agent_version"]), row["task"], row["obs_type"], str(row["n_demos"]),
+                      str(row["seed"]), str(row["git_commit"])[:8], f"{row['normalized_score']:.4f}",
+                      "-" if r.new_score is None else f"{r.new_score:.4f}", escape(r.verdict))
+    console.print(table)
+    counts = summary(results)
+    console.print(", ".join(f"{n} {kind}" for kind, n in counts.items() if n) or "no rows")
+    return 1 if counts["OUTSIDE"] or counts["DIFFERENT"] or counts["could not run"] else 0
+
+
+def subprocess_output(command: list[str]) -> str:
+    """A command's stripped output, or '' if it fails."""
+    import subprocess
+
+    try:
+        return subprocess.run(command, capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
 def _record_refusal(output) -> str | None:
     """Why ``evaluate`` may not write its results to ``output`` (``None``: it may): the record
     and everything in the leaderboard's folder change only through ``ifo-bench submit``, and
@@ -508,6 +550,14 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--no-snapshots", dest="snapshot_minutes", action="store_const", const=None,
                           help="take no mid-run snapshots (a killed run starts again from step 0)")
     evaluate.set_defaults(func=cmd_evaluate)
+
+    again = sub.add_parser("reproduce", help="re-run recorded rows at their commits and compare the scores")
+    again.add_argument("results", nargs="?", help="a results CSV or the record (default: the checkout's leaderboard)")
+    again.add_argument("--agents", nargs="+", metavar="AGENT", help="only these agents' rows")
+    again.add_argument("--sample", type=int, metavar="N", help="a random sample of N rows (drawn with --seed)")
+    again.add_argument("--seed", type=int, default=0, help="the sample's seed (default 0)")
+    again.add_argument("--timeout", type=float, metavar="SECONDS", help="give up on a row after this long")
+    again.set_defaults(func=cmd_reproduce)
 
     board = sub.add_parser("leaderboard", help="print the leaderboard and write its tables and plots")
     board.add_argument("--leaderboard", "--file", dest="leaderboard", metavar="CSV",

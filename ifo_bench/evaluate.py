@@ -58,7 +58,12 @@ def _git_commit() -> str:
 
 
 def _machine() -> str:
-    return f"{platform.node()} ({platform.system()} {platform.machine()}, {os.cpu_count()} CPUs)"
+    """``host (Linux x86_64, CPU MODEL, N CPUs)``: the CPU model tells whether a re-run can
+    repeat a row bit for bit (``ifo-bench reproduce``)."""
+    from ifo_bench.demos import cpu_kind
+
+    model = " ".join(cpu_kind()["model"].replace(",", " ").split()) or "unknown CPU"
+    return f"{platform.node()} ({platform.system()} {platform.machine()}, {model}, {os.cpu_count()} CPUs)"
 
 
 def _seed_everything(seed: int) -> None:

@@ -9,6 +9,7 @@ else's) are left alone. Both files are rewritten atomically, the archive first::
 
     python scripts/retire_versions.py            # then: ifo-bench leaderboard
     python scripts/retire_versions.py --dry-run
+    python scripts/retire_versions.py --dirty    # rows made from a dirty tree, before their clean re-runs are submitted
 """
 
 from __future__ import annotations
@@ -30,16 +31,25 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--leaderboard", type=Path, default=None, help="the record (default: the checkout's)")
     parser.add_argument("--dry-run", action="store_true", help="say what would move, change nothing")
+    parser.add_argument("--dirty", action="store_true",
+                        help="retire the rows made from a tree with uncommitted changes (git_commit ends in -dirty) "
+                             "instead, to be replaced by clean re-runs")
     args = parser.parse_args()
     board_path = args.leaderboard or find_leaderboard()
     if board_path is None:
         raise SystemExit("no leaderboard found; pass --leaderboard")
     board = read_record(board_path)
-    versions = current_versions(board["agent"].unique())
-    retired = board.apply(lambda r: r["agent"] in versions and r["agent_version"] != versions[r["agent"]], axis=1)
+    if args.dirty:
+        retired = board["git_commit"].astype(str).str.endswith("-dirty")
+        why = {key: "made from a dirty tree" for key in board[retired].groupby(["agent", "agent_version"]).groups}
+    else:
+        versions = current_versions(board["agent"].unique())
+        retired = board.apply(lambda r: r["agent"] in versions and r["agent_version"] != versions[r["agent"]], axis=1)
+        why = {(agent, version): f"current version {versions[agent]}" for agent, version in
+               board[retired].groupby(["agent", "agent_version"]).groups}
     moving = board[retired]
     for (agent, version), rows in moving.groupby(["agent", "agent_version"]):
-        print(f"{agent} {version}: {len(rows)} rows retire (current version {versions[agent]})")
+        print(f"{agent} {version}: {len(rows)} rows retire ({why[(agent, version)]})")
     if moving.empty or args.dry_run:
         return 0
     archive_rows(board_path, board, retired.to_numpy())

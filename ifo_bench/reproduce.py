@@ -1,0 +1,153 @@
+"""Re-running recorded rows from their commit, and judging how far each score moved.
+
+``ifo-bench reproduce FILE`` takes rows of a results file or the record (all, some agents',
+or a random sample), and re-runs each in a clean checkout of the commit it records (a git
+worktree, removed afterwards), with its agent, protocol, task, demo count and seed, through
+``ifo-bench evaluate`` there. Each new score is compared with the recorded one: on the same
+CPU kind (the row's ``machine`` names it) a run must repeat bit for bit; on another, float
+rounding differs (docs/experts-and-demos.md, "What is exact where") and the difference is
+judged against the seed-to-seed spread of the same agent, task and demo count.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from ifo_bench.results import KEY, ResultsError, read_results
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    """One row re-run: the recorded and the new score and the verdict."""
+
+    row: dict
+    new_score: float | None
+    verdict: str  # "exact", "within the seed spread", "OUTSIDE the seed spread", "could not run: ..."
+
+    @property
+    def difference(self) -> float | None:
+        return None if self.new_score is None else self.new_score - float(self.row["normalized_score"])
+
+
+def choose_rows(frame: pd.DataFrame, agents: list[str] | None = None, sample: int | None = None,
+                seed: int = 0) -> pd.DataFrame:
+    """The finished rows to re-run: those of ``agents`` (default all), ``sample`` of them at
+    random (drawn with ``seed``) if given."""
+    rows = frame[frame["status"] == "ok"]
+    if agents:
+        rows = rows[rows["agent"].isin(agents)]
+    if sample is not None and sample < len(rows):
+        rows = rows.sample(n=sample, random_state=seed)
+    return rows
+
+
+def seed_spread(frame: pd.DataFrame, row: dict) -> float:
+    """The std of the normalized score over the seeds of the row's agent, version, task and
+    demo count in ``frame`` (0 with fewer than two seeds)."""
+    same = frame[(frame["status"] == "ok") & (frame["agent"] == row["agent"]) &
+                 (frame["agent_version"].astype(str) == str(row["agent_version"])) &
+                 (frame["env_id"] == row["env_id"]) & (frame["n_demos"] == row["n_demos"])]
+    return float(same["normalized_score"].std()) if len(same) > 1 else 0.0
+
+
+def cpu_kind_of(machine: str) -> str:
+    """The CPU model in a row's ``machine`` (``host (Linux x86_64, MODEL, N CPUs)``; '' for
+    rows from before it was recorded there)."""
+    if " (" not in machine or not machine.endswith(" CPUs)"):
+        return ""
+    inner = machine[machine.index(" (") + 2: -1].rsplit(", ", 1)[0]  # less ", N CPUs"
+    return inner.split(", ", 1)[1] if ", " in inner else ""
+
+
+def _checkout(repo: Path, commit: str, folder: Path) -> Path:
+    tree = folder / f"checkout-{commit[:12]}"
+    if not tree.exists():
+        subprocess.run(["git", "-C", str(repo), "worktree", "add", "--detach", str(tree), commit], check=True,
+                       capture_output=True, text=True)
+        (tree / "ifo_bench_agents").symlink_to("agents")  # the reference agents' package name
+    return tree
+
+
+def reproduce(frame: pd.DataFrame, rows: pd.DataFrame, repo: Path, *, timeout_s: float | None = None) -> list[Reproduction]:
+    """Re-run ``rows`` (of ``frame``, whose seeds give each row's spread) at their commits in
+    worktrees of the git repository ``repo``; returns one :class:`Reproduction` per row."""
+    from ifo_bench.evaluate import _machine
+
+    here = cpu_kind_of(_machine())
+    out: list[Reproduction] = []
+    with tempfile.TemporaryDirectory(prefix="ifo-bench-reproduce-") as folder:
+        folder = Path(folder)
+        try:
+            for row in rows.to_dict("records"):
+                commit = str(row["git_commit"])
+                if not commit or commit.endswith("-dirty"):
+                    out.append(Reproduction(row, None, f"could not run: no clean commit recorded ({commit or 'none'})"))
+                    continue
+                try:
+                    tree = _checkout(repo, commit, folder)
+                except subprocess.CalledProcessError as exc:
+                    out.append(Reproduction(row, None, f"could not run: git worktree failed ({exc.stderr.strip()[:120]})"))
+                    continue
+                results = folder / f"{len(out)}.csv"
+                command = [sys.executable, "-m", "ifo_bench", "evaluate", row["agent"], "--protocol", row["protocol"],
+                           "--tasks", row["task"], "--obs", row["obs_type"], "--demos", str(row["n_demos"]),
+                           "--seeds", str(row["seed"]), "--output", str(results)]  # options every commit's CLI has
+                env = {**os.environ, "PYTHONPATH": str(tree)}
+                try:
+                    done = subprocess.run(command, cwd=tree, env=env, capture_output=True, text=True, timeout=timeout_s)
+                except subprocess.TimeoutExpired:
+                    out.append(Reproduction(row, None, f"could not run: over {timeout_s:.0f} s"))
+                    continue
+                new = read_results(results) if results.exists() else pd.DataFrame()
+                key = tuple(str(row[k]) for k in KEY)
+                match = new[[tuple(str(r[k]) for k in KEY) == key for r in new.to_dict("records")]] if len(new) else new
+                if match.empty or match.iloc[0]["status"] != "ok":
+                    last = (done.stdout + done.stderr).strip().splitlines()[-1:] or ["no output"]
+                    why = match.iloc[0]["error"] if len(match) else f"the run wrote no row ({last[0][:120]})"
+                    out.append(Reproduction(row, None, f"could not run: {str(why)[:160]}"))
+                    continue
+                score = float(match.iloc[0]["normalized_score"])
+                out.append(Reproduction(row, score, _verdict(row, score, seed_spread(frame, row), here)))
+        finally:
+            for tree in folder.glob("checkout-*"):
+                subprocess.run(["git", "-C", str(repo), "worktree", "remove", "--force", str(tree)], capture_output=True)
+            shutil.rmtree(folder, ignore_errors=True)
+    return out
+
+
+def _verdict(row: dict, score: float, spread: float, here: str) -> str:
+    recorded = float(row["normalized_score"])
+    if score == recorded:
+        return "exact"
+    same_cpu = bool(here) and cpu_kind_of(str(row["machine"])) == here
+    if same_cpu:
+        return f"DIFFERENT on the same CPU kind ({score - recorded:+.4f}): should repeat bit for bit"
+    inside = abs(score - recorded) <= max(spread, 1e-9)
+    return (f"{'within' if inside else 'OUTSIDE'} the seed spread ({score - recorded:+.3f} against "
+            f"{spread:.3f}; another CPU kind)")
+
+
+def load_rows(path: Path) -> pd.DataFrame:
+    """A results file or record, read strictly."""
+    try:
+        return read_results(path, strict=True)
+    except ResultsError:
+        raise
+    except OSError as exc:
+        raise ResultsError(f"cannot read {path}: {exc.strerror}") from None
+
+
+def summary(reproductions: list[Reproduction]) -> dict[str, int]:
+    """How many rows got each kind of verdict."""
+    kinds = ["exact", "within", "OUTSIDE", "DIFFERENT", "could not run"]
+    return {k: sum(r.verdict.startswith(k) for r in reproductions) for k in kinds}
+
+
