@@ -364,11 +364,54 @@ def _child(connection, args) -> None:
     import signal
 
     _die_with_parent()
+    _adopt_orphans()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the sweep's to handle: one line, no traceback per run
     row = run_one(*args[:5], snapshot=args[5], snapshot_every_s=args[6],
                   on_progress=lambda point: connection.send(("point", point)))
     connection.send(("row", row))
     connection.close()
+    # The run ends here, whatever the agent left behind: processes it started (in a session of
+    # their own too) are killed, and the process exits without waiting for the agent's threads.
+    _end_descendants()
+    os._exit(0)
+
+
+def _adopt_orphans() -> None:
+    """Linux: make this run's process the reaper of its orphaned descendants (a child that
+    double-forks or starts a session of its own stays below it), so that they can be ended
+    with the run; elsewhere a no-op."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(36, 1)  # PR_SET_CHILD_SUBREAPER
+    except (OSError, AttributeError):
+        pass
+
+
+def _end_descendants() -> None:
+    """SIGKILL every process below this one (read from /proc; elsewhere nothing to read)."""
+    import signal
+
+    parents = {}
+    try:
+        entries = [e for e in os.listdir("/proc") if e.isdigit()]
+    except OSError:
+        return
+    for entry in entries:
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                parents[int(entry)] = int(f.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+    below, frontier = set(), {os.getpid()}
+    while frontier:
+        frontier = {pid for pid, parent in parents.items() if parent in frontier and pid not in below}
+        below |= frontier
+    for pid in below:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
 
 
 def _die_with_parent() -> None:

@@ -559,3 +559,32 @@ def test_ctrl_c_is_one_line_that_says_how_to_resume(tmp_path):
     assert process.returncode == 130, output
     assert "Traceback" not in output and output.count("interrupted:") == 1
     assert "run the same command again to resume" in " ".join(output.split())
+
+
+def test_a_run_ends_with_its_threads_and_every_process_it_started(tmp_path):
+    """A train that left 200 non-daemon threads made evaluate never exit; a child started with
+    start_new_session=True outlived the sweep."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    pid_file = tmp_path / "child.pid"
+    agent = _agent_module(tmp_path, (
+        "import subprocess, sys, threading; "
+        "[threading.Thread(target=time.sleep, args=(3600,)).start() for _ in range(200)]; "
+        "child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(3600)'], start_new_session=True); "
+        f"open({str(pid_file)!r}, 'w').write(str(child.pid))"))
+    started = time.monotonic()
+    done = subprocess.run([sys.executable, "-m", "ifo_bench", "evaluate", agent, "--tasks", CHEAP_TASK, "--seeds", "0",
+                           "--output", str(tmp_path / "r.csv")], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    assert time.monotonic() - started < 100
+    pid = int(pid_file.read_text())
+    time.sleep(0.5)
+    try:
+        os.kill(pid, 0)
+        alive = open(f"/proc/{pid}/stat").read().split()[2] != "Z"
+    except (ProcessLookupError, FileNotFoundError):
+        alive = False
+    assert not alive, "the run's child in a session of its own outlived it"
