@@ -88,14 +88,14 @@ def test_the_numbers_shown_are_the_records(browser, board):
     ok = frame[frame["status"] == "ok"]
     shown = browser.execute_script(
         "return Array.from(document.querySelectorAll('table.runs tbody tr')).map(r => "
-        "[r.dataset.agent, r.dataset.rowTask, r.children[3].textContent, r.children[4].textContent, "
-        "r.children[5].dataset.value, r.children[5].textContent])"
+        "[r.closest('section').dataset.obs, r.dataset.agent, r.dataset.rowTask, r.children[3].textContent, "
+        "r.children[4].textContent, r.children[5].dataset.value, r.children[5].textContent])"
     )
     assert len(shown) == len(ok)
-    record = {(r["agent"], r["task"], int(r["n_demos"]), int(r["seed"])): r["normalized_score"]
-              for r in ok.to_dict("records")}
-    for agent, task, n_demos, seed, exact, text in shown:
-        score = record[(agent, task, int(n_demos), int(seed))]
+    record = {(r["obs_type"], r["agent"], r["task"], int(r["n_demos"]), int(r["seed"])): r["normalized_score"]
+              for r in ok.to_dict("records")}  # a task's state and pixel runs share agent, demos and seed
+    for obs_type, agent, task, n_demos, seed, exact, text in shown:
+        score = record[(obs_type, agent, task, int(n_demos), int(seed))]
         assert float(exact) == score and text == f"{score:,.3f}"
     # the per-task means in the score tables are those of per_task.csv
     section = _section(browser)
