@@ -39,7 +39,10 @@ case "${1:-}" in
     rm -rf "$saved"
     mkdir -p "$saved"
     shopt -s nullglob
-    for path in results/pixels-*.curves results/pixels-*.snapshots; do cp -r "$path" "$saved"/; done
+    for path in results/pixels-*.curves; do cp -r "$path" "$saved"/; done
+    for path in results/pixels-*.snapshots/*.snapshot; do  # the newest of each run (the one before it stays here)
+      mkdir -p "$saved/$(basename "$(dirname "$path")")" && cp "$path" "$saved/$(basename "$(dirname "$path")")"/
+    done
     for csv in results/pixels-*.csv; do
       python - "$csv" "$saved/$(basename "$csv")" <<'EOF'
 import sys
