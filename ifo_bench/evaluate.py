@@ -260,7 +260,7 @@ def sweep(
         backend: ``"local"`` or ``"ray"``.
         address: the Ray cluster (``backend="ray"``; default: start a local one).
         on_row: called with each finished row.
-        time_limit_s: a run's wall-clock limit (local backend).
+        time_limit_s: a run's wall-clock limit (default: the protocol's).
         on_progress: called with ``((env_id, n_demos, seed), point)`` per curve point.
         snapshot_every_s: the least wall time between two snapshots of a run (``None``: no
             snapshots); a run interrupted after one resumes from it (:mod:`ifo_bench.snapshot`).
@@ -272,7 +272,8 @@ def sweep(
     after ``time_limit_s`` (default: the protocol's :meth:`~ifo_bench.protocol.Protocol.time_limit_s`);
     a run that crashes its process (``os._exit``, a segfault, the OOM killer), hangs or
     overruns becomes a ``failed`` row saying so, and the sweep goes on.
-    ``backend="ray"`` sends each run to a Ray cluster (``address``, default: a local one).
+    ``backend="ray"`` sends each run to a Ray cluster (``address``, default: a local one),
+    where a run that crashes its worker or overruns becomes a ``failed`` row in the same way.
     Results do not depend on the backend: each run is a pure function of its arguments.
     Each run is claimed in ``output`` just before it starts (:func:`claim_run`), so that
     processes sharing ``output`` split the runs between them instead of repeating them.
@@ -336,7 +337,15 @@ def sweep(
             on_row(row)
 
     if backend == "ray":
-        _sweep_ray(list(claimed(runs)), address, record)
+        protocol = get_protocol(protocol_name)
+
+        def ray_failed(args, error: str, started: float) -> dict:
+            row = _base_row(agent.name, str(agent.version), *args[1:5])
+            return {**row, **agent_flags(agent), "code_sha256": code, "status": "failed", "error": one_line(error),
+                    "wall_time_s": round(time.monotonic() - started, 2)}
+
+        _sweep_ray(list(claimed(runs)), address, record, ray_failed,
+                   lambda args: (time_limit_s or protocol.time_limit_s(args[2])) - earlier_wall_time(args))
     else:
         protocol = get_protocol(protocol_name)
 
@@ -500,7 +509,10 @@ def _drain(queue, running: dict, start, record, failed, on_point) -> None:
                 start(args)
 
 
-def _sweep_ray(args, address, record) -> None:
+def _sweep_ray(args, address, record, failed, limit_of) -> None:
+    """Each run as a Ray task; a task whose worker dies (SIGKILL, ``os._exit``, the OOM
+    killer) or that overruns ``limit_of(args)`` becomes ``failed(args, why, started)``, like
+    a local run, and the sweep goes on."""
     try:
         import ray
     except ImportError:
@@ -509,12 +521,33 @@ def _sweep_ray(args, address, record) -> None:
     if started_here:
         ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
     try:
-        remote = ray.remote(num_cpus=1)(run_one)
-        pending = [remote.remote(*a[:5], snapshot=a[5], snapshot_every_s=a[6]) for a in args]
+        remote = ray.remote(num_cpus=1, max_retries=0)(run_one)
+        queue, pending = iter(args), {}
+
+        def submit_next() -> None:
+            for a in itertools.islice(queue, 1):
+                pending[remote.remote(*a[:5], snapshot=a[5], snapshot_every_s=a[6])] = (a, time.monotonic(), limit_of(a))
+
+        # as many runs at a time as the cluster has CPUs, so that a run's clock starts when it does
+        for _ in range(max(1, int(ray.cluster_resources().get("CPU", 1)))):
+            submit_next()
         while pending:
-            done, pending = ray.wait(pending, num_returns=1)
+            deadline = min(started + limit for _, started, limit in pending.values())
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=max(0.0, deadline - time.monotonic()))
             for ref in done:
-                record(ray.get(ref))
+                a, started, _ = pending.pop(ref)
+                try:
+                    record(ray.get(ref))
+                except ray.exceptions.RayError as exc:  # the run's worker died; the task raised nothing itself
+                    record(failed(a, f"the run's Ray worker ended without a result ({type(exc).__name__})", started))
+                submit_next()
+            for ref, (a, started, limit) in list(pending.items()):
+                if time.monotonic() - started >= limit:
+                    ray.cancel(ref, force=True)
+                    del pending[ref]
+                    record(failed(a, f"timed out after {limit:.0f} s (the run's wall-clock limit, less its earlier "
+                                     "segments' if it resumed; raise it with --time-limit)", started))
+                    submit_next()
     finally:
         if started_here:
             ray.shutdown()

@@ -368,3 +368,41 @@ def test_each_run_is_evaluated_on_its_own_seeds_episodes():
     assert rows[0]["mean_return"] != rows[1]["mean_return"], "two seeds, two sets of evaluation episodes"
     expected = policy_returns(TASK, ifo_bench.load_expert(TASK), protocol.eval_seeds(1))
     assert rows[1]["mean_return"] == pytest.approx(sum(expected) / len(expected))
+
+
+@pytest.mark.slow
+def test_the_ray_backend_isolates_runs_like_the_local_one(tmp_path):
+    """A run that SIGKILLs itself, one that calls os._exit and one that hangs become failed rows;
+    the sweep goes on, finishes the healthy run and leaves no claim (it ended with a
+    WorkerCrashedError traceback and a 'running' claim)."""
+    ray = pytest.importorskip("ray")
+    agent = write_agent(tmp_path, """
+        import os, signal, time
+        import numpy as np
+
+        class Fragile:
+            name = "fragile"
+            version = "0"
+
+            def train(self, context):
+                fragile = context.task == "InvertedDoublePendulum"
+                if fragile and context.seed == 0:
+                    os.kill(os.getpid(), signal.SIGKILL)
+                if fragile and context.seed == 1:
+                    os._exit(3)
+                if fragile and context.seed == 2:
+                    time.sleep(3600)
+                return lambda obs: np.zeros(1, dtype=np.float32)
+        """, name="fragile")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        runs = [(TASK, 10, s) for s in (0, 1, 2)] + [("IfO/InvertedPendulumSwingup-v0", 10, 0)]
+        frame = sweep(str(agent), "quick", runs, tmp_path / "r.csv", backend="ray", time_limit_s=150)
+    finally:
+        ray.shutdown()
+    status = {(r["env_id"], r["seed"]): (r["status"], r["error"]) for r in frame.to_dict("records")}
+    assert status[(TASK, 0)][0] == status[(TASK, 1)][0] == "failed"
+    assert "Ray worker ended without a result" in status[(TASK, 0)][1]
+    assert status[(TASK, 2)][0] == "failed" and "timed out after 150 s" in status[(TASK, 2)][1]
+    assert status[("IfO/InvertedPendulumSwingup-v0", 0)][0] == "ok"
+    assert not (frame["status"] == "running").any()
