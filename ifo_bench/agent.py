@@ -205,6 +205,10 @@ class TrainContext:
         set_global_rng_states(harness["rng"])
         self._last_snapshot = time.perf_counter()
         self.logger.info("resumed from %s at %d env steps (resume %d)", snapshots.path.name, self.steps_used, self.resumes)
+        written_on = (snapshots.header or {}).get("counters", {}).get("cpu")
+        if written_on and written_on != _cpu_model():
+            self.logger.warning("resumed on another CPU (%s; the snapshot's: %s): the run is valid, but it will not repeat "
+                                "bit for bit on either machine", _cpu_model(), written_on)
         return agent_state
 
     def checkpoint(self, state: Callable[[], Any]) -> bool:
@@ -223,7 +227,7 @@ class TrainContext:
                    "progress": [dict(point) for point in self.progress], "resumes": self.resumes,
                    "rng": global_rng_states()}
         counters = {"steps_used": self.steps_used, "train_wall_time_s": round(train_wall, 3), "resumes": self.resumes,
-                    "points": len(self.progress)}
+                    "points": len(self.progress), "cpu": _cpu_model()}
         snapshots.save(counters, harness, state())
         self._last_snapshot = time.perf_counter()
         return True
@@ -242,6 +246,13 @@ class TrainContext:
                 "this agent did not declare uses_expert_actions = True; IfO agents get state-only demos"
             )
         return load_demos(self.env_id, n=len(self.demos), with_actions=True)
+
+
+def _cpu_model() -> str:
+    from ifo_bench.demos import cpu_kind
+
+    kind = cpu_kind()
+    return f"{kind['model'] or kind['vendor']} ({kind['torch_cpu_capability']})"
 
 
 @runtime_checkable

@@ -307,3 +307,27 @@ def test_the_time_limit_counts_every_segment(tmp_path, monkeypatch):
     row = frame.iloc[0]
     assert row["status"] == "failed" and "timed out after 1 s" in row["error"], row["error"]
     assert time.monotonic() - started < 4.0
+
+
+def test_a_resume_on_another_cpu_says_so(tmp_path, monkeypatch, caplog):
+    """A snapshot records the CPU that wrote it; resuming elsewhere is allowed but logged."""
+    import logging
+
+    from ifo_bench import agent as agent_module
+    from ifo_bench.agent import TrainContext
+    from ifo_bench.snapshot import RunSnapshots
+
+    env_id = "IfO/InvertedDoublePendulum-v0"
+    snapshots = RunSnapshots(tmp_path / "r.snapshot", IDENTITY, every_s=0.0)
+    context = TrainContext(env_id=env_id, task="InvertedDoublePendulum", obs_type="state", demos=[], seed=0,
+                           budget=100, logger=logging.getLogger("test"), _snapshots=snapshots)
+    context.make_env().reset(seed=0)
+    assert context.checkpoint(lambda: {"x": 1})
+    monkeypatch.setattr(agent_module, "_cpu_model", lambda: "Another CPU (AVX512)")
+    again = TrainContext(env_id=env_id, task="InvertedDoublePendulum", obs_type="state", demos=[], seed=0, budget=100,
+                         logger=logging.getLogger("test"),
+                         _snapshots=RunSnapshots(tmp_path / "r.snapshot", IDENTITY, every_s=0.0))
+    again.make_env()
+    with caplog.at_level(logging.WARNING, logger="test"):
+        assert again.restore_snapshot() == {"x": 1}
+    assert "resumed on another CPU (Another CPU (AVX512)" in caplog.text
