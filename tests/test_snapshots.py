@@ -178,6 +178,16 @@ def _sweep_in_child(agent: str, env_id: str, out: Path, **kwargs) -> multiproces
     return process
 
 
+def _snapshot_counter(out: Path, name: str) -> float:
+    """A counter of the newest snapshot in a results file's snapshot folder (0: none yet)."""
+    for path in (out.parent / f"{out.stem}.snapshots").glob("*.snapshot"):
+        try:
+            return float(json.loads(path.read_bytes()[len(MAGIC):].partition(b"\n")[0])["counters"][name])
+        except (OSError, ValueError, KeyError):
+            return 0.0
+    return 0.0
+
+
 def _snapshot_steps(out: Path) -> int:
     """The step count of the newest snapshot in a results file's snapshot folder (0: none yet)."""
     for path in (out.parent / f"{out.stem}.snapshots").glob("*.snapshot"):
@@ -295,18 +305,19 @@ def test_the_time_limit_counts_every_segment(tmp_path, monkeypatch):
     path.write_text(HOSTILE.replace("{SLEEP}", "__import__('time').sleep(3 if state is None else 3600)"))
     out = tmp_path / "r.csv"
     process = _sweep_in_child(str(path), "IfO/InvertedDoublePendulum-v0", out)
-    deadline = time.monotonic() + 60
-    while _snapshot_steps(out) == 0 and time.monotonic() < deadline:
-        time.sleep(0.05)
-    time.sleep(3.5)  # the second snapshot, after the 3 s sleep, is the resume point
+    deadline = time.monotonic() + 120
+    while _snapshot_counter(out, "train_wall_time_s") < 3 and time.monotonic() < deadline:
+        time.sleep(0.05)  # the second snapshot, after the 3 s sleep, is the resume point
     os.kill(process.pid, signal.SIGKILL)
     process.join()
+    used = _snapshot_counter(out, "train_wall_time_s")
     started = time.monotonic()
     frame = sweep(str(path), "quick", [("IfO/InvertedDoublePendulum-v0", 10, 0)], out, time_limit_s=4.5,
                   snapshot_every_s=0.0)
     row = frame.iloc[0]
-    assert row["status"] == "failed" and "timed out after 1 s" in row["error"], row["error"]
-    assert time.monotonic() - started < 4.0
+    assert 3 <= used < 4.5, used
+    assert row["status"] == "failed" and f"timed out after {4.5 - used:.0f} s" in row["error"], row["error"]
+    assert time.monotonic() - started < 4.5 - 0.5
 
 
 def test_a_resume_on_another_cpu_says_so(tmp_path, monkeypatch, caplog):
