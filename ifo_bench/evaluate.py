@@ -96,9 +96,11 @@ def agent_flags(agent: Agent) -> dict[str, bool]:
             "uses_env_reward": bool(getattr(agent, "uses_env_reward", False))}
 
 
-def run_identity(agent: Agent, protocol_name: str, env_id: str, n_demos: int, seed: int, git_commit: str) -> RunIdentity:
-    """What a snapshot of this run must match: the agent's code and the run's settings."""
-    return RunIdentity(agent.name, str(agent.version), code_sha256(agent), git_commit, protocol_name, env_id,
+def run_identity(agent: Agent, protocol_name: str, env_id: str, n_demos: int, seed: int, git_commit: str,
+                 code: str | None = None) -> RunIdentity:
+    """What a snapshot of this run must match: the agent's code (``code``: its
+    :func:`code_sha256`, if already computed) and the run's settings."""
+    return RunIdentity(agent.name, str(agent.version), code or code_sha256(agent), git_commit, protocol_name, env_id,
                        int(n_demos), int(seed), get_protocol(protocol_name).budget(env_id))
 
 
@@ -127,13 +129,14 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
     context = None
     try:
         agent = resolve_agent(agent_spec)
-        row.update(agent=agent.name, agent_version=str(agent.version), code_sha256=code_sha256(agent))
+        code = code_sha256(agent)
+        row.update(agent=agent.name, agent_version=str(agent.version), code_sha256=code)
         row.update(agent_flags(agent))
         _seed_everything(seed)
         logger = logging.getLogger(f"ifo_bench.run.{agent.name}.{task_of(env_id)}.{seed}")
         snapshots = None
         if snapshot is not None:
-            identity = run_identity(agent, protocol_name, env_id, n_demos, seed, row["git_commit"])
+            identity = run_identity(agent, protocol_name, env_id, n_demos, seed, row["git_commit"], code)
             snapshots = RunSnapshots(Path(snapshot), identity, snapshot_every_s)
             for note in snapshots.notes:
                 logger.warning("%s", note)
@@ -214,11 +217,12 @@ def code_change(output: Path, agent: Agent) -> str | None:
     version, which a table would average with the new ones."""
     frame = read_results(output)
     mine = frame[(frame["agent"] == agent.name) & (frame["agent_version"] == str(agent.version))]
-    other = set(mine["code_sha256"]) - {"", code_sha256(agent)}
+    now = code_sha256(agent)
+    other = set(mine["code_sha256"]) - {"", now}
     if not other:
         return None
     return (f"{output} holds rows of {agent.name} {agent.version} made by other code (code_sha256 "
-            f"{sorted(other)[0][:12]}, now {code_sha256(agent)[:12]}): bump the agent's version when its code or "
+            f"{sorted(other)[0][:12]}, now {now[:12]}): bump the agent's version when its code or "
             "settings change, or write to another --output")
 
 
@@ -285,7 +289,7 @@ def sweep(
     valid snapshot when the sweep is run again, and its time limit counts every segment.
     """
     agent = resolve_agent(agent_spec)
-    code = code_sha256(agent)
+    code, commit = code_sha256(agent), _git_commit()  # once per sweep, not per run started
     log = logging.getLogger("ifo_bench.evaluate")
 
     def claimed(queue):
@@ -310,7 +314,7 @@ def sweep(
         """Training wall time of a run's earlier segments, from its snapshot's header."""
         if args[5] is None:
             return 0.0
-        identity = run_identity(agent, *args[1:5], _git_commit())
+        identity = run_identity(agent, *args[1:5], commit, code)
         for path in (args[5], args[5].with_name(args[5].name + ".prev")):
             try:
                 return float(read_header(path, identity)["counters"]["train_wall_time_s"])
