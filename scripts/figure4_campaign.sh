@@ -30,8 +30,11 @@ case "${1:-}" in
     claims=${CLAIMS:-/tmp/figure4-claims-$commit}  # workers started later share the claims
     mkdir -p "$claims"
     for w in $(seq "${WORKERS:-2}"); do
-      (cd "$tree" && CLAIMS=$claims PYTHONPATH=$tree nohup bash scripts/tuning_worker.sh \
-        "$root/scripts/figure4_queue.txt" >> "/tmp/figure4-worker-$commit-$w.log" 2>&1 &)
+      # the checkout's worker script (the queue machinery is no part of a run's computation), the tree's code
+      # fds beyond 2 closed: a worker must not hold the pipe of whatever started it (a caller waiting on it hangs)
+      (for fd in $(ls /proc/$BASHPID/fd); do [ "$fd" -gt 2 ] && eval "exec $fd>&-"; done
+       cd "$tree" && CLAIMS=$claims PYTHONPATH=$tree setsid nohup bash "$root/scripts/tuning_worker.sh" \
+        "$root/scripts/figure4_queue.txt" < /dev/null >> "/tmp/figure4-worker-$commit-$w.log" 2>&1 &)
     done
     echo "${WORKERS:-2} worker(s) on scripts/figure4_queue.txt in $tree (logs: /tmp/figure4-worker-$commit-*.log)"
     ;;
