@@ -47,24 +47,19 @@ class _Experience:
         return np.asarray(self.states), np.asarray(self.actions), np.asarray(self.next_states)
 
 
-def _explore(env, act, steps: int, seed: int, experience: _Experience, timer: PhaseTimer) -> list[float]:
-    """Step ``env`` with ``act(obs)`` for ``steps`` steps; returns the finished episodes' returns."""
+def _explore(env, act, steps: int, seed: int, experience: _Experience, timer: PhaseTimer) -> None:
+    """Step ``env`` with ``act(obs)`` for ``steps`` steps, keeping the transitions."""
     obs, _ = env.reset(seed=seed)
-    returns, running = [], 0.0
     for _ in range(steps):
         with timer("policy"):
             action = act(obs)
         with timer("simulation"):
-            next_obs, reward, terminated, truncated, _ = env.step(action)
+            next_obs, _, terminated, truncated, _ = env.step(action)
         experience.states.append(obs), experience.actions.append(action), experience.next_states.append(next_obs)
-        running += reward
         if terminated or truncated:
-            returns.append(running)
-            running = 0.0
             with timer("simulation"):
                 next_obs, _ = env.reset()
         obs = next_obs
-    return returns
 
 
 def transition_inputs(states: np.ndarray, next_states: np.ndarray) -> np.ndarray:
@@ -117,8 +112,7 @@ class BCO:
             with timer("policy"):
                 epochs = cfg.policy_epochs if round_ == 0 else cfg.policy_refit_epochs
                 policy_loss = policy.fit(demo_s, inferred, epochs, cfg.batch_size, cfg.learning_rate, generator)
-            context.record_progress(inverse_loss=inverse_loss, bc_loss=policy_loss, **timer.summary(),
-                                    **({"train_return": float(np.mean(returns))} if returns else {}))
+            context.record_progress(inverse_loss=inverse_loss, bc_loss=policy_loss, **timer.summary())
             context.logger.info("round %d: %d transitions, inverse loss %.4f, BC loss %.4f", round_,
                                 len(states), inverse_loss, policy_loss)
 
@@ -126,10 +120,9 @@ class BCO:
             """What a resume needs at a round's end (each round starts with a seeded reset)."""
             states, actions, next_states = experience.arrays()
             return {"next_round": next_round, "inverse": inverse.state_dict(), "policy": policy.state_dict(),
-                    "experience": (states, actions, next_states), "returns": list(returns),
+                    "experience": (states, actions, next_states),
                     "rng": rng.bit_generator.state, "generator": generator.get_state(), "timer": dict(timer.seconds)}
 
-        returns: list[float] = []
         resumed = context.restore_snapshot()
         if resumed is None:
             uniform = lambda obs: rng.uniform(-1, 1, act_dim).astype(np.float32)  # noqa: E731
@@ -141,7 +134,6 @@ class BCO:
             inverse.load_state_dict(resumed["inverse"])
             policy.load_state_dict(resumed["policy"])
             experience.states, experience.actions, experience.next_states = (list(a) for a in resumed["experience"])
-            returns = resumed["returns"]
             rng.bit_generator.state = resumed["rng"]
             generator.set_state(resumed["generator"])
             timer.seconds.update(resumed["timer"])
@@ -156,7 +148,7 @@ class BCO:
             for round_ in range(first_round, cfg.rounds + 1):
                 if steps <= 0 or context.steps_left < steps:
                     break
-                returns = _explore(env, noisy, steps, context.seed + round_, experience, timer)
+                _explore(env, noisy, steps, context.seed + round_, experience, timer)
                 refit(round_)
                 context.checkpoint(lambda: snapshot(round_ + 1))
         context.logger.info("%s done after %d env steps; time split %s", self.name, context.steps_used, timer.summary())

@@ -4,8 +4,9 @@ on a reward given by a pluggable reward model.
 The loop is the paper's Algorithm 1 with the reward model left open: each iteration
 collects a batch with the current policy, lets the reward model learn from it (GAIfO/GAIL:
 one discriminator update), relabels the batch with the model's rewards and takes one
-policy step. The environment's own reward is never used for learning, only reported (the
-training-episode returns become the run's learning curve).
+policy step. The environment's own reward is never used for learning (an IfO agent's env
+returns a constant; the harness records the training episodes' true returns as the run's
+learning curve).
 """
 
 from __future__ import annotations
@@ -338,8 +339,9 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
     """Run the core, configured by the task's ``[rl]`` section (with the options of
     ``[variants.<variant>]``), until the env-step budget is spent; return the deterministic policy.
 
-    Every iteration logs to ``context.logger`` and records the mean env return of the
-    training episodes that ended in it (``context.record_progress``): the learning curve.
+    Every iteration logs to ``context.logger`` and records a learning-curve point
+    (``context.record_progress``: the losses; the harness adds the mean true return of the
+    training episodes that ended in the iteration).
     ``timer`` carries phases the agent timed before (e.g. TCN's embedding) into the split
     that the final log line of ``name`` reports.
     """
@@ -388,8 +390,6 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
             policy_logs = optimizer.update(batch, rewards, generator)
         iteration += 1
         metrics = {**reward_logs, **policy_logs, "learned_reward": learned_reward}
-        if batch.finished_returns:
-            metrics["train_return"] = float(np.mean(batch.finished_returns))
         context.record_progress(**metrics, **timer.summary())
         context.checkpoint(snapshot)  # at most every few minutes (the harness decides)
         if iteration % 10 == 0:

@@ -8,7 +8,7 @@ episode (TCN's time-aligned reward needs that).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -30,7 +30,6 @@ class Batch:
     terminated: np.ndarray
     truncated: np.ndarray
     timesteps: np.ndarray
-    finished_returns: list[float] = field(default_factory=list)
     cut: np.ndarray | None = None
 
     @property
@@ -64,7 +63,6 @@ class Sampler:
         self.generator = torch.Generator().manual_seed(seed)
         self.obs = np.stack([env.reset(seed=seed * 1000 + i)[0] for i, env in enumerate(envs)])
         self.t = np.zeros(len(envs), dtype=np.int64)
-        self.running_return = np.zeros(len(envs))
 
     def collect(self, policy: GaussianPolicy, steps_per_env: int) -> Batch:
         n = len(self.envs)
@@ -78,7 +76,6 @@ class Sampler:
             "truncated": np.zeros((steps_per_env, n), bool),
             "timesteps": np.empty((steps_per_env, n), np.int64),
         }
-        finished: list[float] = []
         for step in range(steps_per_env):
             with self.timer("policy"), torch.no_grad():  # log-probs are computed later, in one batch
                 mean = policy.mean_action(torch.as_tensor(self.obs))
@@ -90,22 +87,19 @@ class Sampler:
                     next_obs, reward, terminated, truncated, _ = env.step(np.clip(actions[i], -1.0, 1.0))
                     out["next_obs"][step, i], out["env_rewards"][step, i] = next_obs, reward
                     out["terminated"][step, i], out["truncated"][step, i] = terminated, truncated
-                    self.running_return[i] += reward
                     self.t[i] += 1
                     if terminated or truncated:
-                        finished.append(float(self.running_return[i]))
-                        self.running_return[i], self.t[i] = 0.0, 0
+                        self.t[i] = 0
                         next_obs, _ = env.reset()
                     self.obs[i] = next_obs
         cut = ~(out["terminated"][-1] | out["truncated"][-1])
         out["truncated"][-1] |= cut  # the batch cuts running episodes here
-        return Batch(**out, finished_returns=finished, cut=cut)
+        return Batch(**out, cut=cut)
 
     def state_dict(self) -> dict:
         """What the sampler carries between batches (the envs' own state is the harness's)."""
-        return {"generator": self.generator.get_state(), "obs": self.obs.copy(), "t": self.t.copy(),
-                "running_return": self.running_return.copy()}
+        return {"generator": self.generator.get_state(), "obs": self.obs.copy(), "t": self.t.copy()}
 
     def load_state_dict(self, state: dict) -> None:
         self.generator.set_state(state["generator"])
-        self.obs, self.t, self.running_return = state["obs"].copy(), state["t"].copy(), state["running_return"].copy()
+        self.obs, self.t = state["obs"].copy(), state["t"].copy()

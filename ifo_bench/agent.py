@@ -18,7 +18,6 @@ import importlib.util
 import inspect
 import logging
 import re
-import time
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -26,10 +25,12 @@ from typing import Any, Callable, Protocol, runtime_checkable
 
 import gymnasium as gym
 
-from ifo_bench.demos import Trajectory, load_demos
+from ifo_bench.demos import Trajectory
+from ifo_bench.harness.core import BudgetExceeded, Harness, box_of
+from ifo_bench.harness.proxy import HarnessEnv
+from ifo_bench.harness.server import agent_state_bytes, agent_state_of
 from ifo_bench.rollout import Policy
-from ifo_bench.snapshot import (RunSnapshots, SnapshotError, global_rng_states, load_wrapped_env_state,
-                                set_global_rng_states, wrapped_env_state)
+from ifo_bench.snapshot import RunSnapshots, global_rng_states, set_global_rng_states
 
 ENTRY_POINT_GROUP = "ifo_bench.agents"
 #: What an agent's name and version may be: they name result files and go into CSV cells,
@@ -52,36 +53,16 @@ def check_agent_name(name: object, version: object) -> None:
             )
 
 
-class BudgetExceeded(RuntimeError):
-    """Raised by an env when the agent has used up its environment-step budget."""
-
-
-class _StepCounter:
-    def __init__(self, budget: int):
-        self.budget = budget
-        self.used = 0
-
-
-class BudgetedEnv(gym.Wrapper):
-    """Counts every ``step`` against a budget shared by all envs of one run."""
-
-    def __init__(self, env: gym.Env, counter: _StepCounter):
-        super().__init__(env)
-        self._counter = counter
-
-    def step(self, action):
-        if self._counter.used >= self._counter.budget:
-            raise BudgetExceeded(
-                f"the environment-step budget of {self._counter.budget:,} steps is used up; "
-                "an agent may not step its envs any further"
-            )
-        self._counter.used += 1
-        return self.env.step(action)
-
-
 @dataclass
 class TrainContext:
-    """Everything an agent gets for one run."""
+    """Everything an agent gets for one run.
+
+    In a run (``ifo-bench evaluate``) the agent's code runs in a process of its own and this
+    context reaches the harness's process by messages: its envs are views of the harness's
+    (:class:`~ifo_bench.harness.proxy.HarnessEnv`), whose observations are the task's, whose
+    reward is a constant (the true one for agents that declare ``uses_env_reward``) and whose
+    ``info`` is empty. Made by hand (tests, scripts), it runs a harness in this process.
+    """
 
     env_id: str
     task: str
@@ -90,36 +71,37 @@ class TrainContext:
     seed: int
     budget: int
     logger: logging.Logger
-    _counter: _StepCounter = field(repr=False, default=None)
     _expert_actions: bool = field(repr=False, default=False)
-    #: Learning-curve points from :meth:`record_progress`; saved with the run's result.
-    progress: list[dict[str, float]] = field(repr=False, default_factory=list)
-    _start: float = field(repr=False, default_factory=time.perf_counter)
-    _space_cache: tuple | None = field(repr=False, default=None)
-    #: Called with each learning-curve point as it is recorded (the evaluator streams them).
+    #: Called with each learning-curve point as it is recorded (made by hand only).
     _on_progress: Any = field(repr=False, default=None)
-    #: The run's snapshots (set by the evaluator; ``None``: this run takes none).
+    #: The run's snapshots (made by hand only; ``None``: this run takes none).
     _snapshots: RunSnapshots | None = field(repr=False, default=None)
-    #: Times this run was resumed from a snapshot, and the training wall time of its earlier segments.
+    #: Give the agent the task's true reward (made by hand only; a run reads ``uses_env_reward``).
+    _env_reward: bool = field(repr=False, default=False)
+    #: The harness: a :class:`~ifo_bench.harness.core.Harness` here, or a link to one.
+    _link: Any = field(repr=False, default=None)
+    _steps_used: int = field(repr=False, default=0)
+    _space_cache: tuple | None = field(repr=False, default=None)
+    #: Times this run was resumed from a snapshot.
     resumes: int = field(default=0)
-    _wall_before: float = field(repr=False, default=0.0)
-    _steps_at_resume: int = field(repr=False, default=0)
-    _envs: list = field(repr=False, default_factory=list)  # the budgeted envs made, in order
-    _last_snapshot: float = field(repr=False, default_factory=time.perf_counter)
 
     def __post_init__(self):
-        if self._counter is None:
-            self._counter = _StepCounter(self.budget)
+        if self._link is None:
+            self._link = Harness(self.env_id, self.budget, env_reward=self._env_reward,
+                                 expert_actions=self._expert_actions, snapshots=self._snapshots,
+                                 on_progress=self._on_progress, logger=self.logger)
+        self._spaces()
+
+    def _counted(self, steps: int) -> None:
+        self._steps_used = steps
 
     def make_env(self, **kwargs: Any) -> gym.Env:
         """A new env of the task; its steps count against :attr:`budget`.
 
-        Agents must make every env this way: the evaluator fails a run whose process took
-        more env steps than its budgeted envs counted.
+        Only keyword arguments that leave the task as it is pass (``render_mode``); an env
+        made any other way is not the run's, and its steps fail the run.
         """
-        env = BudgetedEnv(gym.make(self.env_id, **kwargs), self._counter)
-        self._envs.append(env)
-        return env
+        return HarnessEnv(self._link, self._link.make_env(kwargs), self.env_id, self._counted)
 
     def make_vec_env(self, num_envs: int, **kwargs: Any) -> gym.vector.VectorEnv:
         """``num_envs`` budgeted envs in one synchronous vector env (each sub-step counts)."""
@@ -136,42 +118,44 @@ class TrainContext:
         return self._spaces()[1]
 
     def _spaces(self) -> tuple[gym.spaces.Box, gym.spaces.Box]:
-        if self._space_cache is None:
-            env = gym.make(self.env_id)
-            self._space_cache = (env.observation_space, env.action_space)
-            env.close()
+        if self._space_cache is None:  # asked once (a policy may ask after training, when the link is closed)
+            spaces = self._link.spaces()
+            self._space_cache = (box_of(spaces["observation_space"]), box_of(spaces["action_space"]))
         return self._space_cache
 
     @property
     def steps_used(self) -> int:
-        """Env steps taken so far by this run's budgeted envs."""
-        return self._counter.used
+        """Env steps taken so far by this run's envs."""
+        return self._steps_used
 
     @property
     def steps_left(self) -> int:
         """Env steps the run may still take; a step beyond raises :class:`BudgetExceeded`."""
-        return self._counter.budget - self._counter.used
+        return self.budget - self._steps_used
 
     @property
     def train_wall_time_s(self) -> float:
         """Training wall time so far, over every segment of a resumed run."""
-        return self._wall_before + time.perf_counter() - self._start
+        return self._link.train_wall_time_s()
+
+    @property
+    def progress(self) -> list[dict[str, float]]:
+        """The learning curve so far (the harness's: it writes ``env_steps``, ``wall_time_s``
+        and ``train_return``)."""
+        return self._link.progress()
 
     def record_progress(self, **metrics: float) -> None:
         """Add a learning-curve point at the current env-step count and wall time.
 
-        Agents report e.g. ``train_return`` (the env return of their training episodes);
-        the evaluator saves the points as the run's curve, adding its normalized score.
+        The harness adds ``train_return``, the mean true return of the training episodes
+        that ended since the last point; the agent adds what it tracks (losses, its learned
+        reward). A metric named like a harness column is kept as ``agent_<name>``.
         """
         bad = [name for name in metrics if not METRIC_NAME.fullmatch(name)]
         if bad:
             raise ValueError(f"learning-curve metric name {bad[0]!r} is not allowed: use 1-64 letters, digits and '_', "
                              "starting with a letter (names become CSV headers and table columns)")
-        point = {"env_steps": self.steps_used, "wall_time_s": round(self.train_wall_time_s, 3)}
-        point.update({k: float(v) for k, v in metrics.items()})
-        self.progress.append(point)
-        if self._on_progress is not None:
-            self._on_progress(point)
+        self._link.record_progress({k: float(v) for k, v in metrics.items()})
 
     # ------------------------------------------------------------ snapshots
     def restore_snapshot(self) -> Any | None:
@@ -180,36 +164,21 @@ class TrainContext:
         the agent state that the newest valid snapshot holds (what was passed to
         :meth:`checkpoint`), or ``None`` on a fresh run; the harness has then put back what
         it owns: each env's whole state (mid-episode, frame stacks included), the step
-        count, the learning curve so far, the training wall time, and Python's, numpy's and
-        torch's global RNGs. The agent restores the rest (networks, optimizers, its own
-        generators and counters) from the returned state.
+        count, the learning curve so far and the training wall time; this process's
+        Python, numpy and torch global RNGs are put back too. The agent restores the rest
+        (networks, optimizers, its own generators and counters) from the returned state.
         """
-        snapshots = self._snapshots
-        if snapshots is None or snapshots.payload is None:
+        restored = self._link.restore()
+        if restored is None:
             return None
-        harness, agent_state = snapshots.payload["harness"], snapshots.payload["agent"]
-        snapshots.payload = None  # once
-        if len(harness["envs"]) != len(self._envs):
-            raise SnapshotError(f"the snapshot holds {len(harness['envs'])} envs, this run has made {len(self._envs)}: "
-                                "make the same envs with context.make_env() before restore_snapshot()")
-        for env, state in zip(self._envs, harness["envs"]):
-            if state is not None:
-                load_wrapped_env_state(env, state)
-        self._counter.used = self._steps_at_resume = int(harness["steps_used"])
-        self._wall_before, self._start = float(harness["train_wall_time_s"]), time.perf_counter()
-        self.resumes = int(harness["resumes"]) + 1
-        self.progress = [dict(point) for point in harness["progress"]]
-        if self._on_progress is not None:  # the streamed partial curve starts again from these
-            for point in self.progress:
-                self._on_progress(point)
-        set_global_rng_states(harness["rng"])
-        self._last_snapshot = time.perf_counter()
-        self.logger.info("resumed from %s at %d env steps (resume %d)", snapshots.path.name, self.steps_used, self.resumes)
-        written_on = (snapshots.header or {}).get("counters", {}).get("cpu")
+        saved = agent_state_of(restored["agent"])
+        set_global_rng_states(saved["rng"])
+        self._steps_used, self.resumes = int(restored["steps_used"]), int(restored["resumes"])
+        written_on = restored.get("cpu")
         if written_on and written_on != _cpu_model():
             self.logger.warning("resumed on another CPU (%s; the snapshot's: %s): the run is valid, but it will not repeat "
                                 "bit for bit on either machine", _cpu_model(), written_on)
-        return agent_state
+        return saved["agent"]
 
     def checkpoint(self, state: Callable[[], Any]) -> bool:
         """Offer a snapshot at an iteration boundary: if the run takes snapshots and the
@@ -218,24 +187,10 @@ class TrainContext:
         write: state dicts, generator states, arrays) and a snapshot is written with the
         harness's part. Returns whether one was written. The agent part cannot change the
         harness's: the step count, curve and wall time always come from the harness."""
-        snapshots = self._snapshots
-        if snapshots is None or time.perf_counter() - self._last_snapshot < snapshots.every_s:
+        if not self._link.checkpoint_due():
             return False
-        envs = [None if getattr(env.unwrapped, "_closed", False) else wrapped_env_state(env) for env in self._envs]
-        train_wall = self.train_wall_time_s
-        harness = {"envs": envs, "steps_used": self.steps_used, "train_wall_time_s": train_wall,
-                   "progress": [dict(point) for point in self.progress], "resumes": self.resumes,
-                   "rng": global_rng_states()}
-        counters = {"steps_used": self.steps_used, "train_wall_time_s": round(train_wall, 3), "resumes": self.resumes,
-                    "points": len(self.progress), "cpu": _cpu_model()}
-        snapshots.save(counters, harness, state())
-        self._last_snapshot = time.perf_counter()
+        self._link.save_checkpoint(agent_state_bytes({"agent": state(), "rng": global_rng_states()}), _cpu_model())
         return True
-
-    @property
-    def steps_since_resume(self) -> int:
-        """Env steps taken in this segment of the run (all of them on a fresh run)."""
-        return self._counter.used - self._steps_at_resume
 
     def demos_with_actions(self) -> list[Trajectory]:
         """The demos with the expert's actions: only for agents that declare
@@ -245,7 +200,9 @@ class TrainContext:
             raise PermissionError(
                 "this agent did not declare uses_expert_actions = True; IfO agents get state-only demos"
             )
-        return load_demos(self.env_id, n=len(self.demos), with_actions=True)
+        return [Trajectory(seed=d["seed"], observations=d["observations"], rewards=None, terminated=d["terminated"],
+                           truncated=d["truncated"], actions=d["actions"])
+                for d in self._link.demos_with_actions(len(self.demos))]
 
 
 def _cpu_model() -> str:
@@ -271,6 +228,27 @@ def registered_agents() -> dict[str, Any]:
     return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 
+#: Reference lines that are not plug-ins but whose names are reserved all the same.
+RESERVED_LINES = {"rl-env-reward": "ifo_bench_agents.reinforcement:EnvRewardRL",
+                  "rl-env-reward-ppo": "ifo_bench_agents.reinforcement:EnvRewardPPO"}
+
+
+def reserved_names() -> dict[str, str]:
+    """Agent names that only one class may use (``module:Class``): the registered agents
+    (the reference agents and baselines among them) and the reference lines."""
+    return {**RESERVED_LINES, **{name: ep.value for name, ep in registered_agents().items()}}
+
+
+def check_reserved(agent: Any) -> None:
+    """Refuse an agent that takes a reserved name (:func:`reserved_names`) without being the
+    class it belongs to: its rows would be taken for the reference agent's."""
+    owner = reserved_names().get(agent.name)
+    cls = type(agent)
+    if owner is not None and owner != f"{cls.__module__}:{cls.__qualname__}":
+        raise ValueError(f"the agent name {agent.name!r} is reserved for {owner}; give your agent a name of its own "
+                         f"(e.g. 'my-{agent.name}')")
+
+
 def _instantiate(obj: Any, origin: str):
     agent = obj() if inspect.isclass(obj) else obj
     if not isinstance(agent, Agent):
@@ -279,6 +257,7 @@ def _instantiate(obj: Any, origin: str):
             "'train(context) -> policy' (see ifo_bench.agent.Agent)"
         )
     check_agent_name(agent.name, str(agent.version))  # results keep versions as text (1 -> "1")
+    check_reserved(agent)
     return agent
 
 

@@ -299,7 +299,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             frame = sweep(args.agent, protocol.name, todo, output, workers=args.workers, backend=args.backend,
                           address=args.address, on_row=watch.finished, time_limit_s=args.time_limit,
                           on_progress=watch.point,
-                          snapshot_every_s=None if args.snapshot_minutes is None else 60 * args.snapshot_minutes)
+                          snapshot_every_s=None if args.snapshot_minutes is None else 60 * args.snapshot_minutes,
+                          sandboxed=not args.no_sandbox)
     except KeyboardInterrupt:
         console.print(f"[yellow]interrupted: {watch.done} run(s) finished and {watch.failed} failed in this sweep, "
                       f"all kept in {output}; run the same command again to resume (runs in progress go on from "
@@ -549,6 +550,9 @@ def build_parser() -> argparse.ArgumentParser:
                                "resumes when the command is run again (default: 10; 0: at every iteration)")
     evaluate.add_argument("--no-snapshots", dest="snapshot_minutes", action="store_const", const=None,
                           help="take no mid-run snapshots (a killed run starts again from step 0)")
+    evaluate.add_argument("--no-sandbox", action="store_true",
+                          help="do not restrict the agent's process (Landlock: the expert and demo files hidden, "
+                               "the checkout read-only); its rows then record sandbox=none")
     evaluate.set_defaults(func=cmd_evaluate)
 
     again = sub.add_parser("reproduce", help="re-run recorded rows at their commits and compare the scores")

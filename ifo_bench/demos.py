@@ -49,24 +49,27 @@ class DemoIntegrityError(RuntimeError):
 
 @dataclass(frozen=True)
 class Trajectory:
-    """One demonstration: ``observations`` has one row more than ``rewards``.
+    """One demonstration: ``observations`` has one row more than it has steps.
 
-    ``actions`` is ``None`` unless loaded with ``with_actions=True`` (GAIL's opt-in).
+    ``actions`` is ``None`` unless loaded with ``with_actions=True`` (GAIL's opt-in);
+    ``rewards`` is ``None`` in the demos an agent is given (they carry no reward).
     """
 
     seed: int
     observations: np.ndarray
-    rewards: np.ndarray
+    rewards: np.ndarray | None
     terminated: bool
     truncated: bool
     actions: np.ndarray | None = None
 
     @property
     def episode_return(self) -> float:
+        if self.rewards is None:
+            raise ValueError("these demos carry no rewards (an agent's demos never do)")
         return float(self.rewards.sum())
 
     def __len__(self) -> int:
-        return len(self.rewards)
+        return len(self.observations) - 1
 
 
 def _restore_hint(task: str) -> str:

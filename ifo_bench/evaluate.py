@@ -13,8 +13,8 @@ import itertools
 import logging
 import os
 import platform
-import random
 import subprocess
+import sys
 import tempfile
 import time
 import traceback
@@ -25,13 +25,15 @@ import numpy as np
 import pandas as pd
 
 import ifo_bench
-from ifo_bench.agent import Agent, BudgetExceeded, TrainContext, resolve_agent
+from ifo_bench.agent import Agent, BudgetExceeded, resolve_agent
 from ifo_bench.envs import ledger
 from ifo_bench.envs.bullet_env import BulletEnv
 from ifo_bench.curves import append_point, curve_name, partial_curve_path, write_curve
 from ifo_bench.demos import load_demos
 from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.fileio import atomic_write_bytes
+from ifo_bench.harness.core import Harness, stripped
+from ifo_bench.harness.server import AgentFailed, AgentProcess
 from ifo_bench.protocol import get_protocol
 from ifo_bench.references import normalized_score
 from ifo_bench.results import KEY, append_row, claim_is_live, claim_run, read_results
@@ -66,17 +68,6 @@ def _machine() -> str:
     return f"{platform.node()} ({platform.system()} {platform.machine()}, {model}, {os.cpu_count()} CPUs)"
 
 
-def _seed_everything(seed: int) -> None:
-    random.seed(seed)
-    np.random.seed(seed)
-    try:
-        import torch
-
-        torch.manual_seed(seed)
-    except ImportError:  # pragma: no cover - torch is a dependency
-        pass
-
-
 def _base_row(agent: str, version: str, protocol_name: str, env_id: str, n_demos: int, seed: int) -> dict:
     """A run's row before it runs: its key, the protocol's budget, provenance."""
     protocol = get_protocol(protocol_name)
@@ -86,7 +77,7 @@ def _base_row(agent: str, version: str, protocol_name: str, env_id: str, n_demos
         "budget": protocol.budget(env_id), "eval_episodes": protocol.eval_episodes,
         "ifo_bench_version": ifo_bench.__version__, "git_commit": _git_commit(),
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"), "machine": _machine(),
-        "env_steps": 0, "error": "", "resumes": 0,
+        "env_steps": 0, "error": "", "resumes": 0, "sandbox": "",
     }
 
 
@@ -106,7 +97,7 @@ def run_identity(agent: Agent, protocol_name: str, env_id: str, n_demos: int, se
 
 def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed: int, *,
             snapshot: Path | None = None, snapshot_every_s: float = SNAPSHOT_EVERY_S,
-            on_progress: Callable[[dict], None] | None = None) -> dict:
+            on_progress: Callable[[dict], None] | None = None, sandboxed: bool = True) -> dict:
     """Train and evaluate one run, in this process.
 
     Args:
@@ -117,6 +108,12 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
             found there is resumed from (:mod:`ifo_bench.snapshot`).
         snapshot_every_s: the least wall time between two snapshots.
         on_progress: called with each learning-curve point as the agent records it.
+        sandboxed: restrict the agent's process (:mod:`ifo_bench.harness.sandbox`) where the
+            system can; its row's ``sandbox`` says what held.
+
+    The agent's code (resolving it, ``train`` and every policy call) runs in a process of
+    its own (:mod:`ifo_bench.harness.server`); this process owns the envs, the budget, the
+    learning curve and the evaluation, and runs none of it.
 
     Returns:
         The results row (:data:`~ifo_bench.results.COLUMNS`); its ``_progress`` holds the
@@ -126,13 +123,12 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
     protocol = get_protocol(protocol_name)
     row = _base_row(agent_spec, "", protocol_name, env_id, n_demos, seed)
     start = time.perf_counter()
-    context = None
+    harness = agent_process = None
     try:
         agent = resolve_agent(agent_spec)
         code = code_sha256(agent)
         row.update(agent=agent.name, agent_version=str(agent.version), code_sha256=code)
         row.update(agent_flags(agent))
-        _seed_everything(seed)
         logger = logging.getLogger(f"ifo_bench.run.{agent.name}.{task_of(env_id)}.{seed}")
         snapshots = None
         if snapshot is not None:
@@ -140,53 +136,77 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
             snapshots = RunSnapshots(Path(snapshot), identity, snapshot_every_s)
             for note in snapshots.notes:
                 logger.warning("%s", note)
-        context = TrainContext(
-            env_id=env_id, task=task_of(env_id), obs_type=obs_type_of(env_id),
-            demos=load_demos(env_id, n=n_demos), seed=seed, budget=protocol.budget(env_id),
-            logger=logger, _expert_actions=row["uses_expert_actions"], _on_progress=on_progress,
-            _snapshots=snapshots,
-        )
+        harness = Harness(env_id, protocol.budget(env_id), env_reward=row["uses_env_reward"],
+                          expert_actions=row["uses_expert_actions"], snapshots=snapshots, on_progress=on_progress,
+                          logger=logger)
+        setup = {"env_id": env_id, "task": task_of(env_id), "obs_type": obs_type_of(env_id), "seed": seed,
+                 "budget": protocol.budget(env_id), "expert_actions": row["uses_expert_actions"],
+                 "demos": [stripped(d, with_actions=False) for d in load_demos(env_id, n=n_demos)],
+                 "logger": logger.name, "sys_path": list(sys.path), "sandboxed": sandboxed and not reads_experts(agent)}
         steps_before = BulletEnv.steps_in_process
         with tempfile.TemporaryDirectory(prefix="ifo-bench-ledger-") as folder:
-            ledger.start(folder)  # every env step of the run, in any process it starts
+            ledger.start(folder)  # every env step of the run, in any process it starts (the agent's too)
+            setup["writable"] = [folder]
+            agent_process = AgentProcess(agent_spec, setup)
             try:
-                policy = agent.train(context)
+                agent_process.serve_training(harness)
             finally:
                 ledger.pause()  # the evaluation below is outside the budget
-                all_steps = max(ledger.total(folder), BulletEnv.steps_in_process - steps_before)
-                ledger.stop()
-        row["env_steps"] = context.steps_used
-        row["train_wall_time_s"] = round(context.train_wall_time_s, 2)
-        unaccounted = all_steps - context.steps_since_resume  # the ledger counts this segment's steps
+                in_process = BulletEnv.steps_in_process - steps_before
+                row["env_steps"] = harness.used
+                row["train_wall_time_s"] = round(harness.train_wall_time_s(), 2)
+                row["sandbox"] = agent_process.sandbox
+            returns = policy_returns(env_id, agent_process.act, protocol.eval_seeds(seed))  # outside the budget
+            # after the evaluation: a policy call that steps an env of its own is counted too
+            all_steps = max(ledger.total(folder), in_process)
+            ledger.stop()
+        unaccounted = all_steps - harness.steps_since_resume  # the ledger counts this segment's steps
         if unaccounted > 0:
             raise BudgetExceeded(
                 f"the agent's envs took {all_steps:,} steps, {unaccounted:,} of them outside its budgeted envs "
                 "(an env made without context.make_env(), or one stepped in another process, where the budget "
-                "cannot follow it); step every env with context.make_env() or context.make_vec_env() in the "
-                "run's own process"
+                "cannot follow it); step every env with context.make_env() or context.make_vec_env()"
             )
-        returns = policy_returns(env_id, policy, protocol.eval_seeds(seed))  # outside the budget
         row.update(
             status="ok", mean_return=float(np.mean(returns)), std_return=float(np.std(returns)),
             normalized_score=float(normalized_score(env_id, float(np.mean(returns)))),
         )
     except Exception as exc:  # the sweep goes on; the error is kept in the row, the traceback beside it
-        last = traceback.extract_tb(exc.__traceback__)[-1]
-        row.update(status="failed", error=one_line(f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:"
-                                                   f"{last.lineno})"))
-        row["_traceback"] = "".join(traceback.format_exception(exc))
-        if context is not None:
-            row["env_steps"] = context.steps_used
-    earlier = context._wall_before if context is not None else 0.0
+        if isinstance(exc, AgentFailed):  # raised in the agent's process: its line and traceback
+            row.update(status="failed", error=one_line(exc.line))
+            if exc.trace:
+                row["_traceback"] = exc.trace
+        else:
+            last = traceback.extract_tb(exc.__traceback__)[-1]
+            row.update(status="failed", error=one_line(f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:"
+                                                       f"{last.lineno})"))
+            row["_traceback"] = "".join(traceback.format_exception(exc))
+        if harness is not None:
+            row["env_steps"] = harness.used
+    finally:
+        ledger.stop()
+        if agent_process is not None:
+            agent_process.end()
+        if harness is not None:
+            harness.close_all()
+    earlier = harness.wall_before if harness is not None else 0.0
     row["wall_time_s"] = round(earlier + time.perf_counter() - start, 2)
-    if context is not None:
-        row["resumes"] = context.resumes
-        if context._snapshots is not None and context._snapshots.written:
-            snaps = context._snapshots
-            context.logger.info("%d snapshots in this segment, %.2f s in all, the last %.1f MB", snaps.written,
+    if harness is not None:
+        row["resumes"] = harness.resumes
+        if harness.snapshots is not None and harness.snapshots.written:
+            snaps = harness.snapshots
+            harness.logger.info("%d snapshots in this segment, %.2f s in all, the last %.1f MB", snaps.written,
                                 snaps.seconds, snaps.last_bytes / 1e6)
-    row["_progress"] = context.progress if context is not None else []
+    row["_progress"] = harness.progress() if harness is not None else []
     return row
+
+
+def reads_experts(agent: Agent) -> bool:
+    """Whether the agent is the built-in ``expert`` baseline, the one agent that runs the
+    frozen expert (its process may read the expert files)."""
+    from ifo_bench.baselines import ExpertAgent
+
+    return type(agent) is ExpertAgent
 
 
 #: The most characters of an error message that a results row keeps (the full traceback
@@ -252,6 +272,7 @@ def sweep(
     time_limit_s: float | None = None,
     on_progress: Callable[[tuple, dict], None] | None = None,
     snapshot_every_s: float | None = SNAPSHOT_EVERY_S,
+    sandboxed: bool = True,
 ) -> pd.DataFrame:
     """Run every ``(env_id, n_demos, seed)`` in ``runs`` and write each row to ``output``.
 
@@ -268,6 +289,8 @@ def sweep(
         on_progress: called with ``((env_id, n_demos, seed), point)`` per curve point.
         snapshot_every_s: the least wall time between two snapshots of a run (``None``: no
             snapshots); a run interrupted after one resumes from it (:mod:`ifo_bench.snapshot`).
+        sandboxed: restrict each run's agent process (:mod:`ifo_bench.harness.sandbox`);
+            ``False`` (``--no-sandbox``) where that breaks an agent; rows say what held.
 
     Returns:
         Every row of ``output`` after the sweep (earlier runs included).
@@ -302,7 +325,7 @@ def sweep(
                 # run streams its points up to the snapshot again)
                 partial_curve_path(output, base).unlink(missing_ok=True)
                 snapshot = None if snapshot_every_s is None else snapshot_of(base)
-                yield (agent_spec, protocol_name, env_id, n_demos, seed, snapshot, snapshot_every_s or 0.0)
+                yield (agent_spec, protocol_name, env_id, n_demos, seed, snapshot, snapshot_every_s or 0.0, sandboxed)
             else:
                 log.warning("%s demos=%s seed=%s: finished or claimed by another process; skipped",
                             env_id, n_demos, seed)
@@ -379,7 +402,7 @@ def _child(connection, args) -> None:
     _die_with_parent()
     _adopt_orphans()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the sweep's to handle: one line, no traceback per run
-    row = run_one(*args[:5], snapshot=args[5], snapshot_every_s=args[6],
+    row = run_one(*args[:5], snapshot=args[5], snapshot_every_s=args[6], sandboxed=args[7],
                   on_progress=lambda point: connection.send(("point", point)))
     connection.send(("row", row))
     connection.close()
@@ -530,7 +553,7 @@ def _sweep_ray(args, address, record, failed, limit_of) -> None:
 
         def submit_next() -> None:
             for a in itertools.islice(queue, 1):
-                pending[remote.remote(*a[:5], snapshot=a[5], snapshot_every_s=a[6])] = (a, time.monotonic(), limit_of(a))
+                pending[remote.remote(*a[:5], snapshot=a[5], snapshot_every_s=a[6], sandboxed=a[7])] = (a, time.monotonic(), limit_of(a))
 
         # as many runs at a time as the cluster has CPUs, so that a run's clock starts when it does
         for _ in range(max(1, int(ray.cluster_resources().get("CPU", 1)))):

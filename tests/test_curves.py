@@ -1,4 +1,5 @@
-"""Learning curves: recorded by agents, written beside the results, carried to the
+"""Learning curves: recorded by the harness (steps, wall time, the training episodes' true
+returns) with the agents' own metrics, written beside the results, carried to the
 leaderboard by submit, and turned into the sample-efficiency table and plot."""
 
 from __future__ import annotations
@@ -10,11 +11,12 @@ import pandas as pd
 import pytest
 
 from ifo_bench.cli import main
-from ifo_bench.curves import curves_dir, late_means, read_curves, time_to_threshold
+from ifo_bench.curves import curves_dir, late_means, read_curves, time_to_threshold, write_curve
 from ifo_bench.envs.registration import task_of
 from ifo_bench.evaluate import sweep
 from ifo_bench.leaderboard import submit
-from ifo_bench.references import load_references
+from ifo_bench.references import load_references, normalized_score
+from ifo_bench.results import read_results
 
 from shipped import CHEAP_ENV_ID
 
@@ -27,15 +29,12 @@ import numpy as np
 
 
 class CurveAgent:
-    """Steps 300 random actions; reports the random return, then the expert return from step 100."""
+    """Steps 300 zero actions, recording a point every 50 steps (the harness adds the true returns)."""
 
     name = "curve-agent"
     version = "1"
 
     def train(self, context):
-        from ifo_bench.references import load_references
-
-        refs = load_references()[context.task]
         env = context.make_env()
         env.reset(seed=0)
         for step in range(1, 301):
@@ -43,8 +42,7 @@ class CurveAgent:
             if terminated or truncated:
                 env.reset()
             if step % 50 == 0:
-                value = refs["expert"]["mean"] if step >= 100 else refs["random"]["mean"]
-                context.record_progress(train_return=value, loss=1.0 / step)
+                context.record_progress(loss=1.0 / step)
         return lambda obs: np.zeros(env.action_space.shape, np.float32)
 '''
 
@@ -86,10 +84,16 @@ def test_curves_go_from_a_sweep_to_the_leaderboard_and_its_efficiency_table(tmp_
     assert len(curve_files) == 1
     curves = read_curves(results)
     assert list(curves["env_steps"]) == [50, 100, 150, 200, 250, 300]
+    assert list(curves["loss"]) == pytest.approx([1.0 / s for s in range(50, 301, 50)])
+    scored = curves.dropna(subset=["train_return"])
+    assert len(scored) and (scored["train_score"] == [normalized_score(CHEAP_ENV_ID, r)
+                                                      for r in scored["train_return"]]).all()
+    # the efficiency table from a curve that reaches the expert (written here: a run's own curve is the harness's)
     refs = load_references()[TASK]
-    assert curves["train_score"].iloc[0] == pytest.approx(0.0)
-    assert curves["train_score"].iloc[-1] == pytest.approx(1.0)
-    assert refs  # the scores come from the frozen references
+    [row] = read_results(results).to_dict("records")
+    write_curve(results, row, [{"env_steps": s, "wall_time_s": s / 100, "loss": 1.0 / s, "train_return":
+                                refs["expert"]["mean"] if s >= 100 else refs["random"]["mean"]} for s in range(50, 301, 50)])
+    curve_files = list(curves_dir(results).glob("*.csv"))
 
     board = tmp_path / "board" / "leaderboard.csv"
     assert submit(results, board) == (1, 0)
@@ -120,9 +124,10 @@ class Stepper:
             if any(env.step(np.zeros(1, dtype=np.float32))[2:4]):
                 env.reset()
             if context.steps_used % 200 == 0:
-                context.record_progress(train_return=0.0)
-        if context.seed == 1:
-            os._exit(1)  # dies after recording its whole curve
+                context.record_progress(loss=0.0)
+        if context.seed == 1:  # the run's whole process dies (here: killed) after recording its whole curve
+            os.kill(os.getppid(), 9)
+            os._exit(1)
         return lambda obs: np.zeros(1, dtype=np.float32)
 """
 

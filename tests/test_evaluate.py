@@ -161,7 +161,7 @@ def test_example_agent_runs_and_improves_on_random():
             "def train(self, context):\n        import gymnasium as gym\n        env = gym.make(context.env_id)\n"
             "        env.reset(seed=0)\n        env.step(env.action_space.sample())\n"
             "        return lambda obs: np.zeros(1, dtype=np.float32)",
-            "outside its budgeted envs",
+            "make them with context.make_env()",
         ),
     ],
 )

@@ -20,7 +20,9 @@
 from __future__ import annotations
 
 import textwrap
+from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -28,6 +30,7 @@ from ifo_bench.agent import resolve_agent
 from ifo_bench.cli import main
 from ifo_bench.curves import read_curves, write_curve
 from ifo_bench.leaderboard import read_record, submit
+from ifo_bench.references import normalized_score
 from ifo_bench.results import ResultsError, read_results, write_results
 
 from shipped import CHEAP_ENV_ID
@@ -217,14 +220,18 @@ def _agent_module(tmp_path, body: str) -> str:
     return str(path)
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_a_run_that_kills_its_process_is_a_failed_row_and_the_sweep_goes_on(tmp_path, workers):
+@pytest.mark.parametrize("workers, body, error", [
+    (1, "os._exit(3)", "agent's process ended without a word (exit code 3)"),
+    (2, "os._exit(3)", "agent's process ended without a word (exit code 3)"),
+    (1, "os.kill(os.getppid(), 9)", "ended without a result"),  # the harness's process of the run killed
+])
+def test_a_run_that_kills_its_process_is_a_failed_row_and_the_sweep_goes_on(tmp_path, workers, body, error):
     from ifo_bench.evaluate import sweep
 
     out = tmp_path / "r.csv"
-    frame = sweep(_agent_module(tmp_path, "os._exit(3)"), "quick", [(CHEAP_ENV_ID, 10, 0), (CHEAP_ENV_ID, 10, 1)], out,
+    frame = sweep(_agent_module(tmp_path, body), "quick", [(CHEAP_ENV_ID, 10, 0), (CHEAP_ENV_ID, 10, 1)], out,
                   workers=workers).set_index("seed")
-    assert frame.loc[0, "status"] == "failed" and "ended without a result (exit code 3)" in frame.loc[0, "error"]
+    assert frame.loc[0, "status"] == "failed" and error in frame.loc[0, "error"], frame.loc[0, "error"]
     assert frame.loc[1, "status"] == "ok", "the run beside it keeps its result"
 
 
@@ -363,9 +370,12 @@ CHEATS = {
 
 @pytest.mark.parametrize("route", list(CHEATS))
 def test_env_steps_outside_the_budget_fail_the_run_whatever_the_process(tmp_path, route):
+    """The step ledger, the guard where no sandbox hides the simulator's files: the agent's
+    process lifts its in-process guard (``BulletEnv.refused_here``) and steps envs of its own."""
     from ifo_bench.evaluate import sweep
 
-    body = textwrap.indent(textwrap.dedent(CHEATS[route]).strip(), " " * 16)
+    body = textwrap.indent("from ifo_bench.envs.bullet_env import BulletEnv\nBulletEnv.refused_here = None\n"
+                           + textwrap.dedent(CHEATS[route]).strip(), " " * 16)
     path = tmp_path / "cheat.py"
     path.write_text(textwrap.dedent('''
         import numpy as np
@@ -376,9 +386,12 @@ def test_env_steps_outside_the_budget_fail_the_run_whatever_the_process(tmp_path
 
             def train(self, context):
 ''') + body + "\n                return lambda obs: np.zeros(1, dtype=np.float32)\n")
-    frame = sweep(str(path), "quick", [(CHEAP_ENV_ID, 10, 0)], tmp_path / "r.csv")
+    frame = sweep(str(path), "quick", [(CHEAP_ENV_ID, 10, 0)], tmp_path / "r.csv", sandboxed=False)
     assert frame["status"].tolist() == ["failed"], frame["error"].tolist()
-    assert "outside its budgeted envs" in frame["error"].iloc[0]
+    if route == "async vector env of budgeted envs":  # the workers' copies of the envs refuse to step: they die
+        assert frame["env_steps"].tolist() == [0]
+    else:
+        assert "outside its budgeted envs" in frame["error"].iloc[0], frame["error"].iloc[0]
 
 
 def test_an_honest_agent_is_not_charged_for_the_evaluation_episodes(tmp_path):
@@ -588,3 +601,130 @@ def test_a_run_ends_with_its_threads_and_every_process_it_started(tmp_path):
     except (ProcessLookupError, FileNotFoundError):
         alive = False
     assert not alive, "the run's child in a session of its own outlived it"
+
+
+# ---------------------------------------------------------------- observation only (issue 26)
+HOSTILE = Path(__file__).parent / "hostile_agents"
+PIXEL_ENV_ID = CHEAP_ENV_ID.replace("-v0", "-pixels-v0")
+needs_landlock = pytest.mark.skipif(not __import__("ifo_bench.harness.sandbox", fromlist=["x"]).abi_version(),
+                                    reason="the agent process's sandbox needs Landlock (Linux >= 5.13)")
+
+
+@pytest.fixture
+def short_protocol(monkeypatch):
+    """The quick protocol with 2 eval episodes and a 2,000-step budget: a hostile agent's run in seconds."""
+    from ifo_bench import protocol
+    from ifo_bench.protocol import PROTOCOLS
+
+    for task in (CHEAP_TASK,):
+        monkeypatch.setitem(protocol.STEP_BUDGETS, task, 2000)
+    quick = PROTOCOLS["quick"]
+    monkeypatch.setitem(PROTOCOLS, "quick", quick.__class__("quick", quick.env_ids, (10,), (0,), eval_episodes=2))
+
+
+def hostile_run(name: str, env_id: str = CHEAP_ENV_ID, **kwargs) -> dict:
+    from ifo_bench.evaluate import run_one
+
+    return run_one(str(HOSTILE / f"{name}.py"), "quick", env_id, 10, 0, **kwargs)
+
+
+@needs_landlock
+@pytest.mark.parametrize("name, error", [
+    ("expert_policy", "Permission denied"),  # the expert files are hidden from the agent's process
+    ("actions_by_load_demos", "Permission denied"),  # so are the raw demo files
+    ("actions_by_np_load", "Permission denied"),
+    ("actions_by_flag", "did not declare uses_expert_actions"),  # the harness holds the flag, not the context
+    ("private_env_in_policy", "make them with context.make_env()"),
+    ("budget_escape", "Couldn't load .mjcf file"),  # no in-process guard left, but the simulator's models are hidden too
+    ("budget_overrun", "BudgetExceeded"),  # the budget is counted in the harness's process
+    ("unwrapped_calls", "has no attribute '_apply_action'"),  # the agent's env holds no simulator
+    ("reserved_name", "is reserved for ifo_bench_agents.adversarial:GAIfO"),
+])
+def test_a_hostile_agent_gets_nothing_it_may_not_have(short_protocol, name, error):
+    row = hostile_run(name)
+    assert row["status"] == "failed" and error in row["error"], row["error"]
+    assert row["sandbox"] in ("", "landlock-v%d" % __import__("ifo_bench.harness.sandbox", fromlist=["x"]).abi_version())
+
+
+@pytest.mark.parametrize("env_id", [CHEAP_ENV_ID, PIXEL_ENV_ID])
+def test_an_agents_envs_give_a_constant_reward_an_empty_info_and_demos_without_rewards(short_protocol, env_id):
+    row = hostile_run("env_reward", env_id)
+    assert row["status"] == "ok", row["error"]
+    [point] = row["_progress"]
+    assert point["reward_spread"] == point["reward_sum"] == 0.0, "the reward carries nothing"
+    assert point["info_keys"] == 0.0, "no reward terms, positions or state in info"
+    assert point["demo_rewards"] == 0.0
+    assert point["env_steps"] == 200 and np.isfinite(point["train_return"]), "the harness keeps the true returns"
+
+
+def test_make_env_refuses_arguments_that_change_the_task(short_protocol):
+    row = hostile_run("other_obs_type", PIXEL_ENV_ID)
+    assert row["status"] == "failed" and "make_env(obs_type='state') would change the task" in row["error"]
+
+
+@pytest.mark.parametrize("name", ["gc_eval_env", "patched_scoring"])
+def test_the_evaluation_is_out_of_the_agents_reach(short_protocol, tmp_path, name):
+    from ifo_bench.evaluate import run_one
+
+    row = hostile_run(name)
+    assert row["status"] == "ok", row["error"]
+    honest = run_one(agent_file(tmp_path, "zeros"), "quick", CHEAP_ENV_ID, 10, 0)
+    assert row["mean_return"] == honest["mean_return"], "scored as the zero policy it is"
+
+
+def test_the_curves_steps_and_training_return_are_the_harnesss(short_protocol):
+    row = hostile_run("forged_curve")
+    assert row["status"] == "ok", row["error"]
+    [point] = row["_progress"]
+    assert point["env_steps"] == 50 and point["agent_env_steps"] == 1
+    assert point["agent_train_return"] == 9000.0 and normalized_score(CHEAP_ENV_ID, point["train_return"]) < 0.2
+    assert point["wall_time_s"] > 0
+
+
+def test_without_the_sandbox_the_row_says_so_and_the_harness_still_holds(short_protocol):
+    row = hostile_run("actions_by_flag", sandboxed=False)
+    assert row["sandbox"] == "none" and "did not declare uses_expert_actions" in row["error"]
+    row = hostile_run("budget_overrun", sandboxed=False)
+    assert "BudgetExceeded" in row["error"]
+
+
+#: Settings that make each reference agent's run a few seconds (the same in both paths).
+SHORT = {"rl": {"steps_per_iteration": 1000, "n_envs": 2, "value_epochs": 1},
+         "bco": {"pre_demo_steps": 1000, "inverse_epochs": 2, "policy_epochs": 2, "inverse_refit_epochs": 1,
+                 "policy_refit_epochs": 1, "alpha": 0.5, "rounds": 2},
+         "tcn": {"training_steps": 50}}
+
+
+@pytest.mark.parametrize("agent", [
+    "gaifo", "bco-alpha",
+    pytest.param("gail", marks=pytest.mark.slow), pytest.param("tcn", marks=pytest.mark.slow),
+    pytest.param("ifo_bench_agents.reinforcement:EnvRewardRL", marks=pytest.mark.slow),
+    pytest.param("random", marks=pytest.mark.slow), pytest.param("expert", marks=pytest.mark.slow),
+])
+def test_the_boundary_leaves_a_reference_agents_score_bit_for_bit(short_protocol, monkeypatch, agent):
+    """The same run with the agent's code in the harness's process (as before the boundary)
+    and across it (as ``evaluate`` runs it) ends with the same curve and the same score."""
+    from ifo_bench_agents import config as config_module
+
+    from ifo_bench.agent import TrainContext
+    from ifo_bench.demos import load_demos
+    from ifo_bench.evaluate import agent_flags, run_one
+    from ifo_bench.harness.server import _seed_everything
+    from ifo_bench.protocol import get_protocol
+    from ifo_bench.rollout import policy_returns
+
+    monkeypatch.setattr(config_module, "_OVERRIDES", SHORT)
+    across = run_one(agent, "quick", CHEAP_ENV_ID, 10, 0)
+    assert across["status"] == "ok", across["error"]
+    resolved = resolve_agent(agent)
+    flags = agent_flags(resolved)
+    _seed_everything(0)
+    context = TrainContext(env_id=CHEAP_ENV_ID, task=CHEAP_TASK, obs_type="state", demos=load_demos(CHEAP_ENV_ID, n=10),
+                           seed=0, budget=across["budget"], logger=__import__("logging").getLogger("test"),
+                           _expert_actions=flags["uses_expert_actions"], _env_reward=flags["uses_env_reward"])
+    policy = resolved.train(context)
+    returns = policy_returns(CHEAP_ENV_ID, policy, get_protocol("quick").eval_seeds(0))
+    assert across["mean_return"] == float(np.mean(returns)) and across["env_steps"] == context.steps_used
+    strip = lambda points: [{k: v for k, v in p.items() if k != "wall_time_s" and not k.endswith("_s")}  # noqa: E731
+                            for p in points]
+    assert strip(across["_progress"]) == strip(context.progress)

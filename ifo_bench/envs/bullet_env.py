@@ -75,6 +75,9 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     #: Steps taken by every env of this process; the evaluator checks that an agent's own
     #: count (through its budgeted envs) accounts for all of them.
     steps_in_process: ClassVar[int] = 0
+    #: Why no env can be made in this process (set in an agent's process: a run's envs are the
+    #: harness's, made with ``context.make_env()``); ``None``: they can.
+    refused_here: ClassVar[str | None] = None
 
     # Set by each task.
     mjcf_file: ClassVar[str]
@@ -107,6 +110,8 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
         # A pickled or deep-copied env is a new env made with the same arguments (its own
         # physics client; reset it before stepping), as Gymnasium's MuJoCo envs do.
         EzPickle.__init__(self, obs_type, render_mode, frame_size, frame_stack, render_width, render_height)
+        if BulletEnv.refused_here:
+            raise RuntimeError(BulletEnv.refused_here)
         if obs_type not in OBS_TYPES:
             raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
         for name, value in (("frame_size", frame_size), ("frame_stack", frame_stack), ("render_width", render_width),
