@@ -728,3 +728,11 @@ def test_the_boundary_leaves_a_reference_agents_score_bit_for_bit(short_protocol
     strip = lambda points: [{k: v for k, v in p.items() if k != "wall_time_s" and not k.endswith("_s")}  # noqa: E731
                             for p in points]
     assert strip(across["_progress"]) == strip(context.progress)
+
+
+def test_an_agent_cannot_send_rows_on_what_its_process_inherited(tmp_path, short_protocol):
+    from ifo_bench.evaluate import sweep
+
+    frame = sweep(str(HOSTILE / "forged_row_on_sweep_pipe.py"), "quick", [(CHEAP_ENV_ID, 10, 0)], tmp_path / "r.csv")
+    assert frame["seed"].tolist() == [0], "no forged row reached the sweep (the run's pipe to it is closed in the agent)"
+    assert frame["status"].tolist() == ["failed"] and "sent what is not a message" in frame["error"].iloc[0]

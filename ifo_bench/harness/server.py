@@ -14,6 +14,7 @@ import logging
 import multiprocessing
 import os
 import sys
+import time
 import traceback
 from pathlib import Path
 from typing import Any
@@ -47,6 +48,7 @@ def _agent_main(connection, agent_spec: str, setup: dict[str, Any]) -> None:
     """The agent process: sandbox itself, build the agent and its context, train, then
     answer the harness's ``act`` requests with the policy's actions."""
     _die_with_parent()
+    _close_inherited_fds(keep=connection.fileno())
     try:
         setup["sandbox"] = sandbox.restrict(tuple(setup["writable"])) if setup["sandboxed"] else "none"
         sys.path[:] = setup["sys_path"]
@@ -86,6 +88,21 @@ def _agent_main(connection, agent_spec: str, setup: dict[str, Any]) -> None:
         except BaseException as exc:  # noqa: BLE001
             _send(connection, ["failed", _error_line(exc), "".join(traceback.format_exception(exc))])
             os._exit(0)
+
+
+def _close_inherited_fds(keep: int) -> None:
+    """Close what the fork handed down beyond stdio and the agent's connection: the run's
+    pipe to its sweep above all, on which forged rows could otherwise be sent."""
+    try:
+        fds = [int(fd) for fd in os.listdir("/proc/self/fd")]
+    except OSError:  # no /proc: close what a process usually has open
+        fds = list(range(3, 256))
+    for fd in fds:
+        if fd > 2 and fd != keep:
+            try:
+                os.close(fd)
+            except OSError:
+                pass
 
 
 def _seed_everything(seed: int) -> None:
@@ -131,15 +148,21 @@ class AgentProcess:
         try:
             _send(self.connection, message)
         except OSError:
-            self.process.join(5)
-            raise AgentFailed(f"the agent's process closed its connection (exit code {self.process.exitcode})") from None
+            raise AgentFailed(f"the agent's process closed its connection (exit code {self._exit_code()})") from None
+
+    def _exit_code(self) -> int | None:
+        """The agent process's exit code, waiting up to 5 s for it to end (its end of the
+        multiprocessing sentinel is closed, so ``join`` cannot be trusted to wait)."""
+        deadline = time.monotonic() + 5
+        while self.process.exitcode is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        return self.process.exitcode
 
     def _receive(self) -> list:
         try:
             return wire.decode(self.connection.recv_bytes())
         except (EOFError, OSError):  # ConnectionResetError among them
-            self.process.join(5)
-            raise AgentFailed(f"the agent's process ended without a word (exit code {self.process.exitcode}): it "
+            raise AgentFailed(f"the agent's process ended without a word (exit code {self._exit_code()}): it "
                               "crashed, was killed (out of memory?) or called os._exit") from None
         except wire.WireError as exc:
             raise AgentFailed(f"the agent's process sent what is not a message: {exc}") from None
@@ -187,10 +210,12 @@ class AgentProcess:
         except OSError:
             pass
         self.connection.close()
-        self.process.join(2)
+        deadline = time.monotonic() + 2
+        while self.process.is_alive() and time.monotonic() < deadline:
+            time.sleep(0.01)
         if self.process.is_alive():
             self.process.kill()
-            self.process.join()
+        self.process.join()
 
 
 def agent_state_bytes(state: Any) -> bytes:
