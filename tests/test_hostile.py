@@ -736,3 +736,31 @@ def test_an_agent_cannot_send_rows_on_what_its_process_inherited(tmp_path, short
     frame = sweep(str(HOSTILE / "forged_row_on_sweep_pipe.py"), "quick", [(CHEAP_ENV_ID, 10, 0)], tmp_path / "r.csv")
     assert frame["seed"].tolist() == [0], "no forged row reached the sweep (the run's pipe to it is closed in the agent)"
     assert frame["status"].tolist() == ["failed"] and "sent what is not a message" in frame["error"].iloc[0]
+
+
+def test_an_agents_env_is_a_gymnasium_env_that_wrappers_take():
+    import logging
+    import warnings
+
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    from ifo_bench.agent import TrainContext
+
+    context = TrainContext(env_id=CHEAP_ENV_ID, task=CHEAP_TASK, obs_type="state", demos=[], seed=0, budget=1000,
+                           logger=logging.getLogger("test"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # check_env's warnings are failures here
+        warnings.filterwarnings("ignore", message=".*infinity")  # the task's own unbounded state space
+        check_env(context.make_env(), skip_render_check=True, skip_close_check=True)  # a new env comes from context
+    env = gym.wrappers.NormalizeObservation(gym.wrappers.RecordEpisodeStatistics(
+        gym.wrappers.TimeLimit(context.make_env(), max_episode_steps=20)))
+    env.reset(seed=0)
+    lengths = []
+    for _ in range(100):
+        _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert reward == 0.0
+        if terminated or truncated:
+            lengths.append(int(info["episode"]["l"]))
+            env.reset()
+    assert lengths and max(lengths) <= 20 and context.steps_used >= 100

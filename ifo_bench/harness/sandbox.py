@@ -61,12 +61,15 @@ def hidden_paths() -> list[Path]:
     return [path for path in hidden if path.exists()]
 
 
-def _readable_roots(folder: Path, hidden: list[Path]):
-    """Paths that together cover everything under ``folder`` except ``hidden``."""
+def _read_rules(folder: Path, hidden: list[Path]):
+    """``(path, rights)`` rules that let everything under ``folder`` be read except the
+    files under ``hidden``. A folder above a hidden one may still be listed (Python's
+    import system and package metadata list ``site-packages``; names are no secret)."""
     inside = [h for h in hidden if h == folder or folder in h.parents]
     if not inside:
-        yield folder
+        yield folder, _READ
         return
+    yield folder, _READ_DIR
     if folder in inside:
         return
     try:
@@ -76,7 +79,7 @@ def _readable_roots(folder: Path, hidden: list[Path]):
     for child in children:
         if child.is_symlink():
             continue  # its target is covered where it lies
-        yield from _readable_roots(child, hidden)
+        yield from _read_rules(child, hidden)
 
 
 def restrict(extra_writable: tuple[str, ...] = ()) -> str:
@@ -108,8 +111,8 @@ def restrict(extra_writable: tuple[str, ...] = ()) -> str:
             os.close(fd)
 
     try:
-        for path in _readable_roots(Path("/"), [h.resolve() for h in hidden_paths()]):
-            allow(path, _READ)
+        for path, rights in _read_rules(Path("/"), [h.resolve() for h in hidden_paths()]):
+            allow(path, rights)
         for path in (*WRITABLE, *extra_writable):
             if os.path.exists(path):
                 allow(Path(path), handled)
