@@ -82,13 +82,25 @@ class HarnessLink:
         self._connection, self._pid = connection, os.getpid()
 
     def _call(self, method: str, *args: Any) -> Any:
-        if os.getpid() != self._pid:  # a forked copy would garble the one connection
-            raise RuntimeError(_ELSEWHERE)
+        self._check_process()
         self._connection.send_bytes(wire.encode([method, list(args)]))
         reply = wire.decode(self._connection.recv_bytes())
         if reply[0] == "error":
             raise reraise(reply[1], reply[2])
         return reply[1]
+
+    def step(self, index: int, action: Any) -> tuple:
+        """The hot path: one env step in the fixed binary layout."""
+        self._check_process()
+        self._connection.send_bytes(wire.encode_step(index, action))
+        kind, reply = wire.decode_any(self._connection.recv_bytes())
+        if kind == wire.STEPPED:
+            return reply
+        raise reraise(reply[1], reply[2]) if reply and reply[0] == "error" else wire.WireError("an unexpected reply")
+
+    def _check_process(self) -> None:
+        if os.getpid() != self._pid:  # a forked copy would garble the one connection
+            raise RuntimeError(_ELSEWHERE)
 
     def __reduce__(self):
         raise TypeError(_ELSEWHERE)

@@ -77,14 +77,13 @@ def _agent_main(connection, agent_spec: str, setup: dict[str, Any]) -> None:
     _send(connection, ["trained"])
     while True:
         try:
-            request = wire.decode(connection.recv_bytes())
+            kind, request = wire.decode_any(connection.recv_bytes())
         except EOFError:
             os._exit(0)
-        if request[0] != "act":
+        if kind != wire.ARRAY:  # "end"
             os._exit(0)
         try:
-            action = np.asarray(policy(request[1]))
-            _send(connection, ["action", action])
+            connection.send_bytes(wire.encode_array(np.asarray(policy(request))))
         except BaseException as exc:  # noqa: BLE001
             _send(connection, ["failed", _error_line(exc), "".join(traceback.format_exception(exc))])
             os._exit(0)
@@ -145,8 +144,11 @@ class AgentProcess:
         self.sandbox = "none"
 
     def _reply(self, message: Any) -> None:
+        self._reply_bytes(wire.encode(message))
+
+    def _reply_bytes(self, data: bytes) -> None:
         try:
-            _send(self.connection, message)
+            self.connection.send_bytes(data)
         except OSError:
             raise AgentFailed(f"the agent's process closed its connection (exit code {self._exit_code()})") from None
 
@@ -158,9 +160,9 @@ class AgentProcess:
             time.sleep(0.02)
         return self.process.exitcode
 
-    def _receive(self) -> list:
+    def _receive(self) -> tuple[bytes, Any]:
         try:
-            return wire.decode(self.connection.recv_bytes())
+            return wire.decode_any(self.connection.recv_bytes())
         except (EOFError, OSError):  # ConnectionResetError among them
             raise AgentFailed(f"the agent's process ended without a word (exit code {self._exit_code()}): it "
                               "crashed, was killed (out of memory?) or called os._exit") from None
@@ -170,7 +172,16 @@ class AgentProcess:
     def serve_training(self, harness: Harness) -> None:
         """Answer the agent's requests until it has trained; :class:`AgentFailed` if it failed."""
         while True:
-            message = self._receive()
+            form, message = self._receive()
+            if form == wire.STEP:  # the hot path
+                try:
+                    reply = wire.encode_stepped(*harness.step(*message))
+                except Exception as exc:  # noqa: BLE001 - the agent gets the error, the harness goes on
+                    reply = wire.encode(["error", type(exc).__name__, str(exc)])
+                self._reply_bytes(reply)
+                continue
+            if form != wire.GENERAL or not isinstance(message, list) or not message:
+                raise AgentFailed("the agent's process sent a message out of place")
             kind = message[0]
             if kind == "trained":
                 return
@@ -191,17 +202,20 @@ class AgentProcess:
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """The trained policy's action on ``obs``, computed in the agent's process."""
-        self._reply(["act", obs])
-        reply = self._receive()
-        while len(reply) == 2 and reply[0] in LINK_METHODS:  # the policy reaching for the harness
-            self._reply(["error", "RuntimeError", f"a policy under evaluation cannot call {reply[0]}: the "
-                                    "run's envs, curve and snapshots are closed once train() has returned"])
-            reply = self._receive()
-        if reply[0] == "failed":
-            raise AgentFailed(str(reply[1]), str(reply[2]))
-        if reply[0] != "action" or not isinstance(reply[1], np.ndarray):
+        self._reply_bytes(wire.encode_array(np.asarray(obs)))
+        while True:
+            form, reply = self._receive()
+            if form == wire.ARRAY:
+                return reply
+            if form == wire.GENERAL and isinstance(reply, list) and reply and reply[0] == "failed":
+                raise AgentFailed(str(reply[1]), str(reply[2]))
+            if form == wire.STEP or (form == wire.GENERAL and isinstance(reply, list) and reply
+                                     and reply[0] in LINK_METHODS):  # the policy reaching for the harness
+                what = "step" if form == wire.STEP else reply[0]
+                self._reply(["error", "RuntimeError", f"a policy under evaluation cannot call {what}: the run's "
+                             "envs, curve and snapshots are closed once train() has returned"])
+                continue
             raise AgentFailed("the agent's process answered an action request with something else")
-        return reply[1]
 
     def end(self) -> None:
         """Stop the agent's process (and wait for it)."""

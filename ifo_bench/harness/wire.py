@@ -5,11 +5,17 @@ messages are plain data: ``None``, ``bool``, ``int``, ``float``, ``str``, ``byte
 tuples, string-keyed dicts and numeric numpy arrays. A message is a JSON header, in which
 each array or bytes value is a reference, followed by the raw buffers; decoding reads them
 back with ``np.frombuffer``: nothing in a message can name a class or a function.
+
+The two messages of every env step (an action; the observation, reward, end flags and step
+count) and of every evaluation step (an observation; an action) have a fixed binary layout
+instead (:func:`encode_step`, :func:`encode_stepped`, :func:`encode_array`): they are most
+of the traffic, and JSON would cost more than the step itself.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import struct
 from typing import Any
 
@@ -24,8 +30,87 @@ class WireError(ValueError):
     """A message that is not plain data, or not one this codec wrote."""
 
 
+#: The first byte of a message: what follows.
+GENERAL, STEP, STEPPED, ARRAY = b"J", b"S", b"s", b"A"
+_STEP = struct.Struct("<I")  # env index
+_STEPPED = struct.Struct("<d??Q")  # reward, terminated, truncated, steps used
+_ARRAY_HEAD = struct.Struct("<4sB")  # dtype, ndim
+
+
+_DTYPES: dict[bytes, np.dtype] = {}  # dtype codes seen, so that the hot path parses each once
+
+
+def _array_bytes(array: np.ndarray) -> bytes:
+    if array.dtype.kind not in ARRAY_KINDS:
+        raise WireError(f"an array of dtype {array.dtype} cannot cross the boundary (numbers and bools only)")
+    head = _ARRAY_HEAD.pack(array.dtype.str.encode(), array.ndim)
+    return head + struct.pack(f"<{array.ndim}I", *array.shape) + array.tobytes()
+
+
+def _array_from(view: memoryview, offset: int) -> np.ndarray:
+    try:
+        code, ndim = _ARRAY_HEAD.unpack_from(view, offset)
+        dtype = _DTYPES.get(code)
+        if dtype is None:
+            dtype = np.dtype(code.rstrip(b"\0").decode())
+            if dtype.kind not in ARRAY_KINDS:
+                raise WireError(f"an array of dtype {dtype} is not allowed")
+            _DTYPES[code] = dtype
+        offset += _ARRAY_HEAD.size
+        shape = struct.unpack_from(f"<{ndim}I", view, offset)
+        offset += 4 * ndim
+        size = dtype.itemsize * math.prod(shape)
+        if offset + size != len(view):
+            raise WireError("an array's size does not match its message")
+        return np.frombuffer(view[offset:], dtype=dtype).reshape(shape).copy()
+    except (struct.error, TypeError, ValueError, UnicodeDecodeError) as exc:
+        raise WireError(f"not an array message: {exc}") from None
+
+
+def encode_array(array: np.ndarray) -> bytes:
+    """One numeric array (an evaluation observation or action)."""
+    return ARRAY + _array_bytes(np.asarray(array))
+
+
+def encode_step(index: int, action: Any) -> bytes:
+    """An env step request: the env's index and the action."""
+    action = np.asarray(action)
+    return STEP + _STEP.pack(index) + _array_bytes(action)
+
+
+def encode_stepped(obs: np.ndarray, reward: float, terminated: bool, truncated: bool, steps: int) -> bytes:
+    """An env step's result, as the agent may see it."""
+    return STEPPED + _STEPPED.pack(reward, terminated, truncated, steps) + _array_bytes(np.asarray(obs))
+
+
+def decode_any(data: bytes) -> tuple[bytes, Any]:
+    """``(kind, message)`` of any message: :data:`STEP` gives ``(index, action)``,
+    :data:`STEPPED` ``(obs, reward, terminated, truncated, steps)``, :data:`ARRAY` the
+    array, :data:`GENERAL` what :func:`encode` encoded."""
+    view = memoryview(data)
+    kind = bytes(view[:1])
+    if kind == STEP:
+        try:
+            (index,) = _STEP.unpack_from(view, 1)
+        except struct.error as exc:
+            raise WireError(f"a malformed step message: {exc}") from None
+        return kind, (index, _array_from(view, 1 + _STEP.size))
+    if kind == STEPPED:
+        try:
+            reward, terminated, truncated, steps = _STEPPED.unpack_from(view, 1)
+        except struct.error as exc:
+            raise WireError(f"a malformed step result: {exc}") from None
+        return kind, (_array_from(view, 1 + _STEPPED.size), reward, terminated, truncated, steps)
+    if kind == ARRAY:
+        return kind, _array_from(view, 1)
+    if kind == GENERAL:
+        return kind, decode(view)
+    raise WireError("not a message of this codec (unknown kind)")
+
+
 def encode(message: Any) -> bytes:
-    """``message`` as bytes (see the module's docstring for what it may hold)."""
+    """``message`` as bytes of a general message (see the module's docstring for what it
+    may hold); read it back with :func:`decode` or :func:`decode_any`."""
     buffers: list[bytes] = []
 
     def plain(value: Any) -> Any:
@@ -57,13 +142,17 @@ def encode(message: Any) -> bytes:
     header = json.dumps(plain(message), separators=(",", ":"), allow_nan=False).encode()
     sizes = [len(b) for b in buffers]
     table = json.dumps(sizes).encode()
-    return b"".join([_LENGTH.pack(len(header)), header, _LENGTH.pack(len(table)), table, *buffers])
+    return b"".join([GENERAL, _LENGTH.pack(len(header)), header, _LENGTH.pack(len(table)), table, *buffers])
 
 
-def decode(data: bytes) -> Any:
-    """The message that :func:`encode` made of ``data``; :class:`WireError` for anything else."""
+def decode(data: bytes | memoryview) -> Any:
+    """The general message that :func:`encode` made of ``data``; :class:`WireError` for
+    anything else."""
     try:
         view = memoryview(data)
+        if bytes(view[:1]) != GENERAL:
+            raise WireError("not a general message")
+        view = view[1:]
         (n,) = _LENGTH.unpack_from(view, 0)
         header = json.loads(bytes(view[4:4 + n]))
         (m,) = _LENGTH.unpack_from(view, 4 + n)
