@@ -1,7 +1,7 @@
 """Collecting on-policy experience from several budgeted envs at once.
 
-One policy forward serves all envs per step (the envs are stepped one after another in this
-process). Each transition keeps the true next observation, also when the episode ended
+One policy forward serves all envs per step, and one message to the harness steps them all
+(``ifo_bench.harness.proxy.step_envs``). Each transition keeps the true next observation, also when the episode ended
 there (a learned reward such as GAIfO's D(s, s') needs it), and its time index in the
 episode (TCN's time-aligned reward needs that).
 """
@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ifo_bench.harness.proxy import step_envs
 from ifo_bench_agents.networks import GaussianPolicy
 from ifo_bench_agents.timing import PhaseTimer
 
@@ -82,9 +83,9 @@ class Sampler:
                 actions = (mean + policy.log_std.exp() * torch.randn(mean.shape, generator=self.generator)).numpy()
             out["obs"][step], out["actions"][step] = self.obs, actions
             out["timesteps"][step] = self.t
-            with self.timer("simulation"):
-                for i, env in enumerate(self.envs):
-                    next_obs, reward, terminated, truncated, _ = env.step(np.clip(actions[i], -1.0, 1.0))
+            with self.timer("simulation"):  # one message to the harness for all envs
+                results = step_envs(self.envs, [np.clip(actions[i], -1.0, 1.0) for i in range(n)])
+                for i, (env, (next_obs, reward, terminated, truncated, _)) in enumerate(zip(self.envs, results)):
                     out["next_obs"][step, i], out["env_rewards"][step, i] = next_obs, reward
                     out["terminated"][step, i], out["truncated"][step, i] = terminated, truncated
                     self.t[i] += 1

@@ -64,7 +64,8 @@ def main() -> None:
     for repeat in range(args.repeats):
         times["in the harness's process"].append(in_process(args.agent, env_id, args.steps, repeat))
         times["across the boundary"].append(across(args.agent, env_id, args.steps, repeat))
-    table = Table(title=f"{args.agent} on {env_id}, {args.steps:,} env steps, median of {args.repeats}")
+    table = Table(title=f"{args.agent} on {env_id}, {args.steps:,} env steps, median of {args.repeats} "
+                        "(across: the agent process's start and the demos' transfer included)")
     for column in ("agent code", "training wall time (s)", "env steps/s", "ratio"):
         table.add_column(column, justify="right")
     base = statistics.median(times["in the harness's process"])

@@ -30,7 +30,7 @@ ALLOWED_ENV_KWARGS = {"render_mode": (None, "rgb_array")}
 #: Curve columns the harness writes; an agent's metric of the same name is kept as ``agent_<name>``.
 HARNESS_METRICS = ("env_steps", "wall_time_s", "train_return")
 #: The harness methods an agent may call (the agent process's requests).
-LINK_METHODS = ("make_env", "reset", "step", "close", "render", "spaces", "record_progress", "progress",
+LINK_METHODS = ("make_env", "reset", "step", "step_many", "close", "render", "spaces", "record_progress", "progress",
                 "train_wall_time_s", "checkpoint_due", "save_checkpoint", "restore", "demos_with_actions")
 
 
@@ -124,6 +124,10 @@ class Harness:
             self.finished.append(float(self.running[index]))
             self.running[index] = 0.0
         return obs, (float(reward) if self.env_reward else MASKED_REWARD), bool(terminated), bool(truncated), self.used
+
+    def step_many(self, indices: list[int], actions: list[Any]) -> list[tuple]:
+        """One :meth:`step` of each env named, in order (one message for a vector step)."""
+        return [self.step(index, action) for index, action in zip(indices, actions)]
 
     def close(self, index: int) -> None:
         self._env(index).close()

@@ -55,6 +55,19 @@ class HarnessEnv(gym.Env):
         self._link.close(self._index)
 
 
+def step_envs(envs: list[gym.Env], actions: list[Any]) -> list[tuple]:
+    """``[env.step(action) for env, action in zip(envs, actions)]``, in one message pair
+    when the envs are all the run's own (:class:`HarnessEnv` of one harness): what an agent
+    that steps several envs at once calls to keep the boundary's cost small."""
+    links = {id(env._link) for env in envs if type(env) is HarnessEnv}
+    if len(links) != 1 or any(type(env) is not HarnessEnv for env in envs):
+        return [env.step(action) for env, action in zip(envs, actions)]
+    results = envs[0]._link.step_many([env._index for env in envs], list(actions))
+    if envs[0]._on_step is not None:
+        envs[0]._on_step(results[-1][4])
+    return [(obs, reward, terminated, truncated, {}) for obs, reward, terminated, truncated, _ in results]
+
+
 #: Exceptions that cross the boundary as themselves (others arrive as ``RuntimeError``).
 _CROSSING = {cls.__name__: cls for cls in (BudgetExceeded, SnapshotError, ValueError, TypeError, PermissionError,
                                             KeyError, IndexError, RuntimeError, wire.WireError)}
@@ -95,6 +108,15 @@ class HarnessLink:
         self._connection.send_bytes(wire.encode_step(index, action))
         kind, reply = wire.decode_any(self._connection.recv_bytes())
         if kind == wire.STEPPED:
+            return reply
+        raise reraise(reply[1], reply[2]) if reply and reply[0] == "error" else wire.WireError("an unexpected reply")
+
+    def step_many(self, indices: list[int], actions: list[Any]) -> list[tuple]:
+        """One step of several envs in one message pair."""
+        self._check_process()
+        self._connection.send_bytes(wire.encode_steps(indices, actions))
+        kind, reply = wire.decode_any(self._connection.recv_bytes())
+        if kind == wire.STEPPEDS:
             return reply
         raise reraise(reply[1], reply[2]) if reply and reply[0] == "error" else wire.WireError("an unexpected reply")
 

@@ -180,6 +180,13 @@ class AgentProcess:
                     reply = wire.encode(["error", type(exc).__name__, str(exc)])
                 self._reply_bytes(reply)
                 continue
+            if form == wire.STEPS:  # the hot path of a vector step
+                try:
+                    reply = wire.encode_steppeds(harness.step_many(*zip(*message)) if message else [])
+                except Exception as exc:  # noqa: BLE001
+                    reply = wire.encode(["error", type(exc).__name__, str(exc)])
+                self._reply_bytes(reply)
+                continue
             if form != wire.GENERAL or not isinstance(message, list) or not message:
                 raise AgentFailed("the agent's process sent a message out of place")
             kind = message[0]
@@ -209,7 +216,7 @@ class AgentProcess:
                 return reply
             if form == wire.GENERAL and isinstance(reply, list) and reply and reply[0] == "failed":
                 raise AgentFailed(str(reply[1]), str(reply[2]))
-            if form == wire.STEP or (form == wire.GENERAL and isinstance(reply, list) and reply
+            if form in (wire.STEP, wire.STEPS) or (form == wire.GENERAL and isinstance(reply, list) and reply
                                      and reply[0] in LINK_METHODS):  # the policy reaching for the harness
                 what = "step" if form == wire.STEP else reply[0]
                 self._reply(["error", "RuntimeError", f"a policy under evaluation cannot call {what}: the run's "

@@ -31,7 +31,7 @@ class WireError(ValueError):
 
 
 #: The first byte of a message: what follows.
-GENERAL, STEP, STEPPED, ARRAY = b"J", b"S", b"s", b"A"
+GENERAL, STEP, STEPPED, ARRAY, STEPS, STEPPEDS = b"J", b"S", b"s", b"A", b"M", b"m"
 _STEP = struct.Struct("<I")  # env index
 _STEPPED = struct.Struct("<d??Q")  # reward, terminated, truncated, steps used
 _ARRAY_HEAD = struct.Struct("<4sB")  # dtype, ndim
@@ -62,7 +62,7 @@ def _array_from(view: memoryview, offset: int) -> np.ndarray:
         size = dtype.itemsize * math.prod(shape)
         if offset + size != len(view):
             raise WireError("an array's size does not match its message")
-        return np.frombuffer(view[offset:], dtype=dtype).reshape(shape).copy()
+        return np.frombuffer(view[offset:offset + size], dtype=dtype).reshape(shape).copy()
     except (struct.error, TypeError, ValueError, UnicodeDecodeError) as exc:
         raise WireError(f"not an array message: {exc}") from None
 
@@ -81,6 +81,40 @@ def encode_step(index: int, action: Any) -> bytes:
 def encode_stepped(obs: np.ndarray, reward: float, terminated: bool, truncated: bool, steps: int) -> bytes:
     """An env step's result, as the agent may see it."""
     return STEPPED + _STEPPED.pack(reward, terminated, truncated, steps) + _array_bytes(np.asarray(obs))
+
+
+def _framed(parts: list[bytes]) -> bytes:
+    """Several variable-length parts, each with its length in front."""
+    return _LENGTH.pack(len(parts)) + b"".join(_LENGTH.pack(len(part)) + part for part in parts)
+
+
+def _unframed(view: memoryview, offset: int) -> list[memoryview]:
+    try:
+        (count,) = _LENGTH.unpack_from(view, offset)
+        offset += _LENGTH.size
+        parts = []
+        for _ in range(count):
+            (size,) = _LENGTH.unpack_from(view, offset)
+            offset += _LENGTH.size
+            if offset + size > len(view):
+                raise WireError("a part runs past the message's end")
+            parts.append(view[offset:offset + size])
+            offset += size
+    except struct.error as exc:
+        raise WireError(f"a malformed message: {exc}") from None
+    if offset != len(view):
+        raise WireError("bytes after a message's last part")
+    return parts
+
+
+def encode_steps(indices: list[int], actions: list[Any]) -> bytes:
+    """One step of several envs: their indices and actions, in order."""
+    return STEPS + _framed([_STEP.pack(i) + _array_bytes(np.asarray(a)) for i, a in zip(indices, actions)])
+
+
+def encode_steppeds(results: list[tuple]) -> bytes:
+    """The results of :func:`encode_steps`' steps, in order."""
+    return STEPPEDS + _framed([_STEPPED.pack(r, t, u, n) + _array_bytes(np.asarray(obs)) for obs, r, t, u, n in results])
 
 
 def decode_any(data: bytes) -> tuple[bytes, Any]:
@@ -103,6 +137,24 @@ def decode_any(data: bytes) -> tuple[bytes, Any]:
         return kind, (_array_from(view, 1 + _STEPPED.size), reward, terminated, truncated, steps)
     if kind == ARRAY:
         return kind, _array_from(view, 1)
+    if kind == STEPS:
+        steps = []
+        for part in _unframed(view, 1):
+            try:
+                (index,) = _STEP.unpack_from(part, 0)
+            except struct.error as exc:
+                raise WireError(f"a malformed step message: {exc}") from None
+            steps.append((index, _array_from(part, _STEP.size)))
+        return kind, steps
+    if kind == STEPPEDS:
+        results = []
+        for part in _unframed(view, 1):
+            try:
+                reward, terminated, truncated, used = _STEPPED.unpack_from(part, 0)
+            except struct.error as exc:
+                raise WireError(f"a malformed step result: {exc}") from None
+            results.append((_array_from(part, _STEPPED.size), reward, terminated, truncated, used))
+        return kind, results
     if kind == GENERAL:
         return kind, decode(view)
     raise WireError("not a message of this codec (unknown kind)")
