@@ -26,7 +26,7 @@ from typing import Any, Callable, Protocol, runtime_checkable
 import gymnasium as gym
 
 from ifo_bench.demos import Trajectory
-from ifo_bench.harness.core import BudgetExceeded, Harness, box_of
+from ifo_bench.harness.core import BudgetExceeded, Harness, box_of, trajectory_of
 from ifo_bench.harness.proxy import HarnessEnv
 from ifo_bench.harness.server import agent_state_bytes, agent_state_of
 from ifo_bench.rollout import Policy
@@ -200,9 +200,7 @@ class TrainContext:
             raise PermissionError(
                 "this agent did not declare uses_expert_actions = True; IfO agents get state-only demos"
             )
-        return [Trajectory(seed=d["seed"], observations=d["observations"], rewards=None, terminated=d["terminated"],
-                           truncated=d["truncated"], actions=d["actions"])
-                for d in self._link.demos_with_actions(len(self.demos))]
+        return [trajectory_of(d) for d in self._link.demos_with_actions(len(self.demos))]
 
 
 def _cpu_model() -> str:

@@ -54,6 +54,12 @@ def stripped(demo: Trajectory, with_actions: bool) -> dict[str, Any]:
             "truncated": demo.truncated, "actions": demo.actions if with_actions else None}
 
 
+def trajectory_of(demo: dict[str, Any]) -> Trajectory:
+    """The :class:`~ifo_bench.demos.Trajectory` that :func:`stripped` described (no rewards)."""
+    return Trajectory(seed=demo["seed"], observations=demo["observations"], rewards=None,
+                      terminated=demo["terminated"], truncated=demo["truncated"], actions=demo["actions"])
+
+
 class Harness:
     """One run's harness state (see the module's docstring).
 

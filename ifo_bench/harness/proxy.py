@@ -104,19 +104,18 @@ class HarnessLink:
 
     def step(self, index: int, action: Any) -> tuple:
         """The hot path: one env step in the fixed binary layout."""
-        self._check_process()
-        self._connection.send_bytes(wire.encode_step(index, action))
-        kind, reply = wire.decode_any(self._connection.recv_bytes())
-        if kind == wire.STEPPED:
-            return reply
-        raise reraise(reply[1], reply[2]) if reply and reply[0] == "error" else wire.WireError("an unexpected reply")
+        return self._exchange(wire.encode_step(index, action), wire.STEPPED)
 
     def step_many(self, indices: list[int], actions: list[Any]) -> list[tuple]:
         """One step of several envs in one message pair."""
+        return self._exchange(wire.encode_steps(indices, actions), wire.STEPPEDS)
+
+    def _exchange(self, request: bytes, answer: bytes) -> Any:
+        """Send a binary-layout request; its answer of kind ``answer``, or the harness's error raised."""
         self._check_process()
-        self._connection.send_bytes(wire.encode_steps(indices, actions))
+        self._connection.send_bytes(request)
         kind, reply = wire.decode_any(self._connection.recv_bytes())
-        if kind == wire.STEPPEDS:
+        if kind == answer:
             return reply
         raise reraise(reply[1], reply[2]) if reply and reply[0] == "error" else wire.WireError("an unexpected reply")
 

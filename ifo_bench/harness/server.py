@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from ifo_bench.harness import sandbox, wire
-from ifo_bench.harness.core import LINK_METHODS, Harness
+from ifo_bench.harness.core import LINK_METHODS, Harness, trajectory_of
 
 
 class AgentFailed(RuntimeError):
@@ -58,13 +58,11 @@ def _agent_main(connection, agent_spec: str, setup: dict[str, Any]) -> None:
                                   "them with context.make_env() or context.make_vec_env() (an env of its own would be "
                                   "outside the budget and would show the agent the task's reward)")
         from ifo_bench.agent import TrainContext, resolve_agent
-        from ifo_bench.demos import Trajectory
         from ifo_bench.harness.proxy import HarnessLink
 
         _seed_everything(setup["seed"])
         agent = resolve_agent(agent_spec)
-        demos = [Trajectory(seed=d["seed"], observations=d["observations"], rewards=None, terminated=d["terminated"],
-                            truncated=d["truncated"]) for d in setup["demos"]]
+        demos = [trajectory_of(d) for d in setup["demos"]]
         context = TrainContext(env_id=setup["env_id"], task=setup["task"], obs_type=setup["obs_type"], demos=demos,
                                seed=setup["seed"], budget=setup["budget"],
                                logger=logging.getLogger(setup["logger"]),
@@ -173,17 +171,13 @@ class AgentProcess:
         """Answer the agent's requests until it has trained; :class:`AgentFailed` if it failed."""
         while True:
             form, message = self._receive()
-            if form == wire.STEP:  # the hot path
+            if form in (wire.STEP, wire.STEPS):  # the hot path: one env's step, or a vector step
                 try:
-                    reply = wire.encode_stepped(*harness.step(*message))
+                    if form == wire.STEP:
+                        reply = wire.encode_stepped(*harness.step(*message))
+                    else:
+                        reply = wire.encode_steppeds(harness.step_many(*zip(*message)) if message else [])
                 except Exception as exc:  # noqa: BLE001 - the agent gets the error, the harness goes on
-                    reply = wire.encode(["error", type(exc).__name__, str(exc)])
-                self._reply_bytes(reply)
-                continue
-            if form == wire.STEPS:  # the hot path of a vector step
-                try:
-                    reply = wire.encode_steppeds(harness.step_many(*zip(*message)) if message else [])
-                except Exception as exc:  # noqa: BLE001
                     reply = wire.encode(["error", type(exc).__name__, str(exc)])
                 self._reply_bytes(reply)
                 continue
