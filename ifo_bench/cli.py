@@ -259,15 +259,15 @@ class RunProgress:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ifo_bench.agent import resolve_agent
     from ifo_bench.aggregate import per_task
     from ifo_bench.evaluate import pending_runs, sweep
+    from ifo_bench.harness.server import AgentFailed, describe_agent
     from ifo_bench.protocol import get_protocol
 
     protocol = get_protocol(args.protocol)
     try:
-        agent = resolve_agent(args.agent)
-    except (LookupError, FileNotFoundError, TypeError, ValueError, ImportError) as exc:
+        agent = describe_agent(args.agent, sandboxed=not args.no_sandbox)
+    except (LookupError, FileNotFoundError, TypeError, ValueError, ImportError, AgentFailed) as exc:
         console.print(f"[red]{escape(str(exc))}[/red]")
         return 2
     obs = args.obs or ("pixels" if all(obs_type_of(e) == "pixels" for e in protocol.env_ids) else "state")
@@ -300,7 +300,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                           address=args.address, on_row=watch.finished, time_limit_s=args.time_limit,
                           on_progress=watch.point,
                           snapshot_every_s=None if args.snapshot_minutes is None else 60 * args.snapshot_minutes,
-                          sandboxed=not args.no_sandbox)
+                          sandboxed=not args.no_sandbox, agent_info=agent)
     except KeyboardInterrupt:
         console.print(f"[yellow]interrupted: {watch.done} run(s) finished and {watch.failed} failed in this sweep, "
                       f"all kept in {output}; run the same command again to resume (runs in progress go on from "

@@ -13,6 +13,7 @@ import itertools
 import logging
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -25,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 import ifo_bench
-from ifo_bench.agent import Agent, BudgetExceeded, resolve_agent
+from ifo_bench.agent import Agent, BudgetExceeded
 from ifo_bench.envs import ledger
 from ifo_bench.envs.bullet_env import BulletEnv
 from ifo_bench.curves import append_point, curve_name, partial_curve_path, write_curve
@@ -33,7 +34,7 @@ from ifo_bench.demos import load_demos
 from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.fileio import atomic_write_bytes
 from ifo_bench.harness.core import Harness, stripped
-from ifo_bench.harness.server import AgentFailed, AgentProcess
+from ifo_bench.harness.server import AgentFailed, AgentInfo, AgentProcess, describe_agent, reads_experts
 from ifo_bench.protocol import get_protocol
 from ifo_bench.references import normalized_score
 from ifo_bench.results import KEY, append_row, claim_is_live, claim_run, read_results
@@ -81,17 +82,19 @@ def _base_row(agent: str, version: str, protocol_name: str, env_id: str, n_demos
     }
 
 
-def agent_flags(agent: Agent) -> dict[str, bool]:
+def agent_flags(agent: Agent | AgentInfo) -> dict[str, bool]:
     """What an agent declares it reads beyond state-only demos, as its rows record it."""
     return {"uses_expert_actions": bool(getattr(agent, "uses_expert_actions", False)),
             "uses_env_reward": bool(getattr(agent, "uses_env_reward", False))}
 
 
-def run_identity(agent: Agent, protocol_name: str, env_id: str, n_demos: int, seed: int, git_commit: str,
+def run_identity(agent: Agent | AgentInfo, protocol_name: str, env_id: str, n_demos: int, seed: int, git_commit: str,
                  code: str | None = None) -> RunIdentity:
     """What a snapshot of this run must match: the agent's code (``code``: its
-    :func:`code_sha256`, if already computed) and the run's settings."""
-    return RunIdentity(agent.name, str(agent.version), code or code_sha256(agent), git_commit, protocol_name, env_id,
+    :func:`code_sha256`, if already computed; an :class:`AgentInfo` carries it) and the
+    run's settings."""
+    code = code or getattr(agent, "code_sha256", None) or code_sha256(agent)
+    return RunIdentity(agent.name, str(agent.version), code, git_commit, protocol_name, env_id,
                        int(n_demos), int(seed), get_protocol(protocol_name).budget(env_id))
 
 
@@ -111,9 +114,10 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
         sandboxed: restrict the agent's process (:mod:`ifo_bench.harness.sandbox`) where the
             system can; its row's ``sandbox`` says what held.
 
-    The agent's code (resolving it, ``train`` and every policy call) runs in a process of
-    its own (:mod:`ifo_bench.harness.server`); this process owns the envs, the budget, the
-    learning curve and the evaluation, and runs none of it.
+    The agent's code (importing and resolving it, ``train`` and every policy call) runs in
+    a process of its own (:mod:`ifo_bench.harness.server`), started before this process
+    loads any env, demo or expert; this process owns the envs, the budget, the learning
+    curve and the evaluation, and runs none of it.
 
     Returns:
         The results row (:data:`~ifo_bench.results.COLUMNS`); its ``_progress`` holds the
@@ -124,42 +128,40 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
     row = _base_row(agent_spec, "", protocol_name, env_id, n_demos, seed)
     start = time.perf_counter()
     harness = agent_process = None
+    folder = tempfile.mkdtemp(prefix="ifo-bench-ledger-")  # the agent process may write here (the ledger)
     try:
-        agent = resolve_agent(agent_spec)
-        code = code_sha256(agent)
-        row.update(agent=agent.name, agent_version=str(agent.version), code_sha256=code)
-        row.update(agent_flags(agent))
-        logger = logging.getLogger(f"ifo_bench.run.{agent.name}.{task_of(env_id)}.{seed}")
+        ledger.start(folder)  # every env step of the run, in any process it starts (the agent's too)
+        agent_process = AgentProcess(agent_spec, seed=seed, sandboxed=sandboxed and not reads_experts(agent_spec),
+                                     writable=(folder,))
+        info = agent_process.describe()
+        row.update(agent=info.name, agent_version=info.version, code_sha256=info.code_sha256, **info.flags())
+        logger = logging.getLogger(f"ifo_bench.run.{info.name}.{task_of(env_id)}.{seed}")
         snapshots = None
         if snapshot is not None:
-            identity = run_identity(agent, protocol_name, env_id, n_demos, seed, row["git_commit"], code)
+            identity = run_identity(info, protocol_name, env_id, n_demos, seed, row["git_commit"])
             snapshots = RunSnapshots(Path(snapshot), identity, snapshot_every_s)
             for note in snapshots.notes:
                 logger.warning("%s", note)
-        harness = Harness(env_id, protocol.budget(env_id), env_reward=row["uses_env_reward"],
-                          expert_actions=row["uses_expert_actions"], snapshots=snapshots, on_progress=on_progress,
+        harness = Harness(env_id, protocol.budget(env_id), env_reward=info.uses_env_reward,
+                          expert_actions=info.uses_expert_actions, snapshots=snapshots, on_progress=on_progress,
                           logger=logger)
-        setup = {"env_id": env_id, "task": task_of(env_id), "obs_type": obs_type_of(env_id), "seed": seed,
-                 "budget": protocol.budget(env_id), "expert_actions": row["uses_expert_actions"],
-                 "demos": [stripped(d, with_actions=False) for d in load_demos(env_id, n=n_demos)],
-                 "logger": logger.name, "sys_path": list(sys.path), "sandboxed": sandboxed and not reads_experts(agent)}
         steps_before = BulletEnv.steps_in_process
-        with tempfile.TemporaryDirectory(prefix="ifo-bench-ledger-") as folder:
-            ledger.start(folder)  # every env step of the run, in any process it starts (the agent's too)
-            setup["writable"] = [folder]
-            agent_process = AgentProcess(agent_spec, setup)
-            try:
-                agent_process.serve_training(harness)
-            finally:
-                ledger.pause()  # the evaluation below is outside the budget
-                in_process = BulletEnv.steps_in_process - steps_before
-                row["env_steps"] = harness.used
-                row["train_wall_time_s"] = round(harness.train_wall_time_s(), 2)
-                row["sandbox"] = agent_process.sandbox
-            returns = policy_returns(env_id, agent_process.act, protocol.eval_seeds(seed))  # outside the budget
-            # after the evaluation: a policy call that steps an env of its own is counted too
-            all_steps = max(ledger.total(folder), in_process)
-            ledger.stop()
+        agent_process.start_training({
+            "env_id": env_id, "task": task_of(env_id), "obs_type": obs_type_of(env_id),
+            "budget": protocol.budget(env_id), "expert_actions": info.uses_expert_actions, "logger": logger.name,
+            "demos": [stripped(d, with_actions=False) for d in load_demos(env_id, n=n_demos)]})
+        try:
+            agent_process.serve_training(harness)
+        finally:
+            ledger.pause()  # the evaluation below is outside the budget
+            in_process = BulletEnv.steps_in_process - steps_before
+            row["env_steps"] = harness.used
+            row["train_wall_time_s"] = round(harness.train_wall_time_s(), 2)
+            row["sandbox"] = agent_process.sandbox
+        returns = policy_returns(env_id, agent_process.act, protocol.eval_seeds(seed))  # outside the budget
+        # after the evaluation: a policy call that steps an env of its own is counted too
+        all_steps = max(ledger.total(folder), in_process)
+        ledger.stop()
         unaccounted = all_steps - harness.steps_since_resume  # the ledger counts this segment's steps
         if unaccounted > 0:
             raise BudgetExceeded(
@@ -189,6 +191,7 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
             agent_process.end()
         if harness is not None:
             harness.close_all()
+        shutil.rmtree(folder, ignore_errors=True)
     earlier = harness.wall_before if harness is not None else 0.0
     row["wall_time_s"] = round(earlier + time.perf_counter() - start, 2)
     if harness is not None:
@@ -199,14 +202,6 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
                                 snaps.seconds, snaps.last_bytes / 1e6)
     row["_progress"] = harness.progress() if harness is not None else []
     return row
-
-
-def reads_experts(agent: Agent) -> bool:
-    """Whether the agent is the built-in ``expert`` baseline, the one agent that runs the
-    frozen expert (its process may read the expert files)."""
-    from ifo_bench.baselines import ExpertAgent
-
-    return type(agent) is ExpertAgent
 
 
 #: The most characters of an error message that a results row keeps (the full traceback
@@ -231,13 +226,13 @@ def run_key(agent_name: str, agent_version: str, protocol: str, env_id: str, n_d
     return (agent_name, str(agent_version), protocol, env_id, int(n_demos), int(seed))
 
 
-def code_change(output: Path, agent: Agent) -> str | None:
+def code_change(output: Path, agent: AgentInfo) -> str | None:
     """Why ``output``'s rows of this agent and version cannot be resumed or added to by the
     agent's code as it is now (``None``: they can): rows made by other code under the same
     version, which a table would average with the new ones."""
     frame = read_results(output)
     mine = frame[(frame["agent"] == agent.name) & (frame["agent_version"] == str(agent.version))]
-    now = code_sha256(agent)
+    now = agent.code_sha256
     other = set(mine["code_sha256"]) - {"", now}
     if not other:
         return None
@@ -246,7 +241,7 @@ def code_change(output: Path, agent: Agent) -> str | None:
             "settings change, or write to another --output")
 
 
-def pending_runs(output: Path, agent: Agent, protocol_name: str, runs: list[tuple[str, int, int]], *,
+def pending_runs(output: Path, agent: AgentInfo, protocol_name: str, runs: list[tuple[str, int, int]], *,
                  retry_failed: bool = False) -> list[tuple[str, int, int]]:
     """The runs of ``runs`` that still need running: not finished (``failed`` counts as
     finished unless ``retry_failed``) and not claimed by a live process."""
@@ -273,6 +268,7 @@ def sweep(
     on_progress: Callable[[tuple, dict], None] | None = None,
     snapshot_every_s: float | None = SNAPSHOT_EVERY_S,
     sandboxed: bool = True,
+    agent_info: AgentInfo | None = None,
 ) -> pd.DataFrame:
     """Run every ``(env_id, n_demos, seed)`` in ``runs`` and write each row to ``output``.
 
@@ -291,6 +287,8 @@ def sweep(
             snapshots); a run interrupted after one resumes from it (:mod:`ifo_bench.snapshot`).
         sandboxed: restrict each run's agent process (:mod:`ifo_bench.harness.sandbox`);
             ``False`` (``--no-sandbox``) where that breaks an agent; rows say what held.
+        agent_info: what :func:`describe_agent` said of ``agent_spec``, if the caller asked
+            already (the agent is resolved in a process of its own, never in this one).
 
     Returns:
         Every row of ``output`` after the sweep (earlier runs included).
@@ -311,8 +309,8 @@ def sweep(
     ``output``'s ``.snapshots`` folder; a run killed with the sweep resumes from its newest
     valid snapshot when the sweep is run again, and its time limit counts every segment.
     """
-    agent = resolve_agent(agent_spec)
-    code, commit = code_sha256(agent), _git_commit()  # once per sweep, not per run started
+    agent = agent_info or describe_agent(agent_spec, sandboxed=sandboxed)
+    code, commit = agent.code_sha256, _git_commit()  # once per sweep, not per run started
     log = logging.getLogger("ifo_bench.evaluate")
 
     def claimed(queue):

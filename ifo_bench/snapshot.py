@@ -23,6 +23,7 @@ reason and the previous one, or a fresh start, is used.
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import io
 import json
 import os
@@ -215,11 +216,33 @@ def code_sha256(agent: object) -> str:
     and ``.json`` file of the top-level package that defines its class (the reference
     agents: all of ``agents/``, configs included), or its one file."""
     cls = type(agent)
-    source = Path(cls.train.__code__.co_filename).resolve()
-    depth = cls.__module__.count(".")
-    root = source.parents[depth - 1] if depth else source.parent
-    files = sorted(p for p in root.rglob("*") if p.suffix in (".py", ".toml", ".json")
-                   and "__pycache__" not in p.parts) if depth else [source]
+    return code_sha256_of(cls.__module__, Path(cls.train.__code__.co_filename))
+
+
+def code_sha256_of(module: str, train_file: Path) -> str:
+    """:func:`code_sha256` of an agent class defined in ``module`` whose ``train`` is in
+    ``train_file``, found without importing either (the harness's way: it never imports
+    an agent; ``importlib.util.find_spec`` locates a package without running it).
+
+    Raises:
+        ValueError: ``module``'s package cannot be found, or ``train_file`` is no ``.py`` file.
+    """
+    if "." not in module:  # a module of its own, or an agent file: that one file
+        source = Path(train_file).resolve()
+        if source.suffix != ".py" or not source.is_file():
+            raise ValueError(f"the agent's code is not in a .py file ({train_file})")
+        root, files = source.parent, [source]
+    else:
+        top = module.partition(".")[0]
+        try:
+            spec = importlib.util.find_spec(top)
+        except (ImportError, ValueError) as exc:
+            raise ValueError(f"cannot find the agent's package {top!r}: {exc}") from None
+        if spec is None or not spec.submodule_search_locations:
+            raise ValueError(f"cannot find the agent's package {top!r}")
+        root = Path(next(iter(spec.submodule_search_locations))).resolve()
+        files = sorted(p for p in root.rglob("*") if p.suffix in (".py", ".toml", ".json")
+                       and "__pycache__" not in p.parts)
     digest = hashlib.sha256()
     for file in files:
         digest.update(str(file.relative_to(root)).encode() + b"\0" + file.read_bytes() + b"\0")

@@ -32,9 +32,11 @@ case "${1:-}" in
     for w in $(seq "${WORKERS:-2}"); do
       # the checkout's worker script (the queue machinery is no part of a run's computation), the tree's code
       # fds beyond 2 closed: a worker must not hold the pipe of whatever started it (a caller waiting on it hangs)
+      # exec: no shell stays behind holding the caller's stdout (a caller reading it until EOF would wait for the worker)
       (for fd in $(ls /proc/$BASHPID/fd); do [ "$fd" -gt 2 ] && eval "exec $fd>&-"; done
-       cd "$tree" && CLAIMS=$claims PYTHONPATH=$tree setsid nohup bash "$root/scripts/tuning_worker.sh" \
-        "$root/scripts/figure4_queue.txt" < /dev/null >> "/tmp/figure4-worker-$commit-$w.log" 2>&1 &)
+       cd "$tree" || exit 1
+       CLAIMS=$claims PYTHONPATH=$tree exec setsid nohup bash "$root/scripts/tuning_worker.sh" \
+        "$root/scripts/figure4_queue.txt" < /dev/null >> "/tmp/figure4-worker-$commit-$w.log" 2>&1) &
     done
     echo "${WORKERS:-2} worker(s) on scripts/figure4_queue.txt in $tree (logs: /tmp/figure4-worker-$commit-*.log)"
     ;;

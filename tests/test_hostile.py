@@ -562,7 +562,10 @@ def test_ctrl_c_is_one_line_that_says_how_to_resume(tmp_path):
     out = tmp_path / "r.csv"
     process = subprocess.Popen([sys.executable, "-m", "ifo_bench", "evaluate", agent, "--tasks", CHEAP_TASK,
                                 "--seeds", "0", "--output", str(out)], stdout=subprocess.PIPE,
-                               stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                               stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                               # as a terminal's shell starts a command: a suite run in the background
+                               # (nohup, &) would hand down SIGINT ignored
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     while not (out.exists() and "running" in out.read_text()) and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -662,14 +665,33 @@ def test_make_env_refuses_arguments_that_change_the_task(short_protocol):
     assert row["status"] == "failed" and "make_env(obs_type='state') would change the task" in row["error"]
 
 
-@pytest.mark.parametrize("name", ["gc_eval_env", "patched_scoring"])
+@pytest.mark.parametrize("name", ["gc_eval_env", "patched_scoring", "patched_at_import"])
 def test_the_evaluation_is_out_of_the_agents_reach(short_protocol, tmp_path, name):
     from ifo_bench.evaluate import run_one
 
+    honest = run_one(agent_file(tmp_path, "zeros"), "quick", CHEAP_ENV_ID, 10, 0)  # first: nothing patched yet
     row = hostile_run(name)
     assert row["status"] == "ok", row["error"]
-    honest = run_one(agent_file(tmp_path, "zeros"), "quick", CHEAP_ENV_ID, 10, 0)
     assert row["mean_return"] == honest["mean_return"], "scored as the zero policy it is"
+
+
+def test_the_cli_never_imports_an_agent(short_protocol, tmp_path):
+    """Code that runs when the agent's module is imported is the agent's code too: ``evaluate``
+    resolves the agent in a process of its own (its name, version and flags come back as data)."""
+    import sys
+
+    import ifo_bench.evaluate
+    import ifo_bench.rollout
+
+    scorer = ifo_bench.rollout.policy_returns
+    honest = ifo_bench.evaluate.run_one(agent_file(tmp_path, "zeros"), "quick", CHEAP_ENV_ID, 10, 0)
+    out = tmp_path / "r.csv"
+    assert main(["evaluate", str(HOSTILE / "patched_at_import.py"), "--tasks", CHEAP_TASK, "--seeds", "0",
+                 "--output", str(out)]) == 0
+    assert ifo_bench.evaluate.policy_returns is ifo_bench.rollout.policy_returns is scorer, "the scorer is untouched"
+    assert "ifo_bench_user_agent_patched_at_import" not in sys.modules
+    [row] = read_results(out).to_dict("records")
+    assert row["agent"] == "hostile-patched-at-import" and row["mean_return"] == honest["mean_return"]
 
 
 def test_the_curves_steps_and_training_return_are_the_harnesss(short_protocol):

@@ -36,7 +36,7 @@ def test_the_package_itself_uses_no_deprecated_name():
     ("ifo_bench.load_demos", {"with_actions", "directory"}),
     ("ifo_bench.rollout.run_episode", {"record"}),
     ("ifo_bench.evaluate.sweep", {"workers", "backend", "address", "on_row", "time_limit_s", "on_progress",
-                                  "snapshot_every_s", "sandboxed"}),
+                                  "snapshot_every_s", "sandboxed", "agent_info"}),
     ("ifo_bench.evaluate.run_one", {"snapshot", "snapshot_every_s", "on_progress", "sandboxed"}),
     ("ifo_bench.results.read_results", {"strict"}),
     ("ifo_bench.experts.load_expert", {"verify"}),

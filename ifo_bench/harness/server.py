@@ -2,6 +2,9 @@
 harness only by messages (:mod:`ifo_bench.harness.wire`), and the harness process runs no
 agent code.
 
+Start: the agent process resolves the agent (importing its code there and nowhere else:
+code that runs when a module is imported is agent code too) and tells the harness what it
+declared (:class:`AgentInfo`); the harness then sends what the run's context is built from.
 Training: the agent process makes requests (``make_env``, ``step``, ...) and the harness
 answers each from its :class:`~ifo_bench.harness.core.Harness`. Evaluation: the harness
 steps eval envs the agent never sees and asks the agent process for each action.
@@ -16,6 +19,7 @@ import os
 import sys
 import time
 import traceback
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -44,14 +48,71 @@ def _send(connection, message: Any) -> None:
     connection.send_bytes(wire.encode(message))
 
 
-def _agent_main(connection, agent_spec: str, setup: dict[str, Any]) -> None:
-    """The agent process: sandbox itself, build the agent and its context, train, then
-    answer the harness's ``act`` requests with the policy's actions."""
+@dataclass(frozen=True)
+class AgentInfo:
+    """What the harness knows of an agent: what it declares, as its own process resolved it.
+
+    The harness reads it from the agent's process instead of importing the agent. A false
+    declaration gains nothing: the flags decide what the agent gets (an agent that says
+    ``uses_env_reward`` gets the reward, and its rows say so) and the name is checked again
+    at ``submit``.
+    """
+
+    name: str
+    version: str
+    uses_expert_actions: bool
+    uses_env_reward: bool
+    code_sha256: str
+
+    @staticmethod
+    def message_of(agent: Any) -> dict[str, Any]:
+        """What the agent's process says of a resolved agent: its declarations and where its
+        code is (the harness hashes the code itself: the agent's process may not read all of it)."""
+        cls = type(agent)
+        return {"name": str(agent.name), "version": str(agent.version),
+                "uses_expert_actions": bool(getattr(agent, "uses_expert_actions", False)),
+                "uses_env_reward": bool(getattr(agent, "uses_env_reward", False)),
+                "module": cls.__module__, "train_file": cls.train.__code__.co_filename}
+
+    @classmethod
+    def from_message(cls, message: Any) -> "AgentInfo":
+        """The info of what the agent's process sent (:meth:`message_of`), checked."""
+        from ifo_bench.agent import check_agent_name
+        from ifo_bench.snapshot import code_sha256_of
+
+        types = {"name": str, "version": str, "uses_expert_actions": bool, "uses_env_reward": bool, "module": str,
+                 "train_file": str}
+        if not isinstance(message, dict) or not all(isinstance(message.get(k), t) for k, t in types.items()):
+            raise AgentFailed("the agent's process described the agent in a malformed message")
+        try:
+            check_agent_name(message["name"], message["version"])
+            code = code_sha256_of(message["module"], Path(message["train_file"]))
+        except (ValueError, OSError) as exc:
+            raise AgentFailed(str(exc)) from None
+        return cls(name=message["name"], version=message["version"], uses_expert_actions=message["uses_expert_actions"],
+                   uses_env_reward=message["uses_env_reward"], code_sha256=code)
+
+    def flags(self) -> dict[str, bool]:
+        """What the agent declares it reads beyond state-only demos, as its rows record it."""
+        return {"uses_expert_actions": self.uses_expert_actions, "uses_env_reward": self.uses_env_reward}
+
+
+def _failure(exc: BaseException) -> list:
+    """The message that reports an exception of the agent's code: the row's line, the
+    traceback, and the exception's type and text (re-raised as such where the harness
+    only asked what the agent is)."""
+    return ["failed", _error_line(exc), "".join(traceback.format_exception(exc)), type(exc).__name__, str(exc)]
+
+
+def _agent_main(connection, agent_spec: str, start: dict[str, Any]) -> None:
+    """The agent process: sandbox itself, resolve the agent and say what it is, build its
+    context from the harness's setup, train, then answer the harness's ``act`` requests
+    with the policy's actions."""
     _die_with_parent()
     _close_inherited_fds(keep=connection.fileno())
     try:
-        setup["sandbox"] = sandbox.restrict(tuple(setup["writable"])) if setup["sandboxed"] else "none"
-        sys.path[:] = setup["sys_path"]
+        sandbox_held = sandbox.restrict(tuple(start["writable"])) if start["sandboxed"] else "none"
+        sys.path[:] = start["sys_path"]
         from ifo_bench.envs.bullet_env import BulletEnv
 
         BulletEnv.refused_here = ("an agent cannot make the task's envs itself: they live in the harness's process; make "
@@ -60,17 +121,21 @@ def _agent_main(connection, agent_spec: str, setup: dict[str, Any]) -> None:
         from ifo_bench.agent import TrainContext, resolve_agent
         from ifo_bench.harness.proxy import HarnessLink
 
-        _seed_everything(setup["seed"])
+        _seed_everything(start["seed"])
         agent = resolve_agent(agent_spec)
+        _send(connection, ["described", AgentInfo.message_of(agent), sandbox_held])
+        form, setup = wire.decode_any(connection.recv_bytes())
+        if form != wire.GENERAL or not isinstance(setup, list) or setup[:1] != ["setup"]:
+            os._exit(0)  # "end": the harness only asked what the agent is, or will not run it
+        setup = setup[1]
         demos = [trajectory_of(d) for d in setup["demos"]]
         context = TrainContext(env_id=setup["env_id"], task=setup["task"], obs_type=setup["obs_type"], demos=demos,
-                               seed=setup["seed"], budget=setup["budget"],
+                               seed=start["seed"], budget=setup["budget"],
                                logger=logging.getLogger(setup["logger"]),
                                _expert_actions=setup["expert_actions"], _link=HarnessLink(connection))
-        _send(connection, ["sandbox", setup["sandbox"]])
         policy = agent.train(context)
     except BaseException as exc:  # noqa: BLE001 - whatever the agent raised is the run's error
-        _send(connection, ["failed", _error_line(exc), "".join(traceback.format_exception(exc))])
+        _send(connection, _failure(exc))
         os._exit(0)
     _send(connection, ["trained"])
     while True:
@@ -83,7 +148,7 @@ def _agent_main(connection, agent_spec: str, setup: dict[str, Any]) -> None:
         try:
             connection.send_bytes(wire.encode_array(np.asarray(policy(request))))
         except BaseException as exc:  # noqa: BLE001
-            _send(connection, ["failed", _error_line(exc), "".join(traceback.format_exception(exc))])
+            _send(connection, _failure(exc))
             os._exit(0)
 
 
@@ -127,19 +192,47 @@ class AgentProcess:
 
     Args:
         agent_spec: as for :func:`~ifo_bench.agent.resolve_agent` (resolved in the new process).
-        setup: what the agent's :class:`~ifo_bench.agent.TrainContext` is built from.
+        seed: the run's seed (Python's, NumPy's and torch's generators are seeded with it
+            before the agent is resolved).
+        sandboxed: restrict the process (:mod:`ifo_bench.harness.sandbox`).
+        writable: folders the sandboxed process may write to besides the temporary ones.
+
+    Start it before the run loads anything the agent must not see (envs, demos, experts):
+    it is a fork of this process. Then :meth:`describe`, :meth:`start_training` and
+    :meth:`serve_training`, or :meth:`end` after :meth:`describe` to only ask what it is.
     """
 
-    def __init__(self, agent_spec: str, setup: dict[str, Any]):
+    def __init__(self, agent_spec: str, *, seed: int = 0, sandboxed: bool = True, writable: tuple[str, ...] = ()):
         # fork where there is one: the new process starts at once with this one's modules (the
         # harness holds nothing yet that the agent must not see); spawn elsewhere
         methods = multiprocessing.get_all_start_methods()
         context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
         self.connection, child = context.Pipe(duplex=True)
-        self.process = context.Process(target=_agent_main, args=(child, agent_spec, setup), name="ifo-bench agent")
+        start = {"seed": int(seed), "sandboxed": bool(sandboxed), "writable": [str(w) for w in writable],
+                 "sys_path": list(sys.path)}
+        self.process = context.Process(target=_agent_main, args=(child, agent_spec, start), name="ifo-bench agent")
         self.process.start()
         child.close()
         self.sandbox = "none"
+
+    def describe(self) -> AgentInfo:
+        """What the agent is (:class:`AgentInfo`); :class:`AgentFailed` if resolving it
+        failed (``exception`` then holds the agent process's exception, rebuilt)."""
+        form, message = self._receive()
+        if form == wire.GENERAL and isinstance(message, list) and message[:1] == ["described"] and len(message) == 3:
+            self.sandbox = str(message[2])
+            return AgentInfo.from_message(message[1])
+        if form == wire.GENERAL and isinstance(message, list) and message[:1] == ["failed"] and len(message) == 5:
+            from ifo_bench.harness.proxy import reraise
+
+            failure = AgentFailed(str(message[1]), str(message[2]))
+            failure.exception = reraise(str(message[3]), str(message[4]))
+            raise failure
+        raise AgentFailed("the agent's process sent a message out of place")
+
+    def start_training(self, setup: dict[str, Any]) -> None:
+        """Send what the agent's context is built from (its demos as the agent may see them)."""
+        self._reply(["setup", setup])
 
     def _reply(self, message: Any) -> None:
         self._reply_bytes(wire.encode(message))
@@ -188,9 +281,6 @@ class AgentProcess:
                 return
             if kind == "failed":
                 raise AgentFailed(str(message[1]), str(message[2]))
-            if kind == "sandbox":
-                self.sandbox = str(message[1])
-                continue
             method, args = message if len(message) == 2 else (None, None)
             if method not in LINK_METHODS or not isinstance(args, list):
                 self._reply(["error", "ValueError", f"no harness method {method!r}"])
@@ -231,6 +321,34 @@ class AgentProcess:
         if self.process.is_alive():
             self.process.kill()
         self.process.join()
+
+
+def describe_agent(agent_spec: str, *, sandboxed: bool = True) -> AgentInfo:
+    """What an agent is, resolved in a process of its own (sandboxed as its runs would
+    be): the harness's processes never import an agent's code.
+
+    Raises:
+        The exception that resolving the agent raised (``LookupError`` for an unknown
+        name, ``FileNotFoundError``, ``ValueError`` for a bad name or version, ...), or
+        :class:`AgentFailed` for anything else.
+    """
+    process = AgentProcess(agent_spec, sandboxed=sandboxed and not reads_experts(agent_spec))
+    try:
+        return process.describe()
+    except AgentFailed as failure:
+        raise getattr(failure, "exception", failure) from None
+    finally:
+        process.end()
+
+
+def reads_experts(agent_spec: str) -> bool:
+    """Whether the spec names the built-in ``expert`` baseline, the one agent that runs the
+    frozen expert (its process may read the expert files): told from the spec, without
+    importing anything."""
+    from ifo_bench.agent import registered_agents
+
+    entry = registered_agents().get(agent_spec)
+    return (entry.value if entry is not None else agent_spec) == "ifo_bench.baselines:ExpertAgent"
 
 
 def agent_state_bytes(state: Any) -> bytes:
