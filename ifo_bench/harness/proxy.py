@@ -13,6 +13,7 @@ import os
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 from gymnasium.envs.registration import EnvSpec
 
 from ifo_bench.harness import wire
@@ -60,9 +61,11 @@ def step_envs(envs: list[gym.Env], actions: list[Any]) -> list[tuple]:
     when the envs are all the run's own (:class:`HarnessEnv` of one harness): what an agent
     that steps several envs at once calls to keep the boundary's cost small."""
     links = {id(env._link) for env in envs if type(env) is HarnessEnv}
-    if len(links) != 1 or any(type(env) is not HarnessEnv for env in envs):
+    actions = [np.asarray(action) for action in actions]
+    if (len(links) != 1 or any(type(env) is not HarnessEnv for env in envs)
+            or len({(action.shape, action.dtype) for action in actions}) != 1):  # one stacked array or none
         return [env.step(action) for env, action in zip(envs, actions)]
-    results = envs[0]._link.step_many([env._index for env in envs], list(actions))
+    results = envs[0]._link.step_many([env._index for env in envs], actions)
     if envs[0]._on_step is not None:
         envs[0]._on_step(results[-1][4])
     return [(obs, reward, terminated, truncated, {}) for obs, reward, terminated, truncated, _ in results]

@@ -8,8 +8,10 @@ back with ``np.frombuffer``: nothing in a message can name a class or a function
 
 The two messages of every env step (an action; the observation, reward, end flags and step
 count) and of every evaluation step (an observation; an action) have a fixed binary layout
-instead (:func:`encode_step`, :func:`encode_stepped`, :func:`encode_array`): they are most
-of the traffic, and JSON would cost more than the step itself.
+instead (:func:`encode_step`, :func:`encode_stepped`, :func:`encode_array`; a vector step's
+envs in one message, their actions and observations stacked: :func:`encode_steps`,
+:func:`encode_steppeds`): they are most of the traffic, and JSON would cost more than the
+step itself.
 """
 
 from __future__ import annotations
@@ -83,38 +85,46 @@ def encode_stepped(obs: np.ndarray, reward: float, terminated: bool, truncated: 
     return STEPPED + _STEPPED.pack(reward, terminated, truncated, steps) + _array_bytes(np.asarray(obs))
 
 
-def _framed(parts: list[bytes]) -> bytes:
-    """Several variable-length parts, each with its length in front."""
-    return _LENGTH.pack(len(parts)) + b"".join(_LENGTH.pack(len(part)) + part for part in parts)
-
-
-def _unframed(view: memoryview, offset: int) -> list[memoryview]:
-    try:
-        (count,) = _LENGTH.unpack_from(view, offset)
-        offset += _LENGTH.size
-        parts = []
-        for _ in range(count):
-            (size,) = _LENGTH.unpack_from(view, offset)
-            offset += _LENGTH.size
-            if offset + size > len(view):
-                raise WireError("a part runs past the message's end")
-            parts.append(view[offset:offset + size])
-            offset += size
-    except struct.error as exc:
-        raise WireError(f"a malformed message: {exc}") from None
-    if offset != len(view):
-        raise WireError("bytes after a message's last part")
-    return parts
-
-
 def encode_steps(indices: list[int], actions: list[Any]) -> bytes:
-    """One step of several envs: their indices and actions, in order."""
-    return STEPS + _framed([_STEP.pack(i) + _array_bytes(np.asarray(a)) for i, a in zip(indices, actions)])
+    """One step of several envs: their indices and actions (of one shape and dtype), in
+    order: the indices, then the actions as one stacked array."""
+    first = np.asarray(actions[0]) if actions else np.zeros(0)
+    head = _ARRAY_HEAD.pack(first.dtype.str.encode(), first.ndim + 1) + struct.pack(f"<{first.ndim + 1}I", len(actions),
+                                                                                     *first.shape)
+    if first.dtype.kind not in ARRAY_KINDS:
+        raise WireError(f"an array of dtype {first.dtype} cannot cross the boundary (numbers and bools only)")
+    body = b"".join(np.asarray(a, dtype=first.dtype).tobytes() for a in actions)
+    return STEPS + struct.pack(f"<I{len(indices)}I", len(indices), *indices) + head + body
 
 
 def encode_steppeds(results: list[tuple]) -> bytes:
-    """The results of :func:`encode_steps`' steps, in order."""
-    return STEPPEDS + _framed([_STEPPED.pack(r, t, u, n) + _array_bytes(np.asarray(obs)) for obs, r, t, u, n in results])
+    """The results of :func:`encode_steps`' steps, in order: rewards, end flags and step
+    counts, then the observations as one stacked array."""
+    n = len(results)
+    obs, rewards, terminated, truncated, steps = zip(*results) if results else ((), (), (), (), ())
+    first = np.asarray(obs[0]) if obs else np.zeros(0)
+    head = _ARRAY_HEAD.pack(first.dtype.str.encode(), first.ndim + 1) + struct.pack(f"<{first.ndim + 1}I", n,
+                                                                                     *first.shape)
+    return (STEPPEDS + struct.pack(f"<I{n}d{2 * n}?{n}Q", n, *rewards, *terminated, *truncated, *steps) + head
+            + b"".join(np.asarray(o, dtype=first.dtype).tobytes() for o in obs))
+
+
+def _vector_head(view: memoryview, fields: str) -> tuple[int, tuple, int]:
+    """A vector message's env count, its per-env fields (``fields``: their struct codes,
+    one per env each) and where they end."""
+    try:
+        (count,) = _LENGTH.unpack_from(view, 1)
+        layout = struct.Struct("<" + "".join(f"{count}{code}" for code in fields))
+        return count, layout.unpack_from(view, 1 + _LENGTH.size), 1 + _LENGTH.size + layout.size
+    except struct.error as exc:
+        raise WireError(f"a malformed message: {exc}") from None
+
+
+def _stacked(view: memoryview, offset: int, count: int) -> np.ndarray:
+    array = _array_from(view, offset)
+    if array.ndim == 0 or array.shape[0] != count:
+        raise WireError("a stacked array whose length is not the message's env count")
+    return array
 
 
 def decode_any(data: bytes) -> tuple[bytes, Any]:
@@ -138,23 +148,13 @@ def decode_any(data: bytes) -> tuple[bytes, Any]:
     if kind == ARRAY:
         return kind, _array_from(view, 1)
     if kind == STEPS:
-        steps = []
-        for part in _unframed(view, 1):
-            try:
-                (index,) = _STEP.unpack_from(part, 0)
-            except struct.error as exc:
-                raise WireError(f"a malformed step message: {exc}") from None
-            steps.append((index, _array_from(part, _STEP.size)))
-        return kind, steps
+        count, indices, end = _vector_head(view, "I")
+        return kind, list(zip(indices, _stacked(view, end, count)))
     if kind == STEPPEDS:
-        results = []
-        for part in _unframed(view, 1):
-            try:
-                reward, terminated, truncated, used = _STEPPED.unpack_from(part, 0)
-            except struct.error as exc:
-                raise WireError(f"a malformed step result: {exc}") from None
-            results.append((_array_from(part, _STEPPED.size), reward, terminated, truncated, used))
-        return kind, results
+        count, fields, end = _vector_head(view, "d??Q")
+        rewards, terminated = fields[:count], fields[count:2 * count]
+        truncated, used = fields[2 * count:3 * count], fields[3 * count:]
+        return kind, list(zip(_stacked(view, end, count), rewards, terminated, truncated, used))
     if kind == GENERAL:
         return kind, decode(view)
     raise WireError("not a message of this codec (unknown kind)")
