@@ -48,8 +48,8 @@ def append_point(results_path: Path, row: dict, point: dict) -> None:
         handle.write(json.dumps(point) + "\n")
 
 
-def write_curve(results_path: Path, row: dict, points: list[dict]) -> Path | None:
-    """Write one run's curve atomically (nothing if the agent recorded no points)."""
+def curve_bytes(row: dict, points: list[dict]) -> bytes | None:
+    """A run's curve file as :func:`write_curve` writes it (``None``: no points, no file)."""
     if not points:
         return None
     frame = pd.DataFrame(points)
@@ -60,8 +60,16 @@ def write_curve(results_path: Path, row: dict, points: list[dict]) -> Path | Non
         if finite.any():
             scores[finite] = normalized_score(row["env_id"], returns[finite])
         frame["train_score"] = scores
+    return frame.to_csv(index=False).encode()
+
+
+def write_curve(results_path: Path, row: dict, points: list[dict]) -> Path | None:
+    """Write one run's curve atomically (nothing if the agent recorded no points)."""
+    data = curve_bytes(row, points)
+    if data is None:
+        return None
     path = curves_dir(results_path) / curve_name(row)
-    atomic_write_bytes(path, frame.to_csv(index=False).encode())
+    atomic_write_bytes(path, data)
     partial_curve_path(results_path, row).unlink(missing_ok=True)
     return path
 

@@ -29,7 +29,7 @@ import ifo_bench
 from ifo_bench.agent import Agent, BudgetExceeded
 from ifo_bench.envs import ledger
 from ifo_bench.envs.bullet_env import BulletEnv
-from ifo_bench.curves import append_point, curve_name, partial_curve_path, write_curve
+from ifo_bench.curves import append_point, curve_bytes, curve_name, partial_curve_path, write_curve
 from ifo_bench.demos import load_demos
 from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.fileio import atomic_write_bytes
@@ -39,6 +39,7 @@ from ifo_bench.protocol import get_protocol
 from ifo_bench.references import normalized_score
 from ifo_bench.results import KEY, append_row, claim_is_live, claim_run, read_results
 from ifo_bench.rollout import policy_returns
+from ifo_bench.run_digest import DIGEST_COLUMN, run_digest
 from ifo_bench.snapshot import (RunIdentity, RunSnapshots, SnapshotError, code_sha256, read_header, remove_snapshots,
                                 snapshot_path)
 
@@ -201,6 +202,7 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
             harness.logger.info("%d snapshots in this segment, %.2f s in all, the last %.1f MB", snaps.written,
                                 snaps.seconds, snaps.last_bytes / 1e6)
     row["_progress"] = harness.progress() if harness is not None else []
+    row[DIGEST_COLUMN] = run_digest(row, curve_bytes(row, row["_progress"]))  # as write_curve will write it
     return row
 
 
@@ -351,10 +353,13 @@ def sweep(
             atomic_write_bytes(path, trace.encode("utf-8", "replace"))
             where = f" (traceback: {path.parent.name}/{path.name} beside the results)"
             row["error"] = one_line(row["error"], max(80, MAX_ERROR - len(where))) + where
+        curve = None
         try:
-            write_curve(output, row, progress)  # before the row: a row implies its curve
+            if write_curve(output, row, progress) is not None:  # before the row: a row implies its curve
+                curve = curve_bytes(row, progress)
         except Exception as exc:  # a curve that cannot be written must not cost the run's result
             log.warning("no learning curve for %s seed %s: %s", row["env_id"], row["seed"], exc)
+        row[DIGEST_COLUMN] = run_digest(row, curve)  # the row and curve as written: what submit checks
         append_row(output, row)
         if snapshot_every_s is not None:
             remove_snapshots(snapshot_of(row))  # the row is the run's result now

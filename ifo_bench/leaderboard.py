@@ -11,6 +11,7 @@ from rich.table import Table
 
 from ifo_bench.aggregate import across_tasks, per_task
 from ifo_bench.curves import curve_name, curves_dir, efficiency, read_curves
+from ifo_bench.run_digest import digest_problem
 from ifo_bench.envs.registration import TASKS
 from ifo_bench.fileio import atomic_write_bytes
 from ifo_bench.leaderboard_html import render_html
@@ -401,11 +402,23 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only:
     if finished_only:
         new = new[new["status"] == "ok"]
     validate(new, str(results), diagnostics=diagnostics)
+    check_evidence(new, results)
     if diagnostics:
         leaderboard = diagnostics_record(leaderboard)
     with exclusive(leaderboard):  # concurrent submits wait for each other; a killed one's temp file is removed
         return _merge(results, new, leaderboard, archive_old and not diagnostics, on_archive,
                       one_version=not diagnostics)
+
+
+def check_evidence(frame: pd.DataFrame, results: Path) -> None:
+    """Refuse rows that are not as ``ifo-bench evaluate`` wrote them: each row's
+    ``run_digest`` must match the row and its learning curve beside ``results``
+    (:mod:`ifo_bench.run_digest`; rows of commits from before digests are exempt)."""
+    for i, row in zip(frame.index, frame.to_dict("records")):
+        problem = digest_problem(row, curves_dir(results) / curve_name(row))
+        if problem:
+            raise ResultsError(f"{results} row {i + 2} ({row['agent']}, {row['env_id']}, n_demos={row['n_demos']}, "
+                               f"seed={row['seed']}): {problem}")
 
 
 def _one_version(new: pd.DataFrame, results: Path) -> None:

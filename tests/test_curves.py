@@ -16,9 +16,9 @@ from ifo_bench.envs.registration import task_of
 from ifo_bench.evaluate import sweep
 from ifo_bench.leaderboard import submit
 from ifo_bench.references import load_references, normalized_score
-from ifo_bench.results import read_results
+from ifo_bench.results import read_results, write_results
 
-from shipped import CHEAP_ENV_ID
+from shipped import CHEAP_ENV_ID, sealed
 
 TASK = task_of(CHEAP_ENV_ID)
 
@@ -93,6 +93,7 @@ def test_curves_go_from_a_sweep_to_the_leaderboard_and_its_efficiency_table(tmp_
     [row] = read_results(results).to_dict("records")
     write_curve(results, row, [{"env_steps": s, "wall_time_s": s / 100, "loss": 1.0 / s, "train_return":
                                 refs["expert"]["mean"] if s >= 100 else refs["random"]["mean"]} for s in range(50, 301, 50)])
+    write_results(results, sealed(read_results(results), results))  # as if the run had recorded that curve
     curve_files = list(curves_dir(results).glob("*.csv"))
 
     board = tmp_path / "board" / "leaderboard.csv"

@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 import ifo_bench
-from shipped import CHEAP_ENV_ID as TASK
+from shipped import CHEAP_ENV_ID as TASK, sealed
 
 from ifo_bench.aggregate import iqm, per_task, stratified_bootstrap_ci, stratified_resamples
 from ifo_bench.cli import main
@@ -71,7 +71,7 @@ def test_submit_merges_and_is_idempotent(tmp_path, results_file):
     changed.loc[0, "mean_return"] += 1.0
     changed.loc[0, "normalized_score"] = ifo_bench.normalized_score(changed.loc[0, "env_id"], changed.loc[0, "mean_return"])
     other = tmp_path / "other.csv"
-    write_results(other, changed)
+    write_results(other, sealed(changed))
     with pytest.raises(ResultsError, match="row 2: this run is on the leaderboard with another result"):
         submit(other, board)
 
@@ -87,7 +87,7 @@ def test_submit_diagnostics_keeps_reference_lines_and_diagnostic_protocols_besid
             submit(path, board)  # refused by the leaderboard, with the way to keep them
     diagnostics = tmp_path / "diagnostics.csv"
     path = tmp_path / "line.csv"
-    write_results(path, line)
+    write_results(path, sealed(line))
     assert main(["submit", str(path), "--leaderboard", str(board), "--diagnostics"]) == 0
     assert f"1 row(s) added to {diagnostics}" in capsys.readouterr().out
     assert not board.exists()

@@ -12,7 +12,7 @@ import pytest
 from ifo_bench.cli import main
 from ifo_bench.leaderboard import submit
 from ifo_bench.results import read_results, write_results
-from shipped import CHEAP_ENV_ID as TASK
+from shipped import CHEAP_ENV_ID as TASK, sealed
 
 FORK = multiprocessing.get_context("fork")
 
@@ -26,7 +26,7 @@ def random_rows() -> pd.DataFrame:
 
 
 def _file_of(rows: pd.DataFrame, path, agent: str):
-    write_results(path, rows.assign(agent=agent))
+    write_results(path, sealed(rows.assign(agent=agent), path))
     return path
 
 
@@ -198,3 +198,131 @@ def test_a_row_from_a_dirty_tree_is_refused(tmp_path, random_rows):
     dirty = random_rows.assign(git_commit="25d3a48ad12ff0c48df63904d265aff11289faa2-dirty")
     with pytest.raises(ResultsError, match="uncommitted changes to ifo_bench/ or agents/ .* commit them and run it again"):
         submit(_file_of(dirty, tmp_path / "r.csv", "mine"), tmp_path / "leaderboard.csv")
+
+
+# ---------------------------------------------------------------- rows as evaluate wrote them
+CURVE_AGENT = '''
+import numpy as np
+
+class CurveAgent:
+    name = "digest-agent"
+    version = "1"
+
+    def train(self, context):
+        env = context.make_env()
+        env.reset(seed=0)
+        for step in range(1, 201):
+            _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+            if terminated or truncated:
+                env.reset()
+            if step % 100 == 0:
+                context.record_progress(loss=1.0 / step)
+        return lambda obs: np.zeros(context.action_space.shape, np.float32)
+'''
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """A results file and curve written by a sweep (the digest's only writer), and its rows."""
+    from ifo_bench import protocol
+    from ifo_bench.evaluate import sweep
+
+    folder = tmp_path_factory.mktemp("swept")
+    (folder / "agent.py").write_text(CURVE_AGENT)
+    results = folder / "results" / "r.csv"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setitem(protocol.STEP_BUDGETS, TASK.split("/")[1].removesuffix("-v0"), 200)
+        sweep(str(folder / "agent.py"), "quick", [(TASK, 10, 0), (TASK, 10, 1)], results)
+    return results
+
+
+@pytest.fixture
+def short_budget(monkeypatch):
+    """The budget the swept rows were made with, for the checks of their submission."""
+    from ifo_bench import protocol
+
+    monkeypatch.setitem(protocol.STEP_BUDGETS, TASK.split("/")[1].removesuffix("-v0"), 200)
+
+
+def _copy_of(swept, tmp_path):
+    """The swept results file and its curves, copied (each test changes its own)."""
+    import shutil
+
+    target = tmp_path / "results"
+    shutil.copytree(swept.parent, target)
+    return target / swept.name
+
+
+def test_rows_as_evaluate_wrote_them_are_accepted_after_the_file_is_rewritten(swept, short_budget, tmp_path):
+    from ifo_bench.results import append_row
+
+    results = _copy_of(swept, tmp_path)
+    frame = read_results(results)
+    assert frame["run_digest"].str.fullmatch(r"sha256:[0-9a-f]{64}\+curve").all(), "each row's digest, with its curve"
+    write_results(results, read_results(results))  # read and written again, as a results file is when rows are added
+    append_row(results, {**frame.iloc[0].to_dict(), "seed": 9, "status": "running"})
+    kept = tmp_path / "kept.csv"
+    write_results(kept, read_results(results)[lambda f: f["status"] == "ok"])
+    import shutil
+
+    shutil.copytree(results.with_name("r.curves"), tmp_path / "kept.curves")
+    board = tmp_path / "board" / "leaderboard.csv"
+    assert submit(kept, board) == (2, 0)
+    assert read_results(board, strict=True)["run_digest"].tolist() == frame["run_digest"].tolist()
+
+
+@pytest.mark.parametrize("column, value", [("mean_return", None), ("uses_expert_actions", True), ("seed", 2),
+                                           ("git_commit", "0" * 40), ("run_digest", "")])
+def test_a_row_changed_after_evaluate_wrote_it_is_refused(swept, short_budget, tmp_path, column, value):
+    from ifo_bench.references import normalized_score
+    from ifo_bench.results import ResultsError
+
+    results = _copy_of(swept, tmp_path)
+    frame = read_results(results)
+    if column == "mean_return":  # a better score, consistent with the references: only the digest tells
+        frame.loc[0, "mean_return"] += 100.0
+        frame.loc[0, "normalized_score"] = normalized_score(TASK, frame.loc[0, "mean_return"])
+    else:
+        frame.loc[0, column] = value
+    if column == "seed":
+        results.with_name("r.curves").joinpath(
+            curve_name_of(frame.iloc[0].to_dict() | {"seed": 0})).rename(
+            results.with_name("r.curves") / curve_name_of(frame.iloc[0].to_dict()))  # its curve goes with it
+    write_results(results, frame)
+    expected = "has no run_digest" if column == "run_digest" else "not as ifo-bench evaluate wrote it"
+    with pytest.raises(ResultsError, match=f"row 2 .*{expected}"):
+        submit(results, tmp_path / "leaderboard.csv")
+    assert not (tmp_path / "leaderboard.csv").exists(), "nothing written"
+
+
+def curve_name_of(row: dict) -> str:
+    from ifo_bench.curves import curve_name
+
+    return curve_name(row)
+
+
+def test_a_curve_changed_or_lost_beside_its_row_is_refused(swept, short_budget, tmp_path):
+    from ifo_bench.results import ResultsError
+
+    results = _copy_of(swept, tmp_path)
+    curve = results.with_name("r.curves") / curve_name_of(read_results(results).iloc[0].to_dict())
+    curve.write_text(curve.read_text().replace("0.01", "0.02"))
+    with pytest.raises(ResultsError, match="row 2 .*the row or its learning curve was changed"):
+        submit(results, tmp_path / "leaderboard.csv")
+    curve.unlink()
+    with pytest.raises(ResultsError, match=f"row 2 .*learning curve {curve.name} is missing"):
+        submit(results, tmp_path / "leaderboard.csv")
+
+
+def test_a_row_made_before_digests_existed_is_accepted_without_one(swept, short_budget, tmp_path):
+    """Rows of commits whose evaluate wrote no digest (the record's older rows, a campaign's
+    runs at such a commit) are accepted as before; ``ifo-bench reproduce`` re-runs them."""
+    import subprocess
+
+    first = subprocess.run(["git", "rev-list", "--max-parents=0", "HEAD"], capture_output=True, text=True).stdout.split()
+    if not first:
+        pytest.skip("needs the checkout's git history")
+    results = _copy_of(swept, tmp_path)
+    frame = read_results(results).assign(run_digest="", git_commit=first[0])  # the first commit: no digests then
+    write_results(results, frame)
+    assert submit(results, tmp_path / "leaderboard.csv") == (2, 0)
