@@ -427,15 +427,13 @@ def _adopt_orphans() -> None:
         pass
 
 
-def _end_descendants() -> None:
-    """SIGKILL every process below this one (read from /proc; elsewhere nothing to read)."""
-    import signal
-
+def _descendants() -> set[int]:
+    """Every process below this one (read from /proc; elsewhere none can be read)."""
     parents = {}
     try:
         entries = [e for e in os.listdir("/proc") if e.isdigit()]
     except OSError:
-        return
+        return set()
     for entry in entries:
         try:
             with open(f"/proc/{entry}/stat") as f:
@@ -446,11 +444,43 @@ def _end_descendants() -> None:
     while frontier:
         frontier = {pid for pid, parent in parents.items() if parent in frontier and pid not in below}
         below |= frontier
-    for pid in below:
+    return below
+
+
+def _end_descendants(spare: set[int] = frozenset()) -> None:
+    """SIGKILL every process below this one but ``spare``, and reap those that are its children."""
+    import signal
+
+    ended = _descendants() - set(spare)
+    for pid in ended:
         try:
             os.kill(pid, signal.SIGKILL)
         except OSError:
             pass
+    deadline = time.monotonic() + 2.0  # a process stuck in the kernel is left to be reaped later
+    waiting = set(ended)
+    while waiting and time.monotonic() < deadline:
+        for pid in list(waiting):
+            try:
+                if os.waitpid(pid, os.WNOHANG)[0] == 0:
+                    continue
+            except (ChildProcessError, OSError):  # not this process's child (its own parent reaps it)
+                pass
+            waiting.discard(pid)
+        if waiting:
+            time.sleep(0.01)
+
+
+def _run_in_a_worker(*args, **kwargs) -> dict:
+    """:func:`run_one` in a process that outlives the run (a Ray worker): as a local run's
+    process does, it adopts the run's orphans and ends every process the run started (the
+    agent's, and any it started, in sessions of their own too) before it returns."""
+    _adopt_orphans()
+    before = _descendants()
+    try:
+        return run_one(*args, **kwargs)
+    finally:
+        _end_descendants(spare=before)
 
 
 def _die_with_parent() -> None:
@@ -551,7 +581,7 @@ def _sweep_ray(args, address, record, failed, limit_of) -> None:
     if started_here:
         ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
     try:
-        remote = ray.remote(num_cpus=1, max_retries=0)(run_one)
+        remote = ray.remote(num_cpus=1, max_retries=0)(_run_in_a_worker)
         queue, pending = iter(args), {}
 
         def submit_next() -> None:

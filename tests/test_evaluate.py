@@ -372,12 +372,14 @@ def test_each_run_is_evaluated_on_its_own_seeds_episodes():
 
 @pytest.mark.slow
 def test_the_ray_backend_isolates_runs_like_the_local_one(tmp_path):
-    """A run that SIGKILLs itself, one that calls os._exit and one that hangs become failed rows;
-    the sweep goes on, finishes the healthy run and leaves no claim (it ended with a
-    WorkerCrashedError traceback and a 'running' claim)."""
+    """A run that SIGKILLs itself (what the OOM killer does), one that calls os._exit, one that
+    runs out of memory and one that hangs become failed rows; the sweep goes on, finishes the
+    healthy run and leaves no claim (it ended with a WorkerCrashedError traceback and a
+    'running' claim); a process the run started in a session of its own ends with the run."""
     ray = pytest.importorskip("ray")
-    agent = write_agent(tmp_path, """
-        import os, signal, time
+    pid_file = tmp_path / "child.pid"
+    agent = write_agent(tmp_path, f"""
+        import os, resource, signal, subprocess, sys, time
         import numpy as np
 
         class Fragile:
@@ -392,17 +394,32 @@ def test_the_ray_backend_isolates_runs_like_the_local_one(tmp_path):
                     os._exit(3)
                 if fragile and context.seed == 2:
                     time.sleep(3600)
+                if fragile and context.seed == 3:  # more memory than the process may have
+                    resource.setrlimit(resource.RLIMIT_AS, (2 ** 32, 2 ** 32))
+                    hog = bytearray(2 ** 33)
+                if not fragile:
+                    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(3600)"],
+                                             start_new_session=True)
+                    open({str(pid_file)!r}, "w").write(str(child.pid))
                 return lambda obs: np.zeros(1, dtype=np.float32)
         """, name="fragile")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        runs = [(TASK, 10, s) for s in (0, 1, 2)] + [("IfO/InvertedPendulumSwingup-v0", 10, 0)]
+        runs = [(TASK, 10, s) for s in (0, 1, 2, 3)] + [("IfO/InvertedPendulumSwingup-v0", 10, 0)]
         frame = sweep(str(agent), "quick", runs, tmp_path / "r.csv", backend="ray", time_limit_s=150)
     finally:
         ray.shutdown()
     status = {(r["env_id"], r["seed"]): (r["status"], r["error"]) for r in frame.to_dict("records")}
-    assert status[(TASK, 0)][0] == status[(TASK, 1)][0] == "failed"
-    assert "Ray worker ended without a result" in status[(TASK, 0)][1]
+    assert status[(TASK, 0)][0] == status[(TASK, 1)][0] == status[(TASK, 3)][0] == "failed"
+    assert "the agent's process ended without a word (exit code -9)" in status[(TASK, 0)][1]
+    assert "(exit code 3)" in status[(TASK, 1)][1]
+    assert "MemoryError" in status[(TASK, 3)][1]
     assert status[(TASK, 2)][0] == "failed" and "timed out after 150 s" in status[(TASK, 2)][1]
     assert status[("IfO/InvertedPendulumSwingup-v0", 0)][0] == "ok"
     assert not (frame["status"] == "running").any()
+    pid = int(pid_file.read_text())
+    try:
+        alive = open(f"/proc/{pid}/stat").read().split()[2] != "Z"
+    except (ProcessLookupError, FileNotFoundError):
+        alive = False
+    assert not alive, "the run's child in a session of its own outlived it"

@@ -187,6 +187,17 @@ def _die_with_parent() -> None:
         pass
 
 
+def _start_method() -> str:
+    """``fork`` where there is one (the new process starts at once with this one's modules;
+    the harness holds nothing yet that the agent must not see), except in a process that
+    runs Ray (a driver after ``ray.init``, a Ray worker): its native threads leave a forked
+    child that crashes (seen: SIGSEGV while it imported the agent); ``spawn`` there and
+    where there is no fork."""
+    ray = sys.modules.get("ray")
+    in_ray = ray is not None and callable(getattr(ray, "is_initialized", None)) and ray.is_initialized()
+    return "fork" if "fork" in multiprocessing.get_all_start_methods() and not in_ray else "spawn"
+
+
 class AgentProcess:
     """The agent's process for one run, and the harness's end of its connection.
 
@@ -203,10 +214,7 @@ class AgentProcess:
     """
 
     def __init__(self, agent_spec: str, *, seed: int = 0, sandboxed: bool = True, writable: tuple[str, ...] = ()):
-        # fork where there is one: the new process starts at once with this one's modules (the
-        # harness holds nothing yet that the agent must not see); spawn elsewhere
-        methods = multiprocessing.get_all_start_methods()
-        context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+        context = multiprocessing.get_context(_start_method())
         self.connection, child = context.Pipe(duplex=True)
         start = {"seed": int(seed), "sandboxed": bool(sandboxed), "writable": [str(w) for w in writable],
                  "sys_path": list(sys.path)}
