@@ -287,9 +287,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     todo = pending_runs(output, agent, protocol.name, runs, retry_failed=args.retry_failed)
     recorded_failed = len(pending_runs(output, agent, protocol.name, runs, retry_failed=True)) - len(todo)
     console.print(
-        f"{agent.name} {agent.version}: {len(runs)} runs of the {protocol.name} protocol, "
+        f"{agent.name} {agent.version}: {_count(len(runs), 'run')} of the {protocol.name} protocol, "
         f"{len(runs) - len(todo)} already in {output}, {len(todo)} to run "
-        f"({args.backend}, {args.workers} worker{'s' if args.workers != 1 else ''})"
+        f"({args.backend}, {_count(args.workers, 'worker')})"
     )
     if recorded_failed:
         console.print(f"[yellow]{recorded_failed} of the recorded runs failed; re-run them with --retry-failed[/yellow]")
@@ -315,7 +315,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         summary.add_column(column, justify="left" if column in ("task", "obs", "demos") else "right")
     board = _board_scores(agent.name)
     for row in stats.itertuples():
-        summary.add_row(row.task, row.obs_type, str(row.n_demos), f"{row.mean:.3f} ± {row.std:.3f}", str(row.seeds),
+        summary.add_row(row.task, row.obs_type, str(row.n_demos), _score(row.mean, row.std, row.seeds), str(row.seeds),
                         board.get((row.task, row.obs_type, row.n_demos), "-"))
     console.print(summary)
     if failed:
@@ -414,6 +414,16 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
     return 0
 
 
+def _count(n: int, noun: str) -> str:
+    """``1 run``, ``3 runs``."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
+def _score(mean: float, std: float, seeds: int) -> str:
+    """A score cell: ``mean ± std`` over seeds; one seed has no spread to show."""
+    return f"{mean:.3f} ± {std:.3f}" if seeds > 1 else f"{mean:.3f}"
+
+
 def _board_scores(agent_name: str) -> dict:
     """``(task, obs_type, n_demos) -> "mean ± std (N seeds, version V)"`` of the agent's rows
     on the checkout's leaderboard, to print next to a fresh result (empty if none)."""
@@ -432,7 +442,8 @@ def _board_scores(agent_name: str) -> dict:
     cells = {}
     for version, rows in mine.groupby("agent_version"):
         for r in per_task(rows).itertuples():
-            cells[(r.task, r.obs_type, r.n_demos)] = f"{r.mean:.3f} ± {r.std:.3f} ({r.seeds} seeds, version {version})"
+            cells[(r.task, r.obs_type, r.n_demos)] = (f"{r.mean:.3f} ± {r.std:.3f} ({r.seeds} seeds, version {version})"
+                                                      if r.seeds > 1 else f"{r.mean:.3f} (1 seed, version {version})")
     return cells
 
 
