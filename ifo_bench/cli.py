@@ -509,7 +509,8 @@ def build_parser() -> argparse.ArgumentParser:
     regen.add_argument("--tasks", "--task", dest="task", nargs="+", required=True, type=task_name, metavar="TASK",
                        help="tasks whose demos to re-roll")
     regen.add_argument("--episodes", type=int, help="how many of the recorded seeds (default: all 50)")
-    regen.add_argument("--out", help="folder for the new files (default: a temporary folder)")
+    regen.add_argument("--output", "--out", dest="out", metavar="FOLDER",
+                       help="folder for the new files (default: a temporary folder)")
     regen.add_argument("--write", action="store_true", help="overwrite the shipped files instead of comparing")
     regen.set_defaults(func=cmd_demos_regenerate)
     export = demos_sub.add_parser(
@@ -521,7 +522,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="observations of the low-dim or the pixel variant (default: state)")
     export.add_argument("--episodes", type=int, help="the first N demos (default: all 50)")
     export.add_argument("--dataset-id", help="the Minari dataset id (default: ifo_bench/<task>[-pixels]/expert-v0)")
-    export.add_argument("--path", help="Minari datasets folder (default: $MINARI_DATASETS_PATH or ~/.minari/datasets)")
+    export.add_argument("--output", "--path", dest="path", metavar="FOLDER",
+                        help="Minari datasets folder (default: $MINARI_DATASETS_PATH or ~/.minari/datasets)")
     export.set_defaults(func=cmd_demos_export_minari)
 
     refs = sub.add_parser("references", help="show or recompute the random and expert reference returns")
@@ -586,7 +588,8 @@ def build_parser() -> argparse.ArgumentParser:
     submit.add_argument("results", help="a results CSV written by ifo-bench evaluate")
     submit.add_argument("--finished-only", action="store_true",
                         help="leave out rows of runs still running or failed (a sweep in progress) instead of refusing")
-    submit.add_argument("--leaderboard", metavar="CSV", help="the record (default: the checkout's leaderboard/leaderboard.csv)")
+    submit.add_argument("--leaderboard", "--file", dest="leaderboard", metavar="CSV",
+                        help="the record (default: the checkout's leaderboard/leaderboard.csv)")
     submit.add_argument("--archive-old", action="store_true",
                         help="a new version of an agent moves the record's rows of its other versions to "
                              "leaderboard/archive/ (without it such a submission is refused)")

@@ -59,3 +59,20 @@ def test_bad_input_exits_with_code_2(argv, capsys):
         main(argv)
     assert info.value.code == 2
     assert "error" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, dest, value", [
+    (["evaluate", "random", "--output", "r.csv"], "output", "r.csv"),
+    (["demos", "regenerate", "--task", "Hopper", "--output", "d"], "out", "d"),
+    (["demos", "regenerate", "--task", "Hopper", "--out", "d"], "out", "d"),  # the older name still works
+    (["demos", "export-minari", "--task", "Hopper", "--output", "m"], "path", "m"),
+    (["demos", "export-minari", "--task", "Hopper", "--path", "m"], "path", "m"),
+    (["leaderboard", "--file", "b.csv"], "leaderboard", "b.csv"),
+    (["submit", "r.csv", "--file", "b.csv"], "leaderboard", "b.csv"),
+    (["submit", "r.csv", "--leaderboard", "b.csv"], "leaderboard", "b.csv"),
+])
+def test_one_flag_name_per_concept_across_commands(argv, dest, value):
+    """Where a command writes goes in --output; the record is --leaderboard (or --file) everywhere."""
+    from ifo_bench.cli import build_parser
+
+    assert getattr(build_parser().parse_args(argv), dest) == value

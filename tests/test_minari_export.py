@@ -71,7 +71,7 @@ def test_tampered_demos_write_nothing(tmp_path):
 
 
 def test_cli(tmp_path, capsys):
-    args = ["demos", "export-minari", "--task", "InvertedPendulumSwingup", "--episodes", "2", "--path", str(tmp_path)]
+    args = ["demos", "export-minari", "--task", "InvertedPendulumSwingup", "--episodes", "2", "--output", str(tmp_path)]
     assert main(args) == 0
     assert "minari.load_dataset('ifo_bench/InvertedPendulumSwingup/expert-v0')" in capsys.readouterr().out.replace("\n", "")
     assert main(args) == 1
