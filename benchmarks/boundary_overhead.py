@@ -1,4 +1,4 @@
-"""What the process boundary costs (issue 26): a reference agent trained for the same env
+"""What the process boundary costs (docs/protocol.md, "Observation only"): a reference agent trained for the same env
 steps with its code in the harness's process (a ``TrainContext`` made by hand, whose env
 calls are direct calls) and across the boundary (its own process, every env call a message
 pair, as ``ifo-bench evaluate`` runs it), interleaved. Each measurement runs in a fresh

@@ -1,6 +1,6 @@
 """A short replay of every reference agent and baseline (2,000 env steps, short settings, 2 eval episodes) on the
-double pendulum or Hopper, printing its mean return in full: run it with two checkouts' code and compare (issue 26:
-the boundary left every score bit for bit). One run per process, as ``ifo-bench evaluate`` runs them (a second run in
+double pendulum or Hopper, printing its mean return in full: run it with two checkouts' code and compare (the process
+boundary left every score bit for bit). One run per process, as ``ifo-bench evaluate`` runs them (a second run in
 a process would inherit the first's torch settings in code from before the boundary):
 
     for a in gaifo gail tcn bco bco-alpha ifo_bench_agents.reinforcement:EnvRewardRL random expert; do

@@ -9,14 +9,14 @@
 - ``leaderboard`` (README.md): leaderboard/leaderboard.md, made by ``ifo-bench leaderboard``;
 - ``efficiency`` (docs/results.md): leaderboard/efficiency.csv (env steps and seconds to 0.9 of expert), made
   by ``ifo-bench leaderboard`` from the runs' learning curves;
-- ``targets`` (docs/results.md): issue 12's targets, met or missed, from the record;
+- ``targets`` (docs/results.md): the state tasks' targets (docs/results.md), met or missed, from the record;
 - ``per_seed`` (docs/results.md): GAIfO's and GAIL's score per seed at 10 demos;
 - ``failure_modes`` (docs/results.md): the same runs split at a score of 0.8, with where their learning
   curves ended (D's scores, the policy's std, the best training score), from leaderboard/curves;
 - ``variants`` (docs/results.md): each variant (gaifo-norm, gaifo-ppo, gail-ppo) at 10 demos against its base
   agent on the same seeds;
 - ``figure4`` (docs/results.md): Figure 4 against the paper: the pixel-RL line, GAIfO, BCO and TCN on the pixel
-  tasks at 10 demos and issue 25's targets, from the record and the diagnostics record;
+  tasks at 10 demos and the campaign's targets, from the record and the diagnostics record;
 - ``diagnostics`` (docs/results.md): leaderboard/diagnostics.csv (runs that are not leaderboard rows: the
   env-reward diagnostic, the ``long`` protocol), per agent, protocol, budget and task.
 """
@@ -136,7 +136,7 @@ def diagnostics_table() -> str:
 
 
 def targets_table() -> str:
-    """Issue 12's targets on the state tasks, from the record: GAIfO >= 0.9 (mean over the
+    """The targets on the state tasks, from the record: GAIfO >= 0.9 (mean over the
     seeds at 10 demos) and within 0.1 of GAIL, GAIL >= 0.9, GAIfO >= 0.8 at 1, 5 and 25 demos,
     BCO and TCN below GAIfO."""
     ok = _finished_state_runs()
@@ -247,7 +247,7 @@ def variants_table() -> str:
 
 
 def figure4_table() -> str:
-    """Figure 4 against the paper (issue 25's targets), from the record: per pixel task, the
+    """Figure 4 against the paper (the campaign's targets), from the record: per pixel task, the
     pixel-RL line (TRPO on frames with the task's reward: the diagnostics record's newest
     ``rl-env-reward`` on the ``pixels`` protocol) and GAIfO, BCO and TCN at 10 demos."""
     from ifo_bench.leaderboard import REFERENCE_LINE_AGENT, diagnostics_record, read_record
