@@ -45,6 +45,11 @@ def _finished_state_runs(n_demos: int | None = None):
     return ok if n_demos is None else ok[ok["n_demos"] == n_demos]
 
 
+def _seeds_cell(scores) -> str:
+    """``mean ± std (n)`` of a cell's seeds; one seed has no spread to show: ``mean (1)``."""
+    return f"{scores.mean():.2f} ± {scores.std():.2f} ({len(scores)})" if len(scores) > 1 else f"{scores.mean():.2f} (1)"
+
+
 def _per_seed(scores) -> str:
     """``0.97 / 0.68 / 0.93``: scores in the order given."""
     return " / ".join(f"{v:.2f}" for v in scores)
@@ -183,7 +188,7 @@ def per_seed_table() -> str:
             part = [_per_seed(runs[cut]["normalized_score"]) or "not run"
                     for cut in (runs["seed"] < 3, runs["seed"] >= 3)]
             scores = runs["normalized_score"]
-            lines.append(f"| {task} | {agent} | {part[0]} | {part[1]} | {scores.mean():.2f} ± {scores.std():.2f} ({len(scores)}) |")
+            lines.append(f"| {task} | {agent} | {part[0]} | {part[1]} | {_seeds_cell(scores)} |")
     return "\n".join(lines)
 
 
@@ -265,7 +270,7 @@ def figure4_table() -> str:
         if scores.empty:
             return None, None, "not run"
         std = float(scores.std()) if len(scores) > 1 else 0.0
-        return float(scores.mean()), std, f"{scores.mean():.2f} ± {std:.2f} ({len(scores)}): {_per_seed(scores)}"
+        return float(scores.mean()), std, f"{_seeds_cell(scores)}: {_per_seed(scores)}"
 
     def verdict(ok_: bool | None) -> str:
         return "not run" if ok_ is None else ("met" if ok_ else "**missed**")
