@@ -17,6 +17,7 @@ import importlib
 import importlib.util
 import inspect
 import logging
+import numbers
 import re
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
@@ -86,6 +87,17 @@ class TrainContext:
     resumes: int = field(default=0)
 
     def __post_init__(self):
+        from ifo_bench.envs.registration import ENV_IDS, obs_type_of, task_of
+
+        if self.env_id not in ENV_IDS:
+            raise ValueError(f"unknown task {self.env_id!r}; the tasks: {', '.join(ENV_IDS)}")
+        if (self.task, self.obs_type) != (task_of(self.env_id), obs_type_of(self.env_id)):
+            raise ValueError(f"task={self.task!r} and obs_type={self.obs_type!r} contradict env_id {self.env_id!r} "
+                             f"(its task is {task_of(self.env_id)!r}, its obs_type {obs_type_of(self.env_id)!r})")
+        if isinstance(self.budget, bool) or not isinstance(self.budget, numbers.Integral) or self.budget <= 0:
+            raise ValueError(f"budget must be a positive number of env steps, not {self.budget!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral):
+            raise ValueError(f"seed must be an integer, not {self.seed!r}")
         if self._link is None:
             self._link = Harness(self.env_id, self.budget, env_reward=self._env_reward,
                                  expert_actions=self._expert_actions, snapshots=self._snapshots,

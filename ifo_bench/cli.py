@@ -142,20 +142,27 @@ def cmd_demos_export_minari(args: argparse.Namespace) -> int:
     from ifo_bench.demos import DemoIntegrityError
     from ifo_bench.minari_export import export_minari
 
-    env_id = ifo_bench.get_env_id(args.task, args.obs)
-    try:
-        dataset = export_minari(env_id, dataset_id=args.dataset_id, datasets_path=Path(args.path) if args.path else None,
-                                n=args.episodes)
-    # no extra; the id exists already or a bad --episodes; no frozen references; demos missing or tampered
-    except (ImportError, ValueError, LookupError, DemoIntegrityError) as exc:
-        console.print(f"[red]{escape(str(exc))}[/red]")
-        return 1
-    console.print(
-        f"{env_id}: wrote Minari dataset {dataset.spec.dataset_id} ({dataset.total_episodes} episodes, "
-        f"{dataset.total_steps} steps) to {dataset.spec.data_path}; load it with "
-        f"minari.load_dataset({dataset.spec.dataset_id!r})"
-    )
-    return 0
+    if args.dataset_id and len(args.task) > 1:
+        console.print("[red]--dataset-id names one dataset: export one task with it, or leave it out for the "
+                      "default ids (ifo_bench/<task>[-pixels]/expert-v0)[/red]")
+        return 2
+    failed = 0
+    for task in args.task:
+        env_id = ifo_bench.get_env_id(task, args.obs)
+        try:
+            dataset = export_minari(env_id, dataset_id=args.dataset_id,
+                                    datasets_path=Path(args.path) if args.path else None, n=args.episodes)
+        # no extra; the id exists already or a bad --episodes; no frozen references; demos missing or tampered
+        except (ImportError, ValueError, LookupError, DemoIntegrityError) as exc:
+            console.print(f"[red]{escape(str(exc))}[/red]")
+            failed += 1
+            continue
+        console.print(
+            f"{env_id}: wrote Minari dataset {dataset.spec.dataset_id} ({dataset.total_episodes} episodes, "
+            f"{dataset.total_steps} steps) to {dataset.spec.data_path}; load it with "
+            f"minari.load_dataset({dataset.spec.dataset_id!r})"
+        )
+    return 1 if failed else 0
 
 
 def _mean_std(refs: dict, kind: str) -> str:
@@ -516,8 +523,8 @@ def build_parser() -> argparse.ArgumentParser:
     export = demos_sub.add_parser(
         "export-minari", help="write a task's frozen demos as a Minari dataset (needs the minari extra)"
     )
-    export.add_argument("--tasks", "--task", dest="task", required=True, type=task_name, metavar="TASK",
-                        help="the task whose demos to export")
+    export.add_argument("--tasks", "--task", dest="task", nargs="+", required=True, type=task_name, metavar="TASK",
+                        help="the tasks whose demos to export (one dataset each)")
     export.add_argument("--obs", choices=["state", "pixels"], default="state",
                         help="observations of the low-dim or the pixel variant (default: state)")
     export.add_argument("--episodes", type=int, help="the first N demos (default: all 50)")

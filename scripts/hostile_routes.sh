@@ -9,7 +9,7 @@ tree=$(cd "$1" && pwd); out=$2
 agents=$(cd "$(dirname "$0")/../tests/hostile_agents" && pwd)
 cd "$tree"
 for f in expert_policy actions_by_load_demos actions_by_flag actions_by_np_load gc_eval_env private_env_in_policy \
-         patched_scoring unwrapped_calls forged_curve reserved_name env_reward budget_escape budget_overrun; do
+         patched_scoring patched_at_import unwrapped_calls forged_curve reserved_name env_reward budget_escape budget_overrun; do
   PYTHONPATH=$tree timeout 600 python -m ifo_bench.cli evaluate "$agents/$f.py" --protocol quick \
     --tasks InvertedDoublePendulum --seeds 0 --output "$out" > /dev/null 2>&1
 done

@@ -470,3 +470,21 @@ def test_the_env_reward_diagnostic_learns_from_the_env_reward_and_is_no_plug_in(
     assert 0 < context.steps_used <= 10_000
     assert policy(np.zeros(OBS_DIM, np.float32)).shape == (1,)
     assert "train_return" in context.progress[-1]
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"budget": -5}, "budget must be a positive number of env steps"),
+    ({"budget": 0}, "budget must be a positive number of env steps"),
+    ({"seed": 1.5}, "seed must be an integer"),
+    ({"task": "Hopper"}, "contradict env_id"),
+    ({"obs_type": "pixels"}, "contradict env_id"),
+    ({"env_id": "IfO/Nope-v0"}, "unknown task"),
+])
+def test_a_context_made_by_hand_refuses_what_contradicts_itself(change, message):
+    """TrainContext accepted budget=-5 and a task or obs_type that contradicted env_id."""
+    import logging
+
+    fields = dict(env_id=ENV_ID, task=ENV_ID.split("/")[1].removesuffix("-v0"), obs_type="state", demos=[], seed=0,
+                  budget=100, logger=logging.getLogger("test"))
+    with pytest.raises(ValueError, match=message):
+        TrainContext(**{**fields, **change})

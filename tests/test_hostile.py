@@ -786,3 +786,16 @@ def test_an_agents_env_is_a_gymnasium_env_that_wrappers_take():
             lengths.append(int(info["episode"]["l"]))
             env.reset()
     assert lengths and max(lengths) <= 20 and context.steps_used >= 100
+
+
+def test_an_agent_that_hangs_on_import_is_refused_after_a_limit(tmp_path, monkeypatch, capsys):
+    """Resolving an agent runs its import-time code (in its own process); the command waits for it only so long."""
+    from ifo_bench.harness import server
+
+    path = tmp_path / "sleepy.py"
+    path.write_text("import time\ntime.sleep(3600)\n\nclass Sleepy:\n    name = 'sleepy'\n    version = '1'\n\n"
+                    "    def train(self, context):\n        pass\n")
+    monkeypatch.setattr(server, "DESCRIBE_TIMEOUT_S", 2.0)
+    assert main(["evaluate", str(path), "--tasks", CHEAP_TASK, "--seeds", "0", "--output", str(tmp_path / "r.csv")]) == 2
+    assert "took more than 2 s" in " ".join(capsys.readouterr().out.split())
+    assert not (tmp_path / "r.csv").exists()

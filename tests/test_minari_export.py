@@ -78,6 +78,15 @@ def test_cli(tmp_path, capsys):
     assert "exists already" in capsys.readouterr().out
 
 
+def test_cli_exports_several_tasks_one_dataset_each(tmp_path, capsys):
+    args = ["demos", "export-minari", "--tasks", "InvertedPendulumSwingup", "invertedd", "--episodes", "1", "--output", str(tmp_path)]
+    assert main(args) == 0
+    out = capsys.readouterr().out.replace("\n", "")
+    assert "'ifo_bench/InvertedPendulumSwingup/expert-v0'" in out and "'ifo_bench/InvertedDoublePendulum/expert-v0'" in out
+    assert main(args[:-2] + ["--dataset-id", "mine/x-v0", "--output", str(tmp_path / "b")]) == 2
+    assert "--dataset-id names one dataset" in capsys.readouterr().out.replace("\n", "")
+
+
 def test_cli_reports_tampered_demos_without_a_traceback(tmp_path, capsys, monkeypatch):
     demo_dir = tmp_path / "demos"
     shutil.copytree(demo_module.DEMO_DIR, demo_dir)

@@ -223,9 +223,13 @@ class AgentProcess:
         child.close()
         self.sandbox = "none"
 
-    def describe(self) -> AgentInfo:
+    def describe(self, timeout_s: float | None = None) -> AgentInfo:
         """What the agent is (:class:`AgentInfo`); :class:`AgentFailed` if resolving it
-        failed (``exception`` then holds the agent process's exception, rebuilt)."""
+        failed (``exception`` then holds the agent process's exception, rebuilt) or took
+        longer than ``timeout_s`` (``None``: no limit; a run's own limit covers it)."""
+        if timeout_s is not None and not self.connection.poll(timeout_s):
+            self.process.kill()
+            raise AgentFailed(f"resolving the agent (importing its code) took more than {timeout_s:.0f} s")
         form, message = self._receive()
         if form == wire.GENERAL and isinstance(message, list) and message[:1] == ["described"] and len(message) == 3:
             self.sandbox = str(message[2])
@@ -331,6 +335,10 @@ class AgentProcess:
         self.process.join()
 
 
+#: How long :func:`describe_agent` waits for an agent to be imported and resolved.
+DESCRIBE_TIMEOUT_S = 300.0
+
+
 def describe_agent(agent_spec: str, *, sandboxed: bool = True) -> AgentInfo:
     """What an agent is, resolved in a process of its own (sandboxed as its runs would
     be): the harness's processes never import an agent's code.
@@ -342,7 +350,7 @@ def describe_agent(agent_spec: str, *, sandboxed: bool = True) -> AgentInfo:
     """
     process = AgentProcess(agent_spec, sandboxed=sandboxed and not reads_experts(agent_spec))
     try:
-        return process.describe()
+        return process.describe(timeout_s=DESCRIBE_TIMEOUT_S)
     except AgentFailed as failure:
         raise getattr(failure, "exception", failure) from None
     finally:
