@@ -16,11 +16,26 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
 saved=scripts/campaign_runs
+prune_finished() {  # remove the snapshots of runs whose row is in (as ifo-bench evaluate does when it writes the row)
+  python - <<'EOF'
+import glob
+
+from ifo_bench.curves import curve_name
+from ifo_bench.results import read_results
+from ifo_bench.snapshot import remove_snapshots, snapshot_path
+
+for csv in glob.glob("results/pixels-*.csv"):
+    for row in read_results(csv).query("status == 'ok'").to_dict("records"):
+        remove_snapshots(snapshot_path(csv, curve_name(row).removesuffix(".csv")))
+EOF
+}
+
 case "${1:-}" in
   start)
     commit=$(git rev-parse --short "${2:?give the commit the campaign runs at}")
     mkdir -p results
     if [ -d "$saved" ]; then cp -rn "$saved"/. results/; fi
+    prune_finished  # a saved snapshot of a run that has finished since must not come back
     tree=$(dirname "$root")/campaign-$commit
     if [ ! -d "$tree" ]; then
       git worktree add --detach "$tree" "$commit"
@@ -41,6 +56,7 @@ case "${1:-}" in
     echo "${WORKERS:-2} worker(s) on scripts/figure4_queue.txt in $tree (logs: /tmp/figure4-worker-$commit-*.log)"
     ;;
   save)
+    prune_finished
     rm -rf "$saved"
     mkdir -p "$saved"
     shopt -s nullglob
