@@ -14,7 +14,7 @@ from ifo_bench.curves import curve_name, curves_dir, efficiency, read_curves
 from ifo_bench.run_digest import digest_problem
 from ifo_bench.envs.registration import TASKS
 from ifo_bench.fileio import atomic_write_bytes
-from ifo_bench.leaderboard_html import render_html
+from ifo_bench.leaderboard_html import demos_text, render_html
 from ifo_bench.protocol import PROTOCOLS
 from ifo_bench.results import KEY, ResultsError, exclusive, read_results, validate, write_results
 
@@ -90,20 +90,31 @@ def cell_grids(stats: pd.DataFrame, cell: Callable[[dict], str]) -> list[tuple[s
     return grids
 
 
-def rich_tables(frame: pd.DataFrame, stats: pd.DataFrame | None = None) -> list[Table]:
-    """The paper's layout: agents × tasks, one table per observation type and demo count
-    (``stats``: :func:`per_task` of ``frame``, where the caller has it already)."""
+def rich_tables(frame: pd.DataFrame, stats: pd.DataFrame | None = None, agg: pd.DataFrame | None = None) -> list[Table]:
+    """The paper's layout: agents × tasks, one table per observation type and demo count,
+    with the across-task IQM [95% CI] as in the Markdown tables (``stats``, ``agg``:
+    :func:`per_task` and :func:`across_tasks` of ``frame``, where the caller has them)."""
     stats = per_task(frame) if stats is None else stats
+    agg = across_tasks(frame) if agg is None else agg
+    iqms = {(a["agent"], a["obs_type"], a["n_demos"]): a for a in agg.to_dict("records")}
     tables = []
-    for obs_type, n_demos, grid in cell_grids(stats, lambda r: f"{r['mean']:.2f} ± {r['std']:.2f} ({r['seeds']})"):
-        table = Table(title=f"normalized score ({obs_type}, {n_demos} demos): mean ± std over seeds")
+    for obs_type, n_demos, grid in cell_grids(stats, mean_std_cell):
+        table = Table(title=f"normalized score ({obs_type}, {demos_text(n_demos)}): mean ± std over seeds; IQM across tasks")
         table.add_column("agent", no_wrap=True)
         for task in grid.columns:
             table.add_column(task, justify="right", no_wrap=True)
+        table.add_column("IQM [95% CI]", justify="right", no_wrap=True)
         for agent, cells in zip(grid.index, grid.itertuples(index=False)):
-            table.add_row(agent, *cells)
+            table.add_row(agent, *cells, iqm_cell(iqms[(agent, obs_type, n_demos)], len(grid.columns)))
         tables.append(table)
     return tables
+
+
+def iqm_cell(aggregate: pd.Series | dict, n_tasks: int) -> str:
+    """``IQM [low, high]`` of one agent across tasks; says how many tasks it covers when
+    it lacks some (its IQM is then not comparable with the others')."""
+    covered = "" if aggregate["tasks"] == n_tasks else f" ({aggregate['tasks']} of {n_tasks} tasks)"
+    return f"{aggregate['iqm']:.2f} [{aggregate['ci_low']:.2f}, {aggregate['ci_high']:.2f}]{covered}"
 
 
 def mean_std_cell(stats: pd.Series | dict) -> str:
@@ -122,14 +133,11 @@ def markdown_table(frame: pd.DataFrame, stats: pd.DataFrame | None = None, agg: 
     lines = []
     for obs_type, n_demos, grid in cell_grids(stats, mean_std_cell):
         tasks = list(grid.columns)
-        lines.append(f"**{obs_type}, {n_demos} demos** (normalized score, mean ± std over seeds; IQM across tasks with 95% CI)\n")
+        lines.append(f"**{obs_type}, {demos_text(n_demos)}** (normalized score, mean ± std over seeds; IQM across tasks with 95% CI)\n")
         lines.append("| agent | " + " | ".join(tasks) + " | IQM [95% CI] |")
         lines.append("|---|" + "---:|" * (len(tasks) + 1))
         for agent, cells in zip(grid.index, grid.itertuples(index=False)):
-            a = iqms[(agent, obs_type, n_demos)]
-            covered = "" if a["tasks"] == len(tasks) else f" ({a['tasks']} of {len(tasks)} tasks)"  # not comparable
-            iqm_cell = f"{a['iqm']:.2f} [{a['ci_low']:.2f}, {a['ci_high']:.2f}]{covered}"
-            lines.append(f"| {agent} | " + " | ".join([*cells, iqm_cell]) + " |")
+            lines.append(f"| {agent} | " + " | ".join([*cells, iqm_cell(iqms[(agent, obs_type, n_demos)], len(tasks))]) + " |")
         lines.append("")
     return "\n".join(lines)
 
@@ -197,7 +205,7 @@ def plot(frame: pd.DataFrame, directory: Path, stats: pd.DataFrame | None = None
                                        Path(directory) / f"{PAPER_FIGURES[obs_type]}_{obs_type}.png", task_lines))
     if not agg.empty:
         fig, ax = plt.subplots(figsize=(6, 0.5 + 0.35 * len(agg)))
-        labels = [f"{r.agent} ({r.obs_type}, {r.n_demos} demos)" for r in agg.itertuples()]
+        labels = [f"{r.agent} ({r.obs_type}, {demos_text(r.n_demos)})" for r in agg.itertuples()]
         ax.errorbar(agg["iqm"], np.arange(len(agg)), xerr=[agg["iqm"] - agg["ci_low"], agg["ci_high"] - agg["iqm"]],
                     fmt="o", capsize=3)
         ax.set_yticks(np.arange(len(agg)), labels)
@@ -294,7 +302,7 @@ def plot_learning_curves(curves: pd.DataFrame, path: Path) -> Path:
             if not runs:
                 continue
             runs = np.array(runs)
-            ax.plot(grid, runs.mean(0), label=f"{agent} ({n_demos} demos)")
+            ax.plot(grid, runs.mean(0), label=f"{agent} ({demos_text(n_demos)})")
             ax.fill_between(grid, runs.min(0), runs.max(0), alpha=0.2)
         _mark_panel(ax, task, "env steps")
         ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))  # 100000200000... ran together

@@ -17,6 +17,11 @@ import pandas as pd
 
 from ifo_bench.envs.registration import TASKS
 
+
+def demos_text(n_demos: int) -> str:
+    """``1 demo``, ``10 demos`` (table titles and labels)."""
+    return f"{int(n_demos)} demo" + ("" if int(n_demos) == 1 else "s")
+
 #: The figures the page shows, if ``ifo-bench leaderboard`` wrote them.
 FIGURES = (
     ("figure3_state.png", "The paper's Figure 3: its four methods against the number of demos"),
@@ -195,7 +200,7 @@ def render_html(frame: pd.DataFrame, stats: pd.DataFrame, agg: pd.DataFrame, fig
         cell_agg = agg[(agg["obs_type"] == obs_type) & (agg["n_demos"] == n_demos)]
         sections.append(
             f'<section data-obs="{_esc(obs_type)}" data-demos="{int(n_demos)}">'
-            f"<h2>{_esc(obs_type)}, {int(n_demos)} demos</h2>\n"
+            f"<h2>{_esc(obs_type)}, {demos_text(int(n_demos))}</h2>\n"
             f"{_scores_table(group, cell_agg, tasks)}\n{_runs_table(runs)}</section>"
         )
     summary = f"{len(frame):,} rows: {len(ok):,} finished runs of {ok['agent'].nunique()} agents"
