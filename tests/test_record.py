@@ -93,6 +93,20 @@ def test_evaluate_refuses_to_write_into_the_record(tmp_path, monkeypatch, capsys
     assert not (tmp_path / output).exists()
 
 
+def test_evaluate_refuses_the_leaderboard_folder_from_a_folder_below_the_checkout(tmp_path, monkeypatch, capsys):
+    """The leaderboard's folder was found relative to the working directory only: from a subfolder,
+    ``--output ../leaderboard/x.csv`` went through."""
+    (tmp_path / "pyproject.toml").write_text("")
+    (tmp_path / "leaderboard").mkdir()
+    (tmp_path / "leaderboard" / "leaderboard.csv").write_text("")
+    (tmp_path / "work").mkdir()
+    monkeypatch.chdir(tmp_path / "work")
+    assert main(["evaluate", "random", "--tasks", "InvertedDoublePendulum", "--seeds", "0",
+                 "--output", "../leaderboard/x.csv"]) == 2
+    assert "is in the leaderboard folder" in " ".join(capsys.readouterr().out.split())
+    assert not (tmp_path / "leaderboard" / "x.csv").exists()
+
+
 def test_evaluate_refuses_a_folder_as_output(tmp_path, capsys):
     assert main(["evaluate", "random", "--tasks", "InvertedDoublePendulum", "--seeds", "0", "--output", str(tmp_path)]) == 2
     assert "is a folder; give a results CSV" in " ".join(capsys.readouterr().out.split())
