@@ -355,8 +355,9 @@ def sweep(
             row["error"] = one_line(row["error"], max(80, MAX_ERROR - len(where))) + where
         curve = None
         try:
-            if write_curve(output, row, progress) is not None:  # before the row: a row implies its curve
-                curve = curve_bytes(row, progress)
+            written = write_curve(output, row, progress)  # before the row: a row implies its curve
+            if written is not None:
+                curve = written.read_bytes()  # as written, not rendered a second time
         except Exception as exc:  # a curve that cannot be written must not cost the run's result
             log.warning("no learning curve for %s seed %s: %s", row["env_id"], row["seed"], exc)
         row[DIGEST_COLUMN] = run_digest(row, curve)  # the row and curve as written: what submit checks
