@@ -11,8 +11,9 @@ explains why: D would have to mix actions with images).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 import torch
@@ -24,6 +25,10 @@ from ifo_bench_agents.networks import RunningNorm, mlp
 from ifo_bench_agents.policy_optimization import train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
 from ifo_bench_agents.vision import TransitionCNN, as_network_input, as_shape, is_pixels, scaled
+
+if TYPE_CHECKING:
+    from ifo_bench.agent import TrainContext
+    from ifo_bench.rollout import Policy
 
 
 @dataclass(frozen=True)
@@ -54,7 +59,7 @@ class Discriminator(nn.Module):
             if config.normalize_inputs:
                 raise ValueError("normalize_inputs is for low-dim inputs; frames are scaled to [0, 1] instead")
             self.norm = RunningNorm(1, enabled=False)
-            self.net = TransitionCNN(in_shape)
+            self.net: nn.Module = TransitionCNN(in_shape)
         else:
             self.norm = RunningNorm(in_shape[0], clip=10.0, enabled=config.normalize_inputs)
             self.net = mlp(in_shape[0], 1, config.hidden, config.activation)
@@ -66,7 +71,9 @@ class Discriminator(nn.Module):
 def discriminator_loss(model: Discriminator, expert: torch.Tensor, imitator: torch.Tensor,
                        config: DiscriminatorConfig) -> tuple[torch.Tensor, dict[str, float]]:
     """Cross-entropy with expert -> 0 and imitator -> 1, plus the configured options."""
-    expert = scaled(expert).clone().requires_grad_(config.gradient_penalty > 0)  # frames: the penalty's inputs are floats
+    expert = (
+        scaled(expert).clone().requires_grad_(config.gradient_penalty > 0)
+    )  # frames: the penalty's inputs are floats
     expert_logits, imitator_logits = model.logits(expert), model.logits(imitator)
     loss = F.binary_cross_entropy_with_logits(expert_logits, torch.zeros_like(expert_logits)) + \
         F.binary_cross_entropy_with_logits(imitator_logits, torch.ones_like(imitator_logits))
@@ -170,7 +177,7 @@ class GAIfO:
     version = "2.0"  # 2.0: the tuned core (agents/configs/README.md); 1.0 rows are archived
     variant: str | None = None  # the paper's setting
 
-    def train(self, context):
+    def train(self, context: TrainContext) -> Policy:
         expert = np.concatenate([transition_features(d.observations[:-1], d.observations[1:]) for d in context.demos])
         return train_adversarial(context, expert, transitions, self.name, self.variant)
 
@@ -184,12 +191,13 @@ class GAIL:
     uses_expert_actions = True
     variant: str | None = None
 
-    def train(self, context):
+    def train(self, context: TrainContext) -> Policy:
         if context.obs_type == "pixels":
             raise ValueError("GAIL is not run on pixel tasks, as in the paper (its D would have to mix actions "
                              "with images); evaluate it on the low-dim tasks, or GAIfO on pixels")
-        demos = context.demos_with_actions()
-        expert = np.concatenate([np.hstack([d.observations[:-1], np.clip(d.actions, -1, 1)]) for d in demos])
+        demos = context.demos_with_actions()  # each with its actions
+        expert = np.concatenate([np.hstack([d.observations[:-1], np.clip(cast(np.ndarray, d.actions), -1, 1)])
+                                 for d in demos])
         return train_adversarial(context, expert, state_actions, self.name, self.variant)
 
 

@@ -11,8 +11,10 @@ for as many rounds as ``rounds`` and the env-step budget allow.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -21,6 +23,10 @@ from ifo_bench_agents.config import section, task_config
 from ifo_bench_agents.networks import DeterministicPolicy
 from ifo_bench_agents.supervised import ClippedOutput, Regressor
 from ifo_bench_agents.timing import PhaseTimer
+
+if TYPE_CHECKING:
+    from ifo_bench.agent import TrainContext
+    from ifo_bench.rollout import Policy
 
 
 @dataclass(frozen=True)
@@ -55,7 +61,9 @@ def _explore(env, act, steps: int, seed: int, experience: _Experience, timer: Ph
             action = act(obs)
         with timer("simulation"):
             next_obs, _, terminated, truncated, _ = env.step(action)
-        experience.states.append(obs), experience.actions.append(action), experience.next_states.append(next_obs)
+        experience.states.append(obs)
+        experience.actions.append(action)
+        experience.next_states.append(next_obs)
         if terminated or truncated:
             with timer("simulation"):
                 next_obs, _ = env.reset()
@@ -82,14 +90,14 @@ class BCO:
     version = "1.0"
     post_demo = False
 
-    def train(self, context):
+    def train(self, context: TrainContext) -> Policy:
         torch.set_num_threads(1)
         torch.manual_seed(context.seed)  # network initialization: the run is a function of its seed
         cfg = section(task_config(context.task, context.obs_type), "bco", BCOConfig)
         timer, rng = PhaseTimer(), np.random.default_rng(context.seed)
         generator = torch.Generator().manual_seed(context.seed)
         env = context.make_env()
-        obs_shape, act_dim = env.observation_space.shape, env.action_space.shape[0]
+        obs_shape, act_dim = context.observation_space.shape, context.action_space.shape[0]
         demo_s = np.concatenate([d.observations[:-1] for d in context.demos])
         demo_next = np.concatenate([d.observations[1:] for d in context.demos])
 
@@ -143,14 +151,16 @@ class BCO:
             steps = int(cfg.alpha * cfg.pre_demo_steps)
 
             def noisy(obs):
-                return np.clip(acting(obs) + cfg.exploration_std * rng.standard_normal(act_dim), -1, 1).astype(np.float32)
+                return np.clip(acting(obs) + cfg.exploration_std * rng.standard_normal(act_dim), -1, 1).astype(
+                    np.float32
+                )
 
             for round_ in range(first_round, cfg.rounds + 1):
                 if steps <= 0 or context.steps_left < steps:
                     break
                 _explore(env, noisy, steps, context.seed + round_, experience, timer)
                 refit(round_)
-                context.checkpoint(lambda: snapshot(round_ + 1))
+                context.checkpoint(functools.partial(snapshot, round_ + 1))
         context.logger.info("%s done after %d env steps; time split %s", self.name, context.steps_used, timer.summary())
         return DeterministicPolicy(ClippedOutput(policy))
 

@@ -13,9 +13,10 @@ from __future__ import annotations
 import copy
 import dataclasses
 import tomllib
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterator, TypeVar
+from typing import Any, TypeVar
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 T = TypeVar("T")
@@ -73,7 +74,7 @@ def section(config: dict[str, Any], name: str, cls: type[T], variant: str | None
             raise ValueError(f"no [variants.{variant}] in this task's config; variants: {sorted(variants)}")
         options = variants[variant].get(name, {})
     values = {**config.get(name, {}), **options, **overrides}
-    fields = {f.name for f in dataclasses.fields(cls)}
+    fields = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]  # cls: a dataclass (section_of's)
     unknown = sorted(set(values) - fields)
     if unknown:
         raise ValueError(f"config section [{name}] has unknown keys {unknown}; {cls.__name__} takes {sorted(fields)}")

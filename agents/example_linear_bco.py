@@ -10,7 +10,15 @@ It shows everything an agent does, in one file and ~40 lines:
 Run it with:  ifo-bench evaluate agents/example_linear_bco.py --tasks InvertedDoublePendulum
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from ifo_bench.agent import TrainContext
+    from ifo_bench.rollout import Policy
 
 
 class LinearBCO:
@@ -25,7 +33,7 @@ class LinearBCO:
         x = np.hstack([x, np.ones((len(x), 1))])
         return np.linalg.solve(x.T @ x + self.ridge * np.eye(x.shape[1]), x.T @ y)
 
-    def train(self, context):
+    def train(self, context: TrainContext) -> Policy:
         env = context.make_env()
         rng = np.random.default_rng(context.seed)
         states, next_states, actions = [], [], []
@@ -33,7 +41,9 @@ class LinearBCO:
         for _ in range(min(self.exploration_steps, context.steps_left)):
             action = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
             next_obs, _, terminated, truncated, _ = env.step(action)
-            states.append(obs), next_states.append(next_obs), actions.append(action)
+            states.append(obs)
+            next_states.append(next_obs)
+            actions.append(action)
             obs = env.reset()[0] if terminated or truncated else next_obs
         inverse = self._fit(np.hstack([states, next_states]), np.array(actions))
         demo_s = np.concatenate([d.observations[:-1] for d in context.demos])

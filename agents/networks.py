@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -42,12 +42,15 @@ class Standardize(nn.Module):
     """Fixed per-feature standardization ``(x - mean) / std``, with the statistics of one data
     set (:meth:`fit`); the identity until fitted."""
 
+    mean: torch.Tensor
+    std: torch.Tensor
+
     def __init__(self, dim: int):
         super().__init__()
         self.register_buffer("mean", torch.zeros(dim))
         self.register_buffer("std", torch.ones(dim))
 
-    def fit(self, x: np.ndarray) -> "Standardize":
+    def fit(self, x: np.ndarray) -> Standardize:
         self.mean.copy_(torch.as_tensor(x.mean(0), dtype=torch.float32))
         self.std.copy_(torch.as_tensor(x.std(0) + 1e-6, dtype=torch.float32))
         return self
@@ -62,6 +65,10 @@ class RunningNorm(nn.Module):
     Kept as buffers so that a returned policy carries the statistics it was trained with.
     """
 
+    mean: torch.Tensor
+    var: torch.Tensor
+    count: torch.Tensor
+
     def __init__(self, dim: int, clip: float = 10.0, enabled: bool = True):
         super().__init__()
         self.enabled = enabled
@@ -74,8 +81,8 @@ class RunningNorm(nn.Module):
     def update(self, x: np.ndarray) -> None:
         if not self.enabled:
             return
-        x = torch.as_tensor(x, dtype=torch.float64).reshape(-1, self.mean.shape[0])
-        batch_mean, batch_var, n = x.mean(0), x.var(0, unbiased=False), x.shape[0]
+        batch = torch.as_tensor(x, dtype=torch.float64).reshape(-1, self.mean.shape[0])
+        batch_mean, batch_var, n = batch.mean(0), batch.var(0, unbiased=False), batch.shape[0]
         delta, total = batch_mean - self.mean, self.count + n
         self.mean += delta * n / total
         self.var = (self.var * self.count + batch_var * n + delta**2 * self.count * n / total) / total
@@ -102,9 +109,11 @@ class GaussianPolicy(nn.Module):
         self.obs_norm = RunningNorm(_vector_dim(shape), enabled=normalize_obs)
         self.mean_net = network_for(shape, act_dim, hidden, activation)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
+        head = self.mean_net[-1]
+        assert isinstance(head, nn.Linear)
         with torch.no_grad():  # small initial actions: the policy starts near "do nothing"
-            self.mean_net[-1].weight.mul_(0.01)
-            self.mean_net[-1].bias.zero_()
+            head.weight.mul_(0.01)
+            head.bias.zero_()
 
     def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
         return self.mean_net(self.obs_norm(obs))

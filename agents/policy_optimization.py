@@ -12,8 +12,9 @@ learning curve).
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 import torch
@@ -166,21 +167,21 @@ def gaussian_fisher_product(policy: GaussianPolicy, obs: torch.Tensor,
     second-order pass through the network (on the paper's CNN several times cheaper than
     :func:`kl_hessian_product`; the same matrix up to rounding, so not the same run bit for bit)."""
     params = list(policy.parameters())
-    names, mean_params = zip(*policy.mean_net.named_parameters())
+    names, mean_params = zip(*policy.mean_net.named_parameters(), strict=True)
     in_mean = {id(p) for p in mean_params}
     inputs = policy.obs_norm(obs)
     mean = policy.mean_net(inputs)  # its graph serves every product's J^T u
     precision = (-2 * policy.log_std.detach()).exp() / len(obs)
 
     def mean_of(*values: torch.Tensor) -> torch.Tensor:
-        return torch.func.functional_call(policy.mean_net, dict(zip(names, values)), (inputs,))
+        return torch.func.functional_call(policy.mean_net, dict(zip(names, values, strict=True)), (inputs,))
 
     def product(v: torch.Tensor) -> torch.Tensor:
-        pieces = dict(zip(map(id, params), torch.split(v, [p.numel() for p in params])))
+        pieces = dict(zip(map(id, params), torch.split(v, [p.numel() for p in params]), strict=True))
         tangents = tuple(pieces[id(p)].view_as(p) for p in mean_params)
         with warnings.catch_warnings():  # torch 2.13's own forward-mode decompositions call its deprecated jit
             warnings.filterwarnings("ignore", "`torch.jit.script` is deprecated", DeprecationWarning)
-            _, jv = torch.func.jvp(mean_of, tuple(p.detach() for p in mean_params), tangents)
+            jv = torch.func.jvp(mean_of, tuple(p.detach() for p in mean_params), tangents)[1]
         jtu = iter(torch.autograd.grad(mean, mean_params, grad_outputs=jv * precision, retain_graph=True))
         # params and mean_params list the mean's parameters in the same order; the rest are the log stds
         return _flat(next(jtu) if id(p) in in_mean else 2.0 * pieces[id(p)] for p in params) + damping * v
@@ -272,7 +273,7 @@ class PolicyOptimizer:
 
         surrogate = self._surrogate(dist, actions, adv, old_log_probs)
         gradient = _flat(torch.autograd.grad(surrogate, params))
-        subset = slice(None)
+        subset: slice | torch.Tensor = slice(None)
         if cfg.fisher_subsample < 1:
             subset = torch.randperm(len(obs), generator=generator)[: max(1, int(cfg.fisher_subsample * len(obs)))]
         if cfg.fisher_product == "analytic":

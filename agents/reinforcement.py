@@ -16,10 +16,16 @@ line of Figure 4: the same core and policy CNN on the task's reward. Run it by p
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ifo_bench_agents.policy_optimization import train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
+
+if TYPE_CHECKING:
+    from ifo_bench.agent import TrainContext
+    from ifo_bench.rollout import Policy
 
 
 class EnvReward:
@@ -46,7 +52,7 @@ class EnvRewardRL:
     variant: str | None = None
     uses_env_reward = True  # its rows are a reference line: ifo-bench submit refuses them
 
-    def train(self, context):
+    def train(self, context: TrainContext) -> Policy:
         return train_on_learned_reward(context, EnvReward(), self.name, self.variant)
 
 

@@ -85,7 +85,9 @@ class Sampler:
             out["timesteps"][step] = self.t
             with self.timer("simulation"):  # one message to the harness for all envs
                 results = step_envs(self.envs, [np.clip(actions[i], -1.0, 1.0) for i in range(n)])
-                for i, (env, (next_obs, reward, terminated, truncated, _)) in enumerate(zip(self.envs, results)):
+                for i, (env, (next_obs, reward, terminated, truncated, _)) in enumerate(
+                    zip(self.envs, results, strict=True)
+                ):
                     out["next_obs"][step, i], out["env_rewards"][step, i] = next_obs, reward
                     out["terminated"][step, i], out["truncated"][step, i] = terminated, truncated
                     self.t[i] += 1

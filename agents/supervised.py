@@ -3,7 +3,7 @@ and its behavioural-cloning policy are both one of these."""
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch

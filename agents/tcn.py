@@ -12,8 +12,9 @@ ending an episode early never pays).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -21,10 +22,14 @@ from torch.nn import functional as F
 
 from ifo_bench_agents.config import section, task_config
 from ifo_bench_agents.networks import Standardize, network_for
-from ifo_bench_agents.vision import is_pixels
 from ifo_bench_agents.policy_optimization import train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
 from ifo_bench_agents.timing import PhaseTimer
+from ifo_bench_agents.vision import is_pixels
+
+if TYPE_CHECKING:
+    from ifo_bench.agent import TrainContext
+    from ifo_bench.rollout import Policy
 
 
 @dataclass(frozen=True)
@@ -50,9 +55,15 @@ class Embedding(torch.nn.Module):
     """phi(s): an MLP of the standardized state, or the paper's policy CNN of a frame stack
     (scaled to [0, 1], not standardized)."""
 
-    def __init__(self, obs_shape: tuple[int, ...], cfg: TCNConfig, demo_states: np.ndarray):
+    def __init__(self, obs_shape: tuple[int, ...], cfg: TCNConfig, demo_states: np.ndarray | None):
         super().__init__()
-        self.norm = torch.nn.Identity() if is_pixels(obs_shape) else Standardize(obs_shape[0]).fit(demo_states)
+        self.norm: torch.nn.Module
+        if is_pixels(obs_shape):
+            self.norm = torch.nn.Identity()
+        elif demo_states is None:
+            raise ValueError("a low-dim embedding standardizes with the demos' states: pass them as demo_states")
+        else:
+            self.norm = Standardize(obs_shape[0]).fit(demo_states)
         self.net = network_for(obs_shape, cfg.embedding_dim, cfg.hidden, cfg.activation)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
@@ -139,7 +150,7 @@ class TCN:
     name = "tcn"
     version = "2.0"  # 2.0: the tuned core it trains with
 
-    def train(self, context):
+    def train(self, context: TrainContext) -> Policy:
         cfg = section(task_config(context.task, context.obs_type), "tcn", TCNConfig)
         timer = PhaseTimer()
         with timer("embedding"):

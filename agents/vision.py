@@ -14,7 +14,7 @@ Frames stay ``uint8`` until a network's first layer, which scales them to [0, 1]
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -79,7 +79,7 @@ class PolicyCNN(nn.Module):
             nn.Flatten(),
         )
         self.layers = nn.Sequential(*convs, nn.Linear(_flat_size(convs, in_shape), TRUNK_FEATURES), nn.ReLU())
-        self.to(memory_format=LAYOUT)
+        self.to(memory_format=LAYOUT)  # type: ignore[call-overload]  # Module.to takes it; torch's stubs omit it
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.layers(x)
@@ -98,7 +98,7 @@ class TransitionCNN(nn.Module):
             nn.Flatten(),
         )
         self.layers = nn.Sequential(*convs, nn.Linear(_flat_size(convs, in_shape), 1))
-        self.to(memory_format=LAYOUT)
+        self.to(memory_format=LAYOUT)  # type: ignore[call-overload]  # Module.to takes it; torch's stubs omit it
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.layers(x)

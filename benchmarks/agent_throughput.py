@@ -18,32 +18,37 @@ from __future__ import annotations
 import argparse
 import logging
 import multiprocessing
-import os
 import resource
 import statistics
-import sys
 import time
 
 from rich.console import Console
 from rich.table import Table
 
 import ifo_bench
-from ifo_bench.agent import TrainContext, resolve_agent
+from env_speed import pin_to_one_core, steps_per_second  # the env benchmark's timing loop (benchmarks/ is on sys.path)
+from ifo_bench.agent import Agent, TrainContext, resolve_agent
 from ifo_bench.demos import load_demos
 
-sys.path.insert(0, os.path.dirname(__file__))
-from env_speed import steps_per_second  # noqa: E402  (the same timing loop as the env benchmark)
 
+def fresh_run(name: str, env_id: str, steps: int, n_demos: int) -> tuple[Agent, TrainContext]:
+    """A new agent ``name`` and a context of ``steps`` env steps on ``env_id``'s first demos."""
+    context = TrainContext(env_id=env_id, demos=load_demos(env_id, n=n_demos), seed=0,
+                           budget=steps, logger=logging.getLogger("benchmark"), expert_actions=True)
+    return resolve_agent(name), context
+
+
+def train(agent: Agent, context: TrainContext) -> TrainContext:
+    """Train ``agent`` in ``context`` (the timed part); returns the context."""
+    agent.train(context)
+    return context
 
 
 def time_agent(name: str, env_id: str, steps: int, n_demos: int) -> dict[str, float]:
     """One training run of ``name`` for ``steps`` env steps, in this process."""
-    agent = resolve_agent(name)
-    task, obs_type = ifo_bench.envs.registration.task_of(env_id), ifo_bench.envs.registration.obs_type_of(env_id)
-    context = TrainContext(env_id=env_id, task=task, obs_type=obs_type, demos=load_demos(env_id, n=n_demos), seed=0,
-                           budget=steps, logger=logging.getLogger("benchmark"), _expert_actions=True)
+    agent, context = fresh_run(name, env_id, steps, n_demos)
     start = time.perf_counter()
-    agent.train(context)
+    train(agent, context)
     seconds = time.perf_counter() - start
     split = {k[len("time_"):-2]: v for k, v in context.progress[-1].items() if k.startswith("time_")}
     return {"steps_per_s": context.steps_used / seconds, "seconds": seconds,
@@ -77,10 +82,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--demos", type=int, default=10)
     args = parser.parse_args(argv)
     env_id = ifo_bench.get_env_id(args.task, args.obs)
-    try:
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
-    except (AttributeError, OSError):
-        pass
+    pin_to_one_core()
     raw_rows = ["raw env"] + (["raw low-dim env (no rendering)"] if args.obs == "pixels" else [])
     samples: dict[str, list[dict]] = {name: [] for name in [*raw_rows, *args.agents]}
     for _ in range(args.repeats):

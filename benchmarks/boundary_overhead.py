@@ -35,8 +35,8 @@ def in_process(agent_spec: str, env_id: str, steps: int, seed: int) -> float:
 
     start = time.perf_counter()
     agent = resolve_agent(agent_spec)
-    context = TrainContext(env_id=env_id, task=task_of(env_id), obs_type=obs_type_of(env_id),
-                           demos=load_demos(env_id, n=10), seed=seed, budget=steps, logger=logging.getLogger("bench"))
+    context = TrainContext(env_id=env_id, demos=load_demos(env_id, n=10), seed=seed, budget=steps,
+                           logger=logging.getLogger("bench"))
     agent.train(context)
     return time.perf_counter() - start
 
@@ -62,8 +62,20 @@ def across(agent_spec: str, env_id: str, steps: int, seed: int) -> float:
 
 def measure(mode: str, agent_spec: str, env_id: str, steps: int, seed: int) -> float:
     """One measurement, in a fresh Python process."""
-    command = [sys.executable, __file__, "--one", mode, "--agent", agent_spec, "--env-id", env_id, "--steps", str(steps),
-               "--seed", str(seed)]
+    command = [
+        sys.executable,
+        __file__,
+        "--one",
+        mode,
+        "--agent",
+        agent_spec,
+        "--env-id",
+        env_id,
+        "--steps",
+        str(steps),
+        "--seed",
+        str(seed),
+    ]
     done = subprocess.run(command, capture_output=True, text=True, check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])["train_s"]
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import sys
 import time
 
 import gymnasium as gym
@@ -21,22 +20,48 @@ import numpy as np
 
 import ifo_bench
 from ifo_bench.envs.quiet import c_output_silenced
-
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
-from reference import REFERENCE_IDS  # noqa: E402
+from ifo_bench.envs.registration import ORIGINAL_ENV_IDS
 
 
-def steps_per_second(env: gym.Env, steps: int, seed: int) -> float:
+def random_actions(env: gym.Env, steps: int, seed: int) -> np.ndarray:
+    """``steps`` uniform random actions of ``env``'s action space, drawn up front."""
     rng = np.random.default_rng(seed)
-    low, high = env.action_space.low, env.action_space.high
-    actions = rng.uniform(low, high, size=(steps, *env.action_space.shape)).astype(np.float32)
-    env.reset(seed=seed)
-    start = time.perf_counter()
+    space = env.action_space
+    assert isinstance(space, gym.spaces.Box)
+    return rng.uniform(space.low, space.high, size=(steps, *space.shape)).astype(np.float32)
+
+
+def run_steps(env: gym.Env, actions: np.ndarray) -> None:
+    """Step ``env`` through ``actions``, resetting at once when an episode ends (the timed loop)."""
     for a in actions:
         _, _, terminated, truncated, _ = env.step(a)
         if terminated or truncated:
             env.reset()
+
+
+def steps_per_second(env: gym.Env, steps: int, seed: int) -> float:
+    actions = random_actions(env, steps, seed)
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    run_steps(env, actions)
     return steps / (time.perf_counter() - start)
+
+
+def make_original(task: str) -> gym.Env:
+    """The original PyBullet env of ``task`` (pybullet-envs-gymnasium, the test extra), reset once."""
+    import pybullet_envs_gymnasium  # noqa: F401  (registers its ids)
+
+    with c_output_silenced():  # its connect prints to the C stdout
+        env = gym.make(ORIGINAL_ENV_IDS[task])
+        env.reset(seed=0)
+    return env
+
+
+def pin_to_one_core() -> None:
+    try:
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    except (AttributeError, OSError):
+        pass
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -46,19 +71,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--tasks", nargs="*", default=list(ifo_bench.TASKS))
     args = parser.parse_args(argv)
-    try:
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
-    except (AttributeError, OSError):
-        pass
-    import pybullet_envs_gymnasium  # noqa: F401
-
+    pin_to_one_core()
     rows = []
     for task in args.tasks:
-        with c_output_silenced():  # the reference's connect prints to the C stdout
-            reference = gym.make(REFERENCE_IDS[task])
-            reference.reset(seed=0)
         envs = {
-            "reference": (reference, args.steps),
+            "reference": (make_original(task), args.steps),
             "ifo-bench": (gym.make(ifo_bench.get_env_id(task)), args.steps),
             "ifo-bench pixels": (gym.make(ifo_bench.get_env_id(task, "pixels")), args.pixel_steps),
         }
@@ -67,7 +84,9 @@ def main(argv: list[str] | None = None) -> None:
             for name, (env, steps) in envs.items():
                 times[name].append(steps_per_second(env, steps, seed=repeat))
         med = {name: statistics.median(v) for name, v in times.items()}
-        rows.append((task, med["reference"], med["ifo-bench"], med["ifo-bench"] / med["reference"], med["ifo-bench pixels"]))
+        rows.append(
+            (task, med["reference"], med["ifo-bench"], med["ifo-bench"] / med["reference"], med["ifo-bench pixels"])
+        )
         for env, _ in envs.values():
             env.close()
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from ifo_bench.agent import TrainContext, resolve_agent
 from ifo_bench.demos import load_demos
-from ifo_bench.envs.registration import get_env_id, task_of
+from ifo_bench.envs.registration import get_env_id
 from ifo_bench.evaluate import SNAPSHOT_EVERY_S, run_identity
 from ifo_bench.snapshot import RunSnapshots
 
@@ -36,8 +36,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         identity = run_identity(agent, "quick" if args.obs == "state" else "pixels", env_id, 10, 100, "benchmark")
         snapshots = RunSnapshots(Path(folder) / "run.snapshot", identity, every_s=0.0)
-        context = TrainContext(env_id=env_id, task=task_of(env_id), obs_type=args.obs, demos=load_demos(env_id, n=10),
-                               seed=100, budget=args.steps, logger=logging.getLogger("benchmark"), _snapshots=snapshots)
+        context = TrainContext(env_id=env_id, demos=load_demos(env_id, n=10),
+                               seed=100, budget=args.steps, logger=logging.getLogger("benchmark"), snapshots=snapshots)
         start = time.perf_counter()
         agent.train(context)
         train_s = time.perf_counter() - start

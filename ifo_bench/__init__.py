@@ -11,7 +11,6 @@ from ifo_bench.demos import DemoIntegrityError, Trajectory, load_demos  # noqa: 
 from ifo_bench.references import normalized_score, reference_returns  # noqa: E402
 
 
-
 def __getattr__(name: str):
     # torch is imported only when an expert is asked for, so plain env use stays light.
     if name == "load_expert":

@@ -19,15 +19,17 @@ import inspect
 import logging
 import numbers
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
-from typing import Any, Callable, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
 
 from ifo_bench.demos import Trajectory
-from ifo_bench.harness.core import BudgetExceeded, Harness, box_of, trajectory_of
+from ifo_bench.harness.core import BudgetExceeded as BudgetExceeded  # an agent's step past its budget raises it
+from ifo_bench.harness.core import Harness, box_of, trajectory_of
 from ifo_bench.harness.proxy import HarnessEnv
 from ifo_bench.harness.server import agent_state_bytes, agent_state_of
 from ifo_bench.rollout import Policy
@@ -46,7 +48,10 @@ METRIC_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
 def check_agent_name(name: object, version: object) -> None:
     """Raise ``ValueError`` unless ``name`` and ``version`` follow :data:`AGENT_NAME` and
     :data:`AGENT_VERSION`."""
-    for what, value, rule, example in (("name", name, AGENT_NAME, "my-agent"), ("version", version, AGENT_VERSION, "1.0")):
+    for what, value, rule, example in (
+        ("name", name, AGENT_NAME, "my-agent"),
+        ("version", version, AGENT_VERSION, "1.0"),
+    ):
         if not isinstance(value, str) or not rule.fullmatch(value):
             raise ValueError(
                 f"agent {what} {value!r} is not allowed: use 1-64 letters, digits, '.', '_' or '-'"
@@ -54,55 +59,82 @@ def check_agent_name(name: object, version: object) -> None:
             )
 
 
-@dataclass
+@dataclass(init=False)
 class TrainContext:
     """Everything an agent gets for one run.
 
-    In a run (``ifo-bench evaluate``) the agent's code runs in a process of its own and this
-    context reaches the harness's process by messages: its envs are views of the harness's
-    (:class:`~ifo_bench.harness.proxy.HarnessEnv`), whose observations are the task's, whose
-    reward is a constant (the true one for agents that declare ``uses_env_reward``) and whose
-    ``info`` is empty. Made by hand (tests, scripts), it runs a harness in this process.
+    In a run (``ifo-bench evaluate``) the harness makes it, and the agent's code runs in a
+    process of its own: this context reaches the harness's process by messages, its envs are
+    views of the harness's (:class:`~ifo_bench.harness.proxy.HarnessEnv`), whose observations
+    are the task's, whose reward is a constant (the true one for agents that declare
+    ``uses_env_reward``) and whose ``info`` is empty. Made by hand (tests, scripts,
+    benchmarks), it runs a harness in this process; the keyword-only arguments then stand in
+    for what a run decides from the agent's declarations and the command line.
+
+    Args:
+        env_id: the task's id, e.g. ``"IfO/Hopper-v0"``; :attr:`task` and :attr:`obs_type`
+            follow from it.
+        demos: the demonstrations (state-only: ``actions`` and ``rewards`` are ``None``).
+        seed: the run's seed.
+        budget: the env steps the run may take (> 0).
+        logger: where the agent logs (default: the ``ifo_bench.agent`` logger).
+        env_reward: give the agent the task's true reward (an agent's ``uses_env_reward``).
+        expert_actions: allow :meth:`demos_with_actions` (an agent's ``uses_expert_actions``).
+        snapshots: the run's snapshots (``None``: the run takes none).
+        on_progress: called with each learning-curve point as it is recorded.
+
+    Raises:
+        ValueError: an unknown ``env_id``, a budget that is no positive integer, a seed that
+            is no integer.
     """
 
     env_id: str
-    task: str
-    obs_type: str
     demos: list[Trajectory]
     seed: int
     budget: int
     logger: logging.Logger
-    _expert_actions: bool = field(repr=False, default=False)
-    #: Called with each learning-curve point as it is recorded (made by hand only).
-    _on_progress: Any = field(repr=False, default=None)
-    #: The run's snapshots (made by hand only; ``None``: this run takes none).
-    _snapshots: RunSnapshots | None = field(repr=False, default=None)
-    #: Give the agent the task's true reward (made by hand only; a run reads ``uses_env_reward``).
-    _env_reward: bool = field(repr=False, default=False)
-    #: The harness: a :class:`~ifo_bench.harness.core.Harness` here, or a link to one.
-    _link: Any = field(repr=False, default=None)
-    _steps_used: int = field(repr=False, default=0)
-    _space_cache: tuple | None = field(repr=False, default=None)
+    task: str = field(init=False)
+    obs_type: str = field(init=False)
     #: Times this run was resumed from a snapshot.
-    resumes: int = field(default=0)
+    resumes: int = field(init=False, default=0)
+    _expert_actions: bool = field(init=False, repr=False)
+    #: The harness: a :class:`~ifo_bench.harness.core.Harness` here, or a link to one.
+    _link: Any = field(init=False, repr=False)
+    _steps_used: int = field(init=False, repr=False)
+    _space_cache: tuple[gym.spaces.Box, gym.spaces.Box] | None = field(init=False, repr=False)
 
-    def __post_init__(self):
+    def __init__(self, env_id: str, demos: list[Trajectory], seed: int, budget: int,
+                 logger: logging.Logger | None = None, *, env_reward: bool = False, expert_actions: bool = False,
+                 snapshots: RunSnapshots | None = None, on_progress: Callable[[dict], None] | None = None):
+        self._validated(env_id, demos, seed, budget, logger, expert_actions)
+        self._link = Harness(env_id, self.budget, env_reward=env_reward, expert_actions=expert_actions,
+                             snapshots=snapshots, on_progress=on_progress, logger=self.logger)
+        self._spaces()
+
+    @classmethod
+    def over_link(cls, link: Any, *, env_id: str, demos: list[Trajectory], seed: int, budget: int,
+                  logger: logging.Logger, expert_actions: bool) -> TrainContext:
+        """The harness's way: a context whose harness is ``link`` (in another process)."""
+        context = cls.__new__(cls)
+        context._validated(env_id, demos, seed, budget, logger, expert_actions)
+        context._link = link
+        context._spaces()
+        return context
+
+    def _validated(self, env_id: str, demos: list[Trajectory], seed: int, budget: int,
+                   logger: logging.Logger | None, expert_actions: bool) -> None:
         from ifo_bench.envs.registration import ENV_IDS, obs_type_of, task_of
 
-        if self.env_id not in ENV_IDS:
-            raise ValueError(f"unknown task {self.env_id!r}; the tasks: {', '.join(ENV_IDS)}")
-        if (self.task, self.obs_type) != (task_of(self.env_id), obs_type_of(self.env_id)):
-            raise ValueError(f"task={self.task!r} and obs_type={self.obs_type!r} contradict env_id {self.env_id!r} "
-                             f"(its task is {task_of(self.env_id)!r}, its obs_type {obs_type_of(self.env_id)!r})")
-        if isinstance(self.budget, bool) or not isinstance(self.budget, numbers.Integral) or self.budget <= 0:
-            raise ValueError(f"budget must be a positive number of env steps, not {self.budget!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral):
-            raise ValueError(f"seed must be an integer, not {self.seed!r}")
-        if self._link is None:
-            self._link = Harness(self.env_id, self.budget, env_reward=self._env_reward,
-                                 expert_actions=self._expert_actions, snapshots=self._snapshots,
-                                 on_progress=self._on_progress, logger=self.logger)
-        self._spaces()
+        if env_id not in ENV_IDS:
+            raise ValueError(f"unknown task {env_id!r}; the tasks: {', '.join(ENV_IDS)}")
+        if isinstance(budget, bool) or not isinstance(budget, numbers.Integral) or budget <= 0:
+            raise ValueError(f"budget must be a positive number of env steps, not {budget!r}")
+        if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+            raise ValueError(f"seed must be an integer, not {seed!r}")
+        self.env_id, self.task, self.obs_type = env_id, task_of(env_id), obs_type_of(env_id)
+        self.demos, self.seed, self.budget = demos, int(seed), int(budget)
+        self.logger = logger or logging.getLogger("ifo_bench.agent")
+        self.resumes, self._expert_actions, self._steps_used, self._space_cache = 0, bool(expert_actions), 0, None
 
     def _counted(self, steps: int) -> None:
         self._steps_used = steps
@@ -188,8 +220,12 @@ class TrainContext:
         self._steps_used, self.resumes = int(restored["steps_used"]), int(restored["resumes"])
         written_on = restored.get("cpu")
         if written_on and written_on != _cpu_model():
-            self.logger.warning("resumed on another CPU (%s; the snapshot's: %s): the run is valid, but it will not repeat "
-                                "bit for bit on either machine", _cpu_model(), written_on)
+            self.logger.warning(
+                "resumed on another CPU (%s; the snapshot's: %s): the run is valid, but it will not repeat "
+                "bit for bit on either machine",
+                _cpu_model(),
+                written_on,
+            )
         return saved["agent"]
 
     def checkpoint(self, state: Callable[[], Any]) -> bool:
@@ -273,6 +309,8 @@ def _instantiate(obj: Any, origin: str):
 
 def _from_file(path: Path):
     spec = importlib.util.spec_from_file_location(f"ifo_bench_user_agent_{path.stem}", path)
+    if spec is None or spec.loader is None:
+        raise ValueError(f"agent file {path} cannot be loaded as a Python module (is it a .py file?)")
     module = importlib.util.module_from_spec(spec)
     try:
         spec.loader.exec_module(module)

@@ -5,6 +5,7 @@ Scored by the protocol, ``random`` must land near 0 and ``expert`` near 1.
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 
 from ifo_bench.agent import TrainContext
@@ -18,7 +19,7 @@ class RandomAgent:
 
     def train(self, context: TrainContext):
         rng = np.random.default_rng(context.seed)
-        dim = context.make_env().action_space.shape[0]
+        dim = gym.spaces.flatdim(context.make_env().action_space)
         return lambda obs: rng.uniform(-1.0, 1.0, size=dim).astype(np.float32)
 
 

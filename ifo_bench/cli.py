@@ -45,7 +45,7 @@ def _random_episode(env: gym.Env, seed: int) -> tuple[int, float, float]:
 
     env.reset(seed=seed)  # loads the robot, so the rate below is of stepping (its reset included)
     start = time.perf_counter()
-    episode = run_episode(env, UniformRandomPolicy(env.action_space.shape[0], seed), seed)
+    episode = run_episode(env, UniformRandomPolicy(gym.spaces.flatdim(env.action_space), seed), seed)
     return episode.length, episode.episode_return, episode.length / (time.perf_counter() - start)
 
 
@@ -60,7 +60,7 @@ def cmd_tasks(args: argparse.Namespace) -> int:
     for env_id in ifo_bench.ENV_IDS:
         env = ifo_bench.make(env_id)
         space = env.observation_space
-        row = [env_id, f"{space.dtype} {space.shape}", f"float32 ({env.action_space.shape[0]},)"]
+        row = [env_id, f"{space.dtype} {space.shape}", f"float32 ({gym.spaces.flatdim(env.action_space)},)"]
         if args.rollout:
             length, total, rate = _random_episode(env, args.seed)
             row += [str(length), f"{total:.1f}", f"{rate:,.0f}"]
@@ -131,7 +131,9 @@ def cmd_demos_regenerate(args: argparse.Namespace) -> int:
             continue
         out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="ifo-bench-demos-"))
         comparison = regenerate(task, episodes, out)
-        console.print(("[green]" if comparison.same else "[red]") + escape(comparison.message) + f"[/] (written to {out})")
+        console.print(
+            ("[green]" if comparison.same else "[red]") + escape(comparison.message) + f"[/] (written to {out})"
+        )
         status |= 0 if comparison.same else 1
     return status
 
@@ -299,7 +301,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         f"({args.backend}, {_count(args.workers, 'worker')})"
     )
     if recorded_failed:
-        console.print(f"[yellow]{recorded_failed} of the recorded runs failed; re-run them with --retry-failed[/yellow]")
+        console.print(
+            f"[yellow]{recorded_failed} of the recorded runs failed; re-run them with --retry-failed[/yellow]"
+        )
     watch = RunProgress(console, protocol, len(todo))
     try:
         with watch:
@@ -350,7 +354,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         return 2
     repo = Path(subprocess_output(["git", "rev-parse", "--show-toplevel"]) or ".")
     rows = choose_rows(frame, args.agents, args.sample, args.seed)
-    console.print(f"re-running {len(rows)} of the {len(frame)} rows of {source} at their commits (in worktrees of {repo})")
+    console.print(
+        f"re-running {len(rows)} of the {len(frame)} rows of {source} at their commits (in worktrees of {repo})"
+    )
     table = Table(title=f"ifo-bench reproduce {source}")
     for column in ("agent", "version", "task", "obs", "demos", "seed", "commit", "recorded", "now", "verdict"):
         table.add_column(column)
@@ -398,7 +404,6 @@ def _record_refusal(output) -> str | None:
 
 
 def cmd_leaderboard(args: argparse.Namespace) -> int:
-    from pathlib import Path
 
     from ifo_bench.leaderboard import read_record, rich_tables, write_outputs
     from ifo_bench.results import ResultsError, exclusive
@@ -565,8 +570,12 @@ def build_parser() -> argparse.ArgumentParser:
                           help="local processes, or a Ray cluster (the ray extra); default: local")
     evaluate.add_argument("--address", help="Ray cluster address (with --backend ray; default: start a local one)")
     evaluate.add_argument("--retry-failed", action="store_true", help="re-run runs recorded as failed")
-    evaluate.add_argument("--time-limit", type=float, metavar="SECONDS",
-                          help="wall-clock limit per run (default: the protocol's, 10 min + 1 s per 100 budgeted steps)")
+    evaluate.add_argument(
+        "--time-limit",
+        type=float,
+        metavar="SECONDS",
+        help="wall-clock limit per run (default: the protocol's, 10 min + 1 s per 100 budgeted steps)",
+    )
     evaluate.add_argument("--snapshot-minutes", type=non_negative_minutes, default=10.0, metavar="MINUTES",
                           help="least wall time between two mid-run snapshots of a run, from which a killed run "
                                "resumes when the command is run again (default: 10; 0: at every iteration)")

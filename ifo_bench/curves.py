@@ -30,7 +30,8 @@ def curves_dir(results_path: Path) -> Path:
 
 def curve_name(row: dict) -> str:
     """A run's curve file name, from its key (agent, version, protocol, task, demos, seed)."""
-    key = f"{row['agent']}-{row['agent_version']}-{row['protocol']}-{row['env_id']}-{row['n_demos']}demos-seed{row['seed']}"
+    key = (f"{row['agent']}-{row['agent_version']}-{row['protocol']}-{row['env_id']}-"
+           f"{row['n_demos']}demos-seed{row['seed']}")
     return re.sub(r"[^A-Za-z0-9._-]+", "_", key) + ".csv"
 
 

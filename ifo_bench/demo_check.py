@@ -68,7 +68,7 @@ def expert_action_gap(task: str, arrays: dict[str, np.ndarray], n_episodes: int)
             break
         observations = arrays["observations"][obs_slice][:-1]
         stored = arrays["actions"][step_slice]
-        for obs, action in zip(observations, stored):
+        for obs, action in zip(observations, stored, strict=True):
             computed = np.asarray(expert(obs), dtype=np.float32)
             gap = max(gap, float(np.abs(computed - action).max()))
     return gap
@@ -77,7 +77,10 @@ def expert_action_gap(task: str, arrays: dict[str, np.ndarray], n_episodes: int)
 def _prefix_gap(new: dict[str, np.ndarray], reference: dict[str, np.ndarray], n_episodes: int) -> float:
     """The largest observation or reward difference over each episode's first steps."""
     gap = 0.0
-    for (e, new_obs, new_steps), (_, ref_obs, ref_steps) in zip(episode_slices(new), episode_slices(reference)):
+    # strict=False: a short regeneration has fewer episodes than the shipped demos
+    for (e, new_obs, new_steps), (_, ref_obs, ref_steps) in zip(
+        episode_slices(new), episode_slices(reference), strict=False
+    ):
         if e >= n_episodes:
             break
         for key, new_slice, ref_slice, rows in (("observations", new_obs, ref_obs, PREFIX_STEPS + 1),
@@ -102,7 +105,9 @@ def compare_demos(task: str, new_dir: Path, reference_dir: Path | None = None) -
     what = f"{task}, {'the whole file' if full else f'the first {n} episode' + ('s' if n > 1 else '')}"
     if action_gap == 0.0:
         if full:
-            ((_, new_hash),), ((_, ref_hash),) = (read_manifest(task, d)["files"].items() for d in (new_dir, reference_dir))
+            ((_, new_hash),), ((_, ref_hash),) = (
+                read_manifest(task, d)["files"].items() for d in (new_dir, reference_dir)
+            )
             same = new_hash == ref_hash
             detail = f"sha256 {new_hash} {'==' if same else '!='} {ref_hash}"
         else:

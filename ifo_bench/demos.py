@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import json
 import platform
+from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterator
+from typing import TYPE_CHECKING, cast
 
 import gymnasium as gym
 import numpy as np
@@ -35,6 +36,7 @@ from ifo_bench.rollout import run_episode
 
 if TYPE_CHECKING:
     from ifo_bench.demo_check import Comparison
+    from ifo_bench.envs.bullet_env import BulletEnv
 
 DEMO_DIR = Path(str(resources.files("ifo_bench"))) / "data" / "demos"
 DEMO_SEED_BASE = 10_000  # episode i of every task's demos is reset with seed DEMO_SEED_BASE + i
@@ -103,7 +105,9 @@ def read_manifest(task: str, directory: Path | None = None) -> dict:
     try:
         manifest = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DemoIntegrityError(f"demo manifest {path} is not valid UTF-8 JSON ({exc}); {_restore_hint(task)}") from None
+        raise DemoIntegrityError(
+            f"demo manifest {path} is not valid UTF-8 JSON ({exc}); {_restore_hint(task)}"
+        ) from None
     if not isinstance(manifest, dict):
         raise DemoIntegrityError(f"demo manifest {path} is a JSON {type(manifest).__name__}, not an object; "
                                  f"{_restore_hint(task)}")
@@ -113,7 +117,9 @@ def read_manifest(task: str, directory: Path | None = None) -> dict:
             raise DemoIntegrityError(f"demo manifest {path}: key {key!r} should be a {kind.__name__}, is {found}; "
                                      f"{_restore_hint(task)}")
     if len(manifest["files"]) != 1 or not all(isinstance(v, str) for v in manifest["files"].values()):
-        raise DemoIntegrityError(f"demo manifest {path}: 'files' should name one file and its sha256; {_restore_hint(task)}")
+        raise DemoIntegrityError(
+            f"demo manifest {path}: 'files' should name one file and its sha256; {_restore_hint(task)}"
+        )
     if not isinstance(manifest["expert"].get("sha256"), str):
         raise DemoIntegrityError(f"demo manifest {path}: 'expert' lacks its 'sha256'; {_restore_hint(task)}")
     if (manifest["task"], manifest["env_id"]) != (task, get_env_id(task)):
@@ -143,7 +149,7 @@ def verify_task(task: str, directory: Path | None = None) -> dict[str, np.ndarra
         arrays = {key: data[key] for key in ARRAYS}
     lengths = arrays["episode_lengths"]
     steps, episodes = int(lengths.sum()), len(lengths)
-    returns = np.add.reduceat(arrays["rewards"], np.r_[0, np.cumsum(lengths)[:-1]]) if len(lengths) else []
+    returns = np.add.reduceat(arrays["rewards"], np.r_[0, np.cumsum(lengths)[:-1]]) if len(lengths) else np.zeros(0)
     problems = []
     if lengths.tolist() != manifest["lengths"] or episodes != manifest["episodes"]:
         problems.append("episode count or lengths differ")
@@ -156,7 +162,9 @@ def verify_task(task: str, directory: Path | None = None) -> dict[str, np.ndarra
         if len(arrays[name]) != steps:
             problems.append(f"{name} has {len(arrays[name])} rows, the lengths need {steps}")
     if manifest["seeds"] != [DEMO_SEED_BASE + i for i in range(manifest["episodes"])]:
-        problems.append(f"its seeds are not the demo seeds {DEMO_SEED_BASE}-{DEMO_SEED_BASE + manifest['episodes'] - 1}")
+        problems.append(
+            f"its seeds are not the demo seeds {DEMO_SEED_BASE}-{DEMO_SEED_BASE + manifest['episodes'] - 1}"
+        )
     if problems:
         raise DemoIntegrityError(
             f"demo manifest {manifest_path(task, directory)} does not describe {path}: {'; '.join(problems)}; "
@@ -214,9 +222,9 @@ def load_demos(
         n = available
     if not 1 <= n <= available:
         raise ValueError(f"{env_id} has {available} demonstrations; asked for n={n}")
-    renderer = None
+    renderer: BulletEnv | None = None
     if obs_type_of(env_id) == "pixels":
-        renderer = gym.make(env_id).unwrapped
+        renderer = cast("BulletEnv", gym.make(env_id).unwrapped)
     trajectories = []
     for e, obs_slice, step_slice in episode_slices(arrays):
         if e >= n:
@@ -273,7 +281,7 @@ def cpu_kind() -> dict[str, str]:
     and the instruction set torch's kernels use (e.g. ``AVX2``, ``AVX512``)."""
     import torch
 
-    fields = {}
+    fields: dict[str, str] = {}
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             key, _, value = line.partition(":")

@@ -15,33 +15,39 @@ import os
 import platform
 import shutil
 import subprocess
-import sys
 import tempfile
 import time
 import traceback
+from collections.abc import Callable, Set
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pandas as pd
 
 import ifo_bench
-from ifo_bench.agent import Agent, BudgetExceeded
-from ifo_bench.envs import ledger
-from ifo_bench.envs.bullet_env import BulletEnv
+from ifo_bench.agent import Agent
 from ifo_bench.curves import append_point, curve_bytes, curve_name, partial_curve_path, write_curve
 from ifo_bench.demos import load_demos
+from ifo_bench.envs import ledger
+from ifo_bench.envs.bullet_env import BulletEnv
 from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.fileio import atomic_write_bytes
-from ifo_bench.harness.core import Harness, stripped
+from ifo_bench.harness.core import BudgetExceeded, Harness, stripped
 from ifo_bench.harness.server import AgentFailed, AgentInfo, AgentProcess, describe_agent, reads_experts
 from ifo_bench.protocol import get_protocol
 from ifo_bench.references import normalized_score
 from ifo_bench.results import KEY, append_row, claim_is_live, claim_run, read_results
 from ifo_bench.rollout import policy_returns
 from ifo_bench.run_digest import DIGEST_COLUMN, run_digest
-from ifo_bench.snapshot import (RunIdentity, RunSnapshots, SnapshotError, code_sha256, read_header, remove_snapshots,
-                                snapshot_path)
+from ifo_bench.snapshot import (
+    RunIdentity,
+    RunSnapshots,
+    SnapshotError,
+    code_sha256,
+    read_header,
+    remove_snapshots,
+    snapshot_path,
+)
 
 #: Default minimum wall time between two snapshots of a run (``--snapshot-minutes``).
 SNAPSHOT_EVERY_S = 600.0
@@ -78,7 +84,7 @@ def _base_row(agent: str, version: str, protocol_name: str, env_id: str, n_demos
         "task": task_of(env_id), "obs_type": obs_type_of(env_id), "n_demos": n_demos, "seed": seed,
         "budget": protocol.budget(env_id), "eval_episodes": protocol.eval_episodes,
         "ifo_bench_version": ifo_bench.__version__, "git_commit": _git_commit(),
-        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"), "machine": _machine(),
+        "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"), "machine": _machine(),
         "env_steps": 0, "error": "", "resumes": 0, "sandbox": "",
     }
 
@@ -148,8 +154,8 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
                           logger=logger)
         steps_before = BulletEnv.steps_in_process
         agent_process.start_training({
-            "env_id": env_id, "task": task_of(env_id), "obs_type": obs_type_of(env_id),
-            "budget": protocol.budget(env_id), "expert_actions": info.uses_expert_actions, "logger": logger.name,
+            "env_id": env_id, "budget": protocol.budget(env_id), "expert_actions": info.uses_expert_actions,
+            "logger": logger.name,
             "demos": [stripped(d, with_actions=False) for d in load_demos(env_id, n=n_demos)]})
         try:
             agent_process.serve_training(harness)
@@ -337,7 +343,7 @@ def sweep(
         """Training wall time of a run's earlier segments, from its snapshot's header."""
         if args[5] is None:
             return 0.0
-        identity = run_identity(agent, *args[1:5], commit, code)
+        identity = run_identity(agent, args[1], args[2], args[3], args[4], commit, code)
         for path in (args[5], args[5].with_name(args[5].name + ".prev")):
             try:
                 return float(read_header(path, identity)["counters"]["train_wall_time_s"])
@@ -387,7 +393,7 @@ def sweep(
 
         def on_point(args, point) -> None:
             key = dict(zip(("agent", "agent_version", "protocol", "env_id", "n_demos", "seed"),
-                           (agent.name, str(agent.version), *args[1:5])))
+                           (agent.name, str(agent.version), *args[1:5]), strict=True))
             append_point(output, key, point)
             if on_progress is not None:
                 on_progress(tuple(args[2:5]), point)
@@ -448,7 +454,7 @@ def _descendants() -> set[int]:
     return below
 
 
-def _end_descendants(spare: set[int] = frozenset()) -> None:
+def _end_descendants(spare: Set[int] = frozenset()) -> None:
     """SIGKILL every process below this one but ``spare``, and reap those that are its children."""
     import signal
 
@@ -505,7 +511,8 @@ def _run_isolated(queue, workers: int, limit_of, record, failed, on_point=None) 
 
     # fork (as ProcessPoolExecutor did here before): a child starts at once, with the modules and
     # settings of this process; spawn where the platform has no fork
-    context = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
+    fork = "fork" in multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork") if fork else multiprocessing.get_context("spawn")
     running: dict = {}  # sentinel -> (process, receiving end, args, started, limit)
 
     def start(args) -> None:
@@ -553,8 +560,11 @@ def _drain(queue, running: dict, start, record, failed, on_point) -> None:
                 process.join(timeout=30)
                 if row is None:
                     code = process.exitcode
-                    why = (f"killed by signal {-code} (out of memory, or killed from outside)" if code is not None and code < 0
-                           else f"exit code {code}")
+                    why = (
+                        f"killed by signal {-code} (out of memory, or killed from outside)"
+                        if code is not None and code < 0
+                        else f"exit code {code}"
+                    )
                     row = failed(args, f"the run's process ended without a result ({why})", started)
             elif time.monotonic() - started >= limit:
                 process.kill()
@@ -587,7 +597,11 @@ def _sweep_ray(args, address, record, failed, limit_of) -> None:
 
         def submit_next() -> None:
             for a in itertools.islice(queue, 1):
-                pending[remote.remote(*a[:5], snapshot=a[5], snapshot_every_s=a[6], sandboxed=a[7])] = (a, time.monotonic(), limit_of(a))
+                pending[remote.remote(*a[:5], snapshot=a[5], snapshot_every_s=a[6], sandboxed=a[7])] = (
+                    a,
+                    time.monotonic(),
+                    limit_of(a),
+                )
 
         # as many runs at a time as the cluster has CPUs, so that a run's clock starts when it does
         for _ in range(max(1, int(ray.cluster_resources().get("CPU", 1)))):

@@ -30,6 +30,9 @@ class ExpertPolicy(nn.Module):
     ``info["state"]``.
     """
 
+    obs_mean: torch.Tensor
+    obs_std: torch.Tensor
+
     def __init__(self, obs_mean, obs_var, clip_obs: float, epsilon: float, sizes: list[int], activation: str,
                  output_activation: str | None = None):
         super().__init__()
@@ -37,7 +40,7 @@ class ExpertPolicy(nn.Module):
         self.register_buffer("obs_std", torch.sqrt(torch.as_tensor(obs_var, dtype=torch.float64) + epsilon))
         self.clip_obs = clip_obs
         layers: list[nn.Module] = []
-        for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+        for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
             layers.append(nn.Linear(n_in, n_out))
             if i < len(sizes) - 2:
                 layers.append(_ACTIVATIONS[activation]())

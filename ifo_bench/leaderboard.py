@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pandas as pd
@@ -11,12 +11,12 @@ from rich.table import Table
 
 from ifo_bench.aggregate import across_tasks, per_task
 from ifo_bench.curves import curve_name, curves_dir, efficiency, read_curves
-from ifo_bench.run_digest import digest_problem
 from ifo_bench.envs.registration import TASKS
 from ifo_bench.fileio import atomic_write_bytes
 from ifo_bench.leaderboard_html import demos_text, render_html
 from ifo_bench.protocol import PROTOCOLS
 from ifo_bench.results import KEY, ResultsError, exclusive, read_results, validate, write_results
+from ifo_bench.run_digest import digest_problem
 
 LEADERBOARD_DIR = Path("leaderboard")
 LEADERBOARD_CSV = LEADERBOARD_DIR / "leaderboard.csv"
@@ -99,12 +99,14 @@ def rich_tables(frame: pd.DataFrame, stats: pd.DataFrame | None = None, agg: pd.
     iqms = {(a["agent"], a["obs_type"], a["n_demos"]): a for a in agg.to_dict("records")}
     tables = []
     for obs_type, n_demos, grid in cell_grids(stats, mean_std_cell):
-        table = Table(title=f"normalized score ({obs_type}, {demos_text(n_demos)}): mean ± std over seeds; IQM across tasks")
+        table = Table(
+            title=f"normalized score ({obs_type}, {demos_text(n_demos)}): mean ± std over seeds; IQM across tasks"
+        )
         table.add_column("agent", no_wrap=True)
         for task in grid.columns:
             table.add_column(task, justify="right", no_wrap=True)
         table.add_column("IQM [95% CI]", justify="right", no_wrap=True)
-        for agent, cells in zip(grid.index, grid.itertuples(index=False)):
+        for agent, cells in zip(grid.index, grid.itertuples(index=False), strict=True):
             table.add_row(agent, *cells, iqm_cell(iqms[(agent, obs_type, n_demos)], len(grid.columns)))
         tables.append(table)
     return tables
@@ -133,11 +135,16 @@ def markdown_table(frame: pd.DataFrame, stats: pd.DataFrame | None = None, agg: 
     lines = []
     for obs_type, n_demos, grid in cell_grids(stats, mean_std_cell):
         tasks = list(grid.columns)
-        lines.append(f"**{obs_type}, {demos_text(n_demos)}** (normalized score, mean ± std over seeds; IQM across tasks with 95% CI)\n")
+        lines.append(
+            f"**{obs_type}, {demos_text(n_demos)}** (normalized score, mean ± std over seeds; "
+            "IQM across tasks with 95% CI)\n"
+        )
         lines.append("| agent | " + " | ".join(tasks) + " | IQM [95% CI] |")
         lines.append("|---|" + "---:|" * (len(tasks) + 1))
-        for agent, cells in zip(grid.index, grid.itertuples(index=False)):
-            lines.append(f"| {agent} | " + " | ".join([*cells, iqm_cell(iqms[(agent, obs_type, n_demos)], len(tasks))]) + " |")
+        for agent, cells in zip(grid.index, grid.itertuples(index=False), strict=True):
+            lines.append(
+                f"| {agent} | " + " | ".join([*cells, iqm_cell(iqms[(agent, obs_type, n_demos)], len(tasks))]) + " |"
+            )
         lines.append("")
     return "\n".join(lines)
 
@@ -227,7 +234,7 @@ def _score_bars(stats: pd.DataFrame, agents: list[str], colors: dict, path: Path
 
     tasks = [t for t in TASKS if t in set(stats["task"])]
     fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.4), squeeze=False)
-    for ax, task in zip(axes[0], tasks):
+    for ax, task in zip(axes[0], tasks, strict=True):
         rows = stats[stats["task"] == task]
         counts = sorted(rows["n_demos"].unique())
         width = 0.8 / len(agents)
@@ -294,16 +301,16 @@ def plot_learning_curves(curves: pd.DataFrame, path: Path) -> Path:
         curves = curves[curves["n_demos"].isin(quick_counts)]
     tasks = [t for t in TASKS if t in set(curves["task"])]
     fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.4), squeeze=False)
-    for ax, task in zip(axes[0], tasks):
+    for ax, task in zip(axes[0], tasks, strict=True):
         for (agent, n_demos), group in curves[curves["task"] == task].groupby(["agent", "n_demos"]):
             grid = np.linspace(0, group["env_steps"].max(), 60)
             runs = [np.interp(grid, run["env_steps"], run["train_score"].ffill().fillna(0.0))
                     for _, run in group.groupby(["protocol", "seed"]) if run["train_score"].notna().any()]
             if not runs:
                 continue
-            runs = np.array(runs)
-            ax.plot(grid, runs.mean(0), label=f"{agent} ({demos_text(n_demos)})")
-            ax.fill_between(grid, runs.min(0), runs.max(0), alpha=0.2)
+            stacked = np.array(runs)
+            ax.plot(grid, stacked.mean(0), label=f"{agent} ({demos_text(n_demos)})")
+            ax.fill_between(grid, stacked.min(0), stacked.max(0), alpha=0.2)
         _mark_panel(ax, task, "env steps")
         ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))  # 100000200000... ran together
         ax.axhline(EFFICIENCY_THRESHOLD, color="k", lw=0.5, ls="--")
@@ -401,7 +408,9 @@ def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only:
     """
     results = Path(results)
     if not results.is_file():
-        raise ResultsError(f"no results file {results}; ifo-bench evaluate AGENT writes one (default results/AGENT-PROTOCOL.csv)")
+        raise ResultsError(
+            f"no results file {results}; ifo-bench evaluate AGENT writes one (default results/AGENT-PROTOCOL.csv)"
+        )
     size = results.stat().st_size
     if size > MAX_SUBMISSION_BYTES:
         raise ResultsError(f"{results} is {size / 2**20:.0f} MiB, over the {MAX_SUBMISSION_BYTES // 2**20} MiB a "
@@ -422,7 +431,7 @@ def check_evidence(frame: pd.DataFrame, results: Path) -> None:
     """Refuse rows that are not as ``ifo-bench evaluate`` wrote them: each row's
     ``run_digest`` must match the row and its learning curve beside ``results``
     (:mod:`ifo_bench.run_digest`; rows of commits from before digests are exempt)."""
-    for i, row in zip(frame.index, frame.to_dict("records")):
+    for i, row in zip(frame.index, frame.to_dict("records"), strict=True):
         problem = digest_problem(row, curves_dir(results) / curve_name(row))
         if problem:
             raise ResultsError(f"{results} row {i + 2} ({row['agent']}, {row['env_id']}, n_demos={row['n_demos']}, "
@@ -446,7 +455,7 @@ def _merge(results: Path, new: pd.DataFrame, leaderboard: Path, archive_old: boo
     if one_version:
         _one_version(new, results)
     if one_version and not board.empty and not new.empty:
-        incoming = dict(zip(new["agent"], new["agent_version"].astype(str)))
+        incoming = dict(zip(new["agent"], new["agent_version"].astype(str), strict=True))
         older = board["agent"].map(incoming).notna().to_numpy() & (
             board["agent_version"].astype(str) != board["agent"].map(incoming)).to_numpy()
         if older.any():

@@ -12,10 +12,14 @@ from __future__ import annotations
 import base64
 import html
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
 from ifo_bench.envs.registration import TASKS
+
+if TYPE_CHECKING:
+    import selenium.webdriver
 
 
 def demos_text(n_demos: int) -> str:
@@ -120,7 +124,7 @@ def _number(value: float, digits: int) -> str:
     return f"{value:,.{digits}f}" if digits else f"{value:,.0f}"
 
 
-def _run_cell(column: str, value: object) -> str:
+def _run_cell(column: str, value: Any) -> str:
     if column in NUMERIC and pd.notna(value):
         shown = {"normalized_score": _number(float(value), 3), "mean_return": _number(float(value), 1),
                  "wall_time_s": _number(float(value), 1)}.get(column, _esc(int(value)))
@@ -228,7 +232,7 @@ see its runs.</p>
 """
 
 
-def headless_chromium() -> "selenium.webdriver.Chrome":  # noqa: F821 (selenium is optional)
+def headless_chromium() -> selenium.webdriver.Chrome:
     """A Selenium driver of the system's headless Chromium (for the page's browser test and
     its screenshot in docs/), with the browser's console log kept.
 
@@ -250,7 +254,13 @@ def headless_chromium() -> "selenium.webdriver.Chrome":  # noqa: F821 (selenium 
         raise RuntimeError("no headless Chromium here: apt-get install chromium chromium-driver")
     options = webdriver.ChromeOptions()
     options.binary_location = chromium
-    for flag in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--disable-gpu", "--window-size=1400,1000"):
+    for flag in (
+        "--headless=new",
+        "--no-sandbox",
+        "--disable-dev-shm-usage",
+        "--disable-gpu",
+        "--window-size=1400,1000",
+    ):
         options.add_argument(flag)
     options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     return webdriver.Chrome(service=Service(driver_path), options=options)

@@ -91,19 +91,21 @@ def export_minari(env_id: str, *, dataset_id: str | None = None, datasets_path: 
     task = task_of(env_id)
     manifest = read_manifest(task, demo_dir)
     random_return, expert_return = reference_returns(env_id)
-    episodes = [
-        EpisodeBuffer(
+    episodes = []
+    for i, demo in enumerate(load_demos(env_id, n=n, with_actions=True, directory=demo_dir)):
+        assert demo.rewards is not None  # load_demos gives the shipped rewards (only an agent's copy lacks them)
+        episodes.append(EpisodeBuffer(
             id=i, seed=demo.seed, observations=demo.observations, actions=demo.actions,
             rewards=demo.rewards.tolist(),
             terminations=[False] * (len(demo) - 1) + [demo.terminated],
             truncations=[False] * (len(demo) - 1) + [demo.truncated],
-        )
-        for i, demo in enumerate(load_demos(env_id, n=n, with_actions=True, directory=demo_dir))
-    ]
+        ))
     dataset_id = dataset_id or default_dataset_id(env_id)
     root = Path(datasets_path).resolve() if datasets_path else minari.storage.get_dataset_path().resolve()
     if (root / dataset_id).exists():
-        raise ValueError(f"a Minari dataset {dataset_id} exists already in {root}; delete it or pass another dataset id")
+        raise ValueError(
+            f"a Minari dataset {dataset_id} exists already in {root}; delete it or pass another dataset id"
+        )
     root.mkdir(parents=True, exist_ok=True)
     # Written in a staging folder and renamed into place: a killed export leaves no half dataset.
     staging = Path(tempfile.mkdtemp(prefix=".ifo-bench-export-", dir=root))

@@ -24,6 +24,7 @@ the first ``n_demos`` frozen demonstrations of its task, the same for every seed
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 from ifo_bench.envs.registration import TASKS, get_env_id, obs_type_of, task_of
@@ -64,7 +65,8 @@ class Protocol:
     def eval_seeds(self, seed: int) -> list[int]:
         return [EVAL_SEED_BASE + 1000 * seed + i for i in range(self.eval_episodes)]
 
-    def runs(self, env_ids=None, demo_counts=None, seeds=None) -> list[tuple[str, int, int]]:
+    def runs(self, env_ids: Sequence[str] | None = None, demo_counts: Sequence[int] | None = None,
+             seeds: Sequence[int] | None = None) -> list[tuple[str, int, int]]:
         """``(env_id, n_demos, seed)`` of every run, optionally restricted to some of the
         protocol's tasks, demo counts and seeds (anything else is a ``ValueError``)."""
         for what, chosen, allowed in (("task", env_ids, self.env_ids), ("demo count", demo_counts, self.demo_counts),

@@ -11,9 +11,9 @@ from __future__ import annotations
 import json
 import platform
 import time
+from collections.abc import Iterable
 from importlib import resources
 from pathlib import Path
-from typing import Iterable
 
 import gymnasium as gym
 import numpy as np
@@ -33,7 +33,7 @@ def random_returns(task: str, seeds: Iterable[int] = RANDOM_SEEDS) -> list[float
     """Returns of uniform random actions, one episode per seed (the action generator is
     seeded with the episode's seed too)."""
     env = gym.make(get_env_id(task))
-    dim = env.action_space.shape[0]
+    dim = gym.spaces.flatdim(env.action_space)
     returns = [run_episode(env, UniformRandomPolicy(dim, seed), seed).episode_return for seed in seeds]
     env.close()
     return returns
@@ -82,8 +82,10 @@ def load_references() -> dict:
         raise _refuse(f"are corrupt or were modified: expected sha256 {expected[:64]}, got {actual}")
     try:
         table = json.loads(REFERENCES_PATH.read_bytes())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except json.JSONDecodeError as exc:
         raise _refuse(f"are not valid JSON ({exc.msg})") from None
+    except UnicodeDecodeError as exc:
+        raise _refuse(f"are not valid JSON ({exc.reason})") from None
     for task, kinds in table.items() if isinstance(table, dict) else [("(top level)", None)]:
         entries = kinds.values() if isinstance(kinds, dict) else [None]
         if not all(isinstance(e, dict) and isinstance(e.get("mean"), (int, float)) and np.isfinite(e["mean"])

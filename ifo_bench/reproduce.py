@@ -76,15 +76,17 @@ def _checkout(repo: Path, commit: str, folder: Path) -> Path:
     return tree
 
 
-def reproduce(frame: pd.DataFrame, rows: pd.DataFrame, repo: Path, *, timeout_s: float | None = None) -> list[Reproduction]:
+def reproduce(
+    frame: pd.DataFrame, rows: pd.DataFrame, repo: Path, *, timeout_s: float | None = None
+) -> list[Reproduction]:
     """Re-run ``rows`` (of ``frame``, whose seeds give each row's spread) at their commits in
     worktrees of the git repository ``repo``; returns one :class:`Reproduction` per row."""
     from ifo_bench.evaluate import _machine
 
     here = cpu_kind_of(_machine())
     out: list[Reproduction] = []
-    with tempfile.TemporaryDirectory(prefix="ifo-bench-reproduce-") as folder:
-        folder = Path(folder)
+    with tempfile.TemporaryDirectory(prefix="ifo-bench-reproduce-") as name:
+        folder = Path(name)
         try:
             for row in rows.to_dict("records"):
                 commit = str(row["git_commit"])
@@ -94,7 +96,9 @@ def reproduce(frame: pd.DataFrame, rows: pd.DataFrame, repo: Path, *, timeout_s:
                 try:
                     tree = _checkout(repo, commit, folder)
                 except subprocess.CalledProcessError as exc:
-                    out.append(Reproduction(row, None, f"could not run: git worktree failed ({exc.stderr.strip()[:120]})"))
+                    out.append(
+                        Reproduction(row, None, f"could not run: git worktree failed ({exc.stderr.strip()[:120]})")
+                    )
                     continue
                 results = folder / f"{len(out)}.csv"
                 command = [sys.executable, "-m", "ifo_bench", "evaluate", row["agent"], "--protocol", row["protocol"],
@@ -118,7 +122,9 @@ def reproduce(frame: pd.DataFrame, rows: pd.DataFrame, repo: Path, *, timeout_s:
                 out.append(Reproduction(row, score, _verdict(row, score, seed_spread(frame, row), here)))
         finally:
             for tree in folder.glob("checkout-*"):
-                subprocess.run(["git", "-C", str(repo), "worktree", "remove", "--force", str(tree)], capture_output=True)
+                subprocess.run(
+                    ["git", "-C", str(repo), "worktree", "remove", "--force", str(tree)], capture_output=True
+                )
             shutil.rmtree(folder, ignore_errors=True)
     return out
 

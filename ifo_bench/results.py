@@ -8,8 +8,8 @@ import io
 import os
 import platform
 import re
+from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -63,7 +63,9 @@ def read_results(path: Path, *, strict: bool = False) -> pd.DataFrame:
     try:
         frame = pd.read_csv(path, keep_default_na=False, dtype=str)
     except pd.errors.EmptyDataError:
-        raise ResultsError(f"{path} is empty: a results CSV starts with its header line ({','.join(COLUMNS)})") from None
+        raise ResultsError(
+            f"{path} is empty: a results CSV starts with its header line ({','.join(COLUMNS)})"
+        ) from None
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
         raise ResultsError(f"{path} is not a readable results CSV: {exc}") from None
     n_fields = len(frame.columns)
@@ -255,7 +257,7 @@ def validate(frame: pd.DataFrame, source: str, *, diagnostics: bool = False) -> 
     from ifo_bench.references import normalized_score
 
     runs = {name: set(protocol.runs()) for name, protocol in PROTOCOLS.items()}
-    for i, row in zip(frame.index, frame.to_dict("records")):  # i: the row's place in its file
+    for i, row in zip(frame.index, frame.to_dict("records"), strict=True):  # i: the row's place in its file
         where = f"{source} row {i + 2} ({row['agent']}, {row['env_id']}, n_demos={row['n_demos']}, seed={row['seed']})"
         try:
             check_agent_name(row["agent"], row["agent_version"])
@@ -264,8 +266,10 @@ def validate(frame: pd.DataFrame, source: str, *, diagnostics: bool = False) -> 
         if row["env_id"] not in ENV_IDS:
             raise ResultsError(f"{where}: unknown task {row['env_id']!r}")
         if str(row["git_commit"]).endswith("-dirty"):
-            raise ResultsError(f"{where}: it was made from a checkout with uncommitted changes to ifo_bench/ or "
-                               f"agents/ ({row['git_commit']}), so no commit reproduces it; commit them and run it again")
+            raise ResultsError(
+                f"{where}: it was made from a checkout with uncommitted changes to ifo_bench/ or "
+                f"agents/ ({row['git_commit']}), so no commit reproduces it; commit them and run it again"
+            )
         for column in FREE_TEXT:
             problem = text_problem(str(row[column]))
             if problem:
@@ -280,7 +284,8 @@ def validate(frame: pd.DataFrame, source: str, *, diagnostics: bool = False) -> 
         elif not protocol.on_leaderboard:
             raise ResultsError(
                 f"{where}: the {protocol.name} protocol is a diagnostic or tuning protocol, not comparable "
-                "with leaderboard rows; keep its results apart: ifo-bench submit FILE --diagnostics (leaderboard/diagnostics.csv)"
+                "with leaderboard rows; keep its results apart: "
+                "ifo-bench submit FILE --diagnostics (leaderboard/diagnostics.csv)"
             )
         if (row["env_id"], int(row["n_demos"]), int(row["seed"])) not in runs[protocol.name]:
             raise ResultsError(f"{where}: not a run of the {row['protocol']} protocol")
@@ -294,12 +299,15 @@ def validate(frame: pd.DataFrame, source: str, *, diagnostics: bool = False) -> 
         if row["uses_env_reward"] and not diagnostics:
             raise ResultsError(
                 f"{where}: the agent learns from the task's own reward (uses_env_reward), so it is a reference "
-                "line, not an imitation agent; keep its rows apart: ifo-bench submit FILE --diagnostics (leaderboard/diagnostics.csv)"
+                "line, not an imitation agent; keep its rows apart: "
+                "ifo-bench submit FILE --diagnostics (leaderboard/diagnostics.csv)"
             )
         if row["status"] != "ok":
             raise ResultsError(f"{where}: status is {row['status']!r}; only finished runs go on the leaderboard")
         if int(row["env_steps"]) > protocol.budget(row["env_id"]):
-            raise ResultsError(f"{where}: {row['env_steps']} env steps exceed the budget {protocol.budget(row['env_id'])}")
+            raise ResultsError(
+                f"{where}: {row['env_steps']} env steps exceed the budget {protocol.budget(row['env_id'])}"
+            )
         for column in ("env_steps", "wall_time_s", "std_return"):
             if row[column] < 0:
                 raise ResultsError(f"{where}: {column} {row[column]} is negative")

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Callable, Iterable
+from typing import TYPE_CHECKING, cast
 
 import gymnasium as gym
 import numpy as np
+
+if TYPE_CHECKING:
+    from ifo_bench.envs.bullet_env import BulletEnv
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -57,7 +61,7 @@ def run_episode(env: gym.Env, policy: Policy, seed: int, *, record: bool = False
         The episode.
     """
     episode = Episode(seed=seed)
-    base = env.unwrapped
+    base = cast("BulletEnv", env.unwrapped)
     obs, _ = env.reset(seed=seed)
     if record:
         episode.observations.append(obs)

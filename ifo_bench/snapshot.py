@@ -188,7 +188,7 @@ def newest_snapshot(path: Path, identity: RunIdentity) -> tuple[dict | None, Any
     """The newest valid snapshot of this run: ``(header, payload, notes)``, trying the
     snapshot and then the one before it; ``(None, None, notes)`` if neither is usable, with
     one note per refusal saying why and what is used instead."""
-    notes = []
+    notes: list[str] = []
     candidates = [p for p in (Path(path), previous_path(Path(path))) if p.exists()]
     for i, candidate in enumerate(candidates):
         try:
@@ -211,7 +211,7 @@ def remove_snapshots(path: Path) -> None:
 
 
 # ---------------------------------------------------------------- the agent's code
-def code_sha256(agent: object) -> str:
+def code_sha256(agent: Any) -> str:
     """A hash of the code and settings that make an agent's runs: every ``.py``, ``.toml``
     and ``.json`` file of the top-level package that defines its class (the reference
     agents: all of ``agents/``, configs included), or its one file."""

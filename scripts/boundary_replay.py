@@ -12,9 +12,10 @@ import sys
 import ifo_bench
 import ifo_bench_agents
 from ifo_bench import protocol
+from ifo_bench.evaluate import run_one
 from ifo_bench.protocol import PROTOCOLS
 from ifo_bench_agents import config as config_module
-from ifo_bench.evaluate import run_one
+
 print(ifo_bench.__file__, ifo_bench_agents.__file__)  # the checkout whose code runs
 protocol.STEP_BUDGETS["InvertedDoublePendulum"] = 2000
 protocol.STEP_BUDGETS["Hopper"] = 2048

@@ -1,6 +1,7 @@
 """Freeze a trained expert: turn the best PPO checkpoint into ifo_bench/data/experts/<task>.pt.
 
-    python scripts/export_expert.py --task Hopper [--config Hopper-ppo-2M --seed 1] [--run-dir scripts/expert_runs] [--checkpoint best]
+    python scripts/export_expert.py --task Hopper [--config Hopper-ppo-2M --seed 1] \\
+        [--run-dir scripts/expert_runs] [--checkpoint best]
 
 The .pt file holds plain tensors and numbers (loadable with ``torch.load(weights_only=True)``,
 no stable-baselines3 needed): observation-normalization mean and variance, clip range, the
@@ -77,7 +78,11 @@ def export(task: str, config: str, seed: int, run_dir: Path, checkpoint: str) ->
         "activation": activation,
         "output_activation": "tanh" if hasattr(model.policy, "actor") else None,
         "layers": layers,
-        "trained_with": {"PPO": "PPO (stable-baselines3)", "TD3": "TD3 (stable-baselines3)", "ARS": "ARS (sb3-contrib)"}[type(model).__name__]
+        "trained_with": {
+            "PPO": "PPO (stable-baselines3)",
+            "TD3": "TD3 (stable-baselines3)",
+            "ARS": "ARS (sb3-contrib)",
+        }[type(model).__name__]
         + f", scripts/train_expert.py, scripts/expert_config.json entry {config!r}, seed {seed}",
         "checkpoint_timesteps": int(progress.get("best_timesteps" if checkpoint == "best" else "timesteps", -1)),
     }

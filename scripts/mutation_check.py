@@ -53,65 +53,164 @@ RELEVANT_TESTS = {
 
 MUTANTS = [
     # --- envs
-    Mutant("ifo_bench/envs/locomotion.py", "electricity_cost: ClassVar[float] = -2.0",
-           "electricity_cost: ClassVar[float] = -0.2", "walkers: electricity cost 10x too small"),
-    Mutant("ifo_bench/envs/locomotion.py", "alive = 1.0 if height > 0.8 and abs(self._pitch) < 1.0 else -1.0",
-           "alive = 1.0 if height > 0.6 and abs(self._pitch) < 1.0 else -1.0", "walkers: fall height threshold"),
-    Mutant("ifo_bench/envs/locomotion.py", "return np.clip(np.concatenate([more, joints, self._feet_contact]), -5, +5)",
-           "return np.clip(np.concatenate([more, joints, self._feet_contact]), -50, +50)", "walkers: observation clip"),
-    Mutant("ifo_bench/envs/pendulum.py", "upright = math.cos(self._theta)", "upright = math.sin(self._theta)",
-           "swing-up: reward sin instead of cos"),
-    Mutant("ifo_bench/envs/bullet_env.py", "self._frames = np.concatenate([self._frames[1:], frame[None]])",
-           "self._frames = np.concatenate([frame[None], self._frames[:-1]])", "pixels: newest frame first"),
-    Mutant("ifo_bench/envs/camera.py", "cameraTargetPosition=(x, y, z),", "cameraTargetPosition=(x, y, z + 0.1),",
-           "pixels: camera moved by 10 cm"),
-    Mutant("ifo_bench/envs/camera.py", "return ((weighted + 500) // 1000).astype(np.uint8)",
-           "return (weighted // 1000).astype(np.uint8)", "pixels: grayscale rounding"),
+    Mutant(
+        "ifo_bench/envs/locomotion.py",
+        "electricity_cost: ClassVar[float] = -2.0",
+        "electricity_cost: ClassVar[float] = -0.2",
+        "walkers: electricity cost 10x too small",
+    ),
+    Mutant(
+        "ifo_bench/envs/locomotion.py",
+        "alive = 1.0 if height > 0.8 and abs(self._pitch) < 1.0 else -1.0",
+        "alive = 1.0 if height > 0.6 and abs(self._pitch) < 1.0 else -1.0",
+        "walkers: fall height threshold",
+    ),
+    Mutant(
+        "ifo_bench/envs/locomotion.py",
+        "return np.clip(np.concatenate([more, joints, self._feet_contact]), -5, +5)",
+        "return np.clip(np.concatenate([more, joints, self._feet_contact]), -50, +50)",
+        "walkers: observation clip",
+    ),
+    Mutant(
+        "ifo_bench/envs/pendulum.py",
+        "upright = math.cos(self._theta)",
+        "upright = math.sin(self._theta)",
+        "swing-up: reward sin instead of cos",
+    ),
+    Mutant(
+        "ifo_bench/envs/bullet_env.py",
+        "self._frames = np.concatenate([self._frames[1:], frame[None]])",
+        "self._frames = np.concatenate([frame[None], self._frames[:-1]])",
+        "pixels: newest frame first",
+    ),
+    Mutant(
+        "ifo_bench/envs/camera.py",
+        "cameraTargetPosition=(x, y, z),",
+        "cameraTargetPosition=(x, y, z + 0.1),",
+        "pixels: camera moved by 10 cm",
+    ),
+    Mutant(
+        "ifo_bench/envs/camera.py",
+        "return ((weighted + 500) // 1000).astype(np.uint8)",
+        "return (weighted // 1000).astype(np.uint8)",
+        "pixels: grayscale rounding",
+    ),
     # --- demos and references
-    Mutant("ifo_bench/demos.py", "    if actual != expected:\n        raise DemoIntegrityError(",
-           "    if False:\n        raise DemoIntegrityError(", "demos: sha256 never checked"),
+    Mutant(
+        "ifo_bench/demos.py",
+        "    if actual != expected:\n        raise DemoIntegrityError(",
+        "    if False:\n        raise DemoIntegrityError(",
+        "demos: sha256 never checked",
+    ),
     Mutant("ifo_bench/demos.py", "        if e >= n:", "        if e >= n - 1:", "demos: one demo too few"),
-    Mutant("ifo_bench/references.py", "scores = (values - random) / (expert - random)",
-           "scores = (values - random) / (expert - random + 1.0)", "score: wrong denominator"),
+    Mutant(
+        "ifo_bench/references.py",
+        "scores = (values - random) / (expert - random)",
+        "scores = (values - random) / (expert - random + 1.0)",
+        "score: wrong denominator",
+    ),
     # --- aggregation
-    Mutant("ifo_bench/aggregate.py", "    cut = int(0.25 * len(values))", "    cut = int(0.2 * len(values))",
-           "IQM: trims 20% instead of 25%"),
-    Mutant("ifo_bench/aggregate.py", "sizes = [len(s) for s in tasks]", "sizes = [len(pooled)]",
-           "bootstrap: pools all runs instead of resampling within tasks"),
-    Mutant("ifo_bench/aggregate.py", 'grouped.agg(mean="mean", std="std", seeds="count")',
-           'grouped.agg(mean="median", std="std", seeds="count")', "per-task: median instead of mean"),
+    Mutant(
+        "ifo_bench/aggregate.py",
+        "    cut = int(0.25 * len(values))",
+        "    cut = int(0.2 * len(values))",
+        "IQM: trims 20% instead of 25%",
+    ),
+    Mutant(
+        "ifo_bench/aggregate.py",
+        "sizes = [len(s) for s in tasks]",
+        "sizes = [len(pooled)]",
+        "bootstrap: pools all runs instead of resampling within tasks",
+    ),
+    Mutant(
+        "ifo_bench/aggregate.py",
+        'grouped.agg(mean="mean", std="std", seeds="count")',
+        'grouped.agg(mean="median", std="std", seeds="count")',
+        "per-task: median instead of mean",
+    ),
     # --- the protocol runner
-    Mutant("ifo_bench/evaluate.py", "returns = policy_returns(env_id, policy, protocol.eval_seeds(seed))",
-           "returns = policy_returns(env_id, policy, protocol.eval_seeds(0))", "evaluation: every run on seed 0's episodes"),
+    Mutant(
+        "ifo_bench/evaluate.py",
+        "returns = policy_returns(env_id, policy, protocol.eval_seeds(seed))",
+        "returns = policy_returns(env_id, policy, protocol.eval_seeds(0))",
+        "evaluation: every run on seed 0's episodes",
+    ),
     Mutant("ifo_bench/evaluate.py", "    if not retry_failed:\n", "    if retry_failed:\n", "--retry-failed inverted"),
-    Mutant("ifo_bench/evaluate.py", "if unaccounted > 0:", "if unaccounted > 1000:", "budget: 1,000 free steps outside the budget"),
+    Mutant(
+        "ifo_bench/evaluate.py",
+        "if unaccounted > 0:",
+        "if unaccounted > 1000:",
+        "budget: 1,000 free steps outside the budget",
+    ),
     # --- policy optimization
-    Mutant("agents/policy_optimization.py", "deltas = rewards + gamma * next_values * (1.0 - terminated) - values",
-           "deltas = rewards + gamma * next_values - values", "GAE bootstraps through terminations"),
-    Mutant("agents/policy_optimization.py", "running = deltas[t] + gamma * lam * (1.0 - done[t]) * running",
-           "running = deltas[t] + gamma * lam * running", "GAE leaks across episode ends"),
-    Mutant("agents/policy_optimization.py", "if divergence <= 1.5 * cfg.max_kl and improvement > 0:",
-           "if improvement > 0:", "TRPO line search ignores the KL limit"),
-    Mutant("agents/policy_optimization.py", "            self.returns[episode_ends[t]] = 0.0\n", "",
-           "reward scaler: discounted return never reset"),
-    Mutant("agents/policy_optimization.py", "        adv = (adv - adv.mean()) / (adv.std() + 1e-8)",
-           "        adv = (adv.mean() - adv) / (adv.std() + 1e-8)", "advantages negated"),
+    Mutant(
+        "agents/policy_optimization.py",
+        "deltas = rewards + gamma * next_values * (1.0 - terminated) - values",
+        "deltas = rewards + gamma * next_values - values",
+        "GAE bootstraps through terminations",
+    ),
+    Mutant(
+        "agents/policy_optimization.py",
+        "running = deltas[t] + gamma * lam * (1.0 - done[t]) * running",
+        "running = deltas[t] + gamma * lam * running",
+        "GAE leaks across episode ends",
+    ),
+    Mutant(
+        "agents/policy_optimization.py",
+        "if divergence <= 1.5 * cfg.max_kl and improvement > 0:",
+        "if improvement > 0:",
+        "TRPO line search ignores the KL limit",
+    ),
+    Mutant(
+        "agents/policy_optimization.py",
+        "            self.returns[episode_ends[t]] = 0.0\n",
+        "",
+        "reward scaler: discounted return never reset",
+    ),
+    Mutant(
+        "agents/policy_optimization.py",
+        "        adv = (adv - adv.mean()) / (adv.std() + 1e-8)",
+        "        adv = (adv.mean() - adv) / (adv.std() + 1e-8)",
+        "advantages negated",
+    ),
     # --- the discriminator
-    Mutant("agents/adversarial.py", "return F.softplus(-logits).numpy()", "return -F.softplus(-logits).numpy()",
-           "policy reward log D instead of -log D"),
-    Mutant("agents/adversarial.py", "F.binary_cross_entropy_with_logits(expert_logits, torch.zeros_like(expert_logits))",
-           "F.binary_cross_entropy_with_logits(expert_logits, torch.ones_like(expert_logits))",
-           "D: expert labelled as imitator"),
-    Mutant("agents/adversarial.py", "self.model.norm.update(torch.cat([expert, imitator]).numpy())",
-           "self.model.norm.update(expert.numpy())", "D normalization from expert data only"),
-    Mutant("agents/adversarial.py", "if (self.iterations - 1) % self.config.update_every:",
-           "if self.iterations % self.config.update_every:", "D update schedule off by one"),
+    Mutant(
+        "agents/adversarial.py",
+        "return F.softplus(-logits).numpy()",
+        "return -F.softplus(-logits).numpy()",
+        "policy reward log D instead of -log D",
+    ),
+    Mutant(
+        "agents/adversarial.py",
+        "F.binary_cross_entropy_with_logits(expert_logits, torch.zeros_like(expert_logits))",
+        "F.binary_cross_entropy_with_logits(expert_logits, torch.ones_like(expert_logits))",
+        "D: expert labelled as imitator",
+    ),
+    Mutant(
+        "agents/adversarial.py",
+        "self.model.norm.update(torch.cat([expert, imitator]).numpy())",
+        "self.model.norm.update(expert.numpy())",
+        "D normalization from expert data only",
+    ),
+    Mutant(
+        "agents/adversarial.py",
+        "if (self.iterations - 1) % self.config.update_every:",
+        "if self.iterations % self.config.update_every:",
+        "D update schedule off by one",
+    ),
     # --- BCO
-    Mutant("agents/bco.py", "return np.clip(inverse.predict(transition_inputs(states, next_states)), -1.0, 1.0)",
-           "return np.clip(inverse.predict(transition_inputs(next_states, states)), -1.0, 1.0)",
-           "BCO infers actions from (s', s)"),
-    Mutant("agents/bco.py", "policy_loss = policy.fit(demo_s, inferred, epochs",
-           "policy_loss = policy.fit(demo_next, inferred, epochs", "BCO clones on s' instead of s"),
+    Mutant(
+        "agents/bco.py",
+        "return np.clip(inverse.predict(transition_inputs(states, next_states)), -1.0, 1.0)",
+        "return np.clip(inverse.predict(transition_inputs(next_states, states)), -1.0, 1.0)",
+        "BCO infers actions from (s', s)",
+    ),
+    Mutant(
+        "agents/bco.py",
+        "policy_loss = policy.fit(demo_s, inferred, epochs",
+        "policy_loss = policy.fit(demo_next, inferred, epochs",
+        "BCO clones on s' instead of s",
+    ),
 ]
 
 
@@ -164,7 +263,7 @@ def main() -> int:
         if not ok:
             print(f"the unmutated suite fails in the copy ({line}); fix that first")
             return 2
-        print(f"| # | module | planted bug | caught | suite's last line | time (s) |\n|---|---|---|---|---|---:|")
+        print("| # | module | planted bug | caught | suite's last line | time (s) |\n|---|---|---|---|---|---:|")
         caught = stale = 0
         for k, mutant in chosen:
             tree = Path(scratch) / f"m{k}"
@@ -172,7 +271,10 @@ def main() -> int:
             target = tree / mutant.path
             text = target.read_text()
             if text.count(mutant.original) != 1:
-                print(f"| {k} | {mutant.path} | {mutant.bug} | stale | snippet found {text.count(mutant.original)} times | |")
+                print(
+                    f"| {k} | {mutant.path} | {mutant.bug} | stale "
+                    f"| snippet found {text.count(mutant.original)} times | |"
+                )
                 stale += 1
                 continue
             target.write_text(text.replace(mutant.original, mutant.mutated))

@@ -15,7 +15,6 @@ import ifo_bench
 from ifo_bench.agent import TrainContext, resolve_agent
 from ifo_bench.protocol import TUNING_SEEDS
 from ifo_bench_agents.config import overridden
-
 from tune import parse_options
 
 SHOWN = ("d_imitator_before", "d_expert_before", "learned_reward", "kl", "surrogate_gain", "value_loss", "policy_std")
@@ -33,9 +32,14 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     env_id = ifo_bench.get_env_id(args.task, "pixels")
     agent = resolve_agent(args.agent)
-    context = TrainContext(env_id=env_id, task=args.task, obs_type="pixels", demos=ifo_bench.load_demos(env_id, n=args.demos),
-                           seed=args.seed, budget=args.steps, logger=logging.getLogger("diagnostic"),
-                           _expert_actions=bool(getattr(agent, "uses_expert_actions", False)))
+    context = TrainContext(
+        env_id=env_id,
+        demos=ifo_bench.load_demos(env_id, n=args.demos),
+        seed=args.seed,
+        budget=args.steps,
+        logger=logging.getLogger("diagnostic"),
+        expert_actions=bool(getattr(agent, "uses_expert_actions", False)),
+    )
     with overridden(parse_options(args.set)):
         agent.train(context)
     for point in context.progress:

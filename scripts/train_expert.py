@@ -163,7 +163,9 @@ def load_config(name: str, task: str, seed: int = TRAIN_SEED) -> dict:
     """The config entry ``name`` of ``expert_config.json`` (for ``task``, trained with ``seed``)."""
     configs = json.loads(CONFIG_PATH.read_text())
     if name not in configs:
-        raise SystemExit(f"no config {name!r} in {CONFIG_PATH}; entries: {', '.join(k for k in configs if not k.startswith('_'))}")
+        raise SystemExit(
+            f"no config {name!r} in {CONFIG_PATH}; entries: {', '.join(k for k in configs if not k.startswith('_'))}"
+        )
     return {**configs[name], "task": task, "seed": seed}
 
 

@@ -40,7 +40,9 @@ def tuning_rows() -> pd.DataFrame:
         frame = read_results(results)
         curves = read_curves(results)
         for run in frame[frame["status"] == "ok"].to_dict("records"):
-            curve = curves[(curves["env_id"] == run["env_id"]) & (curves["seed"] == run["seed"])] if len(curves) else curves
+            curve = (
+                curves[(curves["env_id"] == run["env_id"]) & (curves["seed"] == run["seed"])] if len(curves) else curves
+            )
             rows.append({"task": run["task"], "agent": run["agent"], "label": label, "seed": run["seed"],
                          "score": run["normalized_score"], "final_train_score": final_train_score(curve),
                          "options": options_text(options)})
@@ -49,10 +51,15 @@ def tuning_rows() -> pd.DataFrame:
 
 def main() -> int:
     frame = tuning_rows()
-    print("| task | agent | setting (label) | seed | score | training score, last 20 points | options over the shipped files |")
+    print(
+        "| task | agent | setting (label) | seed | score | training score, last 20 points "
+        "| options over the shipped files |"
+    )
     print("|---|---|---|---:|---:|---:|---|")
     for r in frame.itertuples():
-        print(f"| {r.task} | {r.agent} | {r.label} | {r.seed} | {r.score:.2f} | {r.final_train_score:.2f} | {r.options} |")
+        print(
+            f"| {r.task} | {r.agent} | {r.label} | {r.seed} | {r.score:.2f} | {r.final_train_score:.2f} | {r.options} |"
+        )
     return 0
 
 

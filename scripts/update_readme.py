@@ -47,7 +47,9 @@ def _finished_state_runs(n_demos: int | None = None):
 
 def _seeds_cell(scores) -> str:
     """``mean ± std (n)`` of a cell's seeds; one seed has no spread to show: ``mean (1)``."""
-    return f"{scores.mean():.2f} ± {scores.std():.2f} ({len(scores)})" if len(scores) > 1 else f"{scores.mean():.2f} (1)"
+    return (
+        f"{scores.mean():.2f} ± {scores.std():.2f} ({len(scores)})" if len(scores) > 1 else f"{scores.mean():.2f} (1)"
+    )
 
 
 def _per_seed(scores) -> str:
@@ -151,7 +153,9 @@ def targets_table() -> str:
         if (agent, task, n) not in cells.index:
             return None, "not run"
         r = cells.loc[(agent, task, n)]
-        return r["mean"], f"{r['mean']:.2f} ± {r['std']:.2f} ({int(r['count'])})" if r["count"] > 1 else f"{r['mean']:.2f} (1)"
+        return r["mean"], f"{r['mean']:.2f} ± {r['std']:.2f} ({int(r['count'])})" if r[
+            "count"
+        ] > 1 else f"{r['mean']:.2f} (1)"
 
     def verdict(ok_: bool | None) -> str:
         return "not run" if ok_ is None else ("met" if ok_ else "**missed**")
@@ -173,7 +177,11 @@ def targets_table() -> str:
             f"{' / '.join('-' if m is None else f'{m:.2f}' for m, _ in axis)} | {verdict(axis_ok)} | "
             f"{verdict(below_ok)}{'' if None in below else ' (' + ', '.join(f'{b:.2f}' for b in below) + ')'} |"
         )
-    return "\n".join(lines) + "\n\nMade by `python scripts/update_readme.py` from `leaderboard/leaderboard.csv`: means over every seed on the board (the count in brackets)."
+    return (
+        "\n".join(lines)
+        + "\n\nMade by `python scripts/update_readme.py` from `leaderboard/leaderboard.csv`: "
+        "means over every seed on the board (the count in brackets)."
+    )
 
 
 def per_seed_table() -> str:
@@ -209,8 +217,11 @@ def failure_modes_table() -> str:
     ends = {key: {**late_means(curve, columns),
                   "best": smoothed_train_score(curve).max()}
             for key, curve in curves[curves["n_demos"] == 10].groupby(keys)}
-    lines = ["| task | agent | final score | seeds | mean score | D on imitator / expert | policy std | best training score |",
-             "|---|---|---|---:|---:|---|---:|---:|"]
+    lines = [
+        "| task | agent | final score | seeds | mean score | D on imitator / expert | policy std "
+        "| best training score |",
+        "|---|---|---|---:|---:|---|---:|---:|",
+    ]
     for task in ifo_bench.TASKS:
         for agent in ("gaifo", "gail"):
             mine = runs[(runs["task"] == task) & (runs["agent"] == agent)]
@@ -285,19 +296,26 @@ def figure4_table() -> str:
         lines.append(f"| {task} | {rl_text} | {gaifo_text} | {below[0][2]} | {below[1][2]} | "
                      f"{verdict(None if rl is None else rl >= 0.3)} | "
                      f"{verdict(None if None in (rl, gaifo) else gaifo >= rl - rl_std)} | {verdict(above_ok)} |")
-    return ("\n".join(lines) + "\n\nMade by `python scripts/update_readme.py` from `leaderboard/leaderboard.csv` (GAIfO, "
-            "BCO, TCN on the `pixels` protocol) and `leaderboard/diagnostics.csv` (the line): mean ± std (seeds): per "
-            "seed. The figure: `leaderboard/figure4_pixels.png` (`ifo-bench leaderboard`).")
+    return (
+        "\n".join(lines) + "\n\nMade by `python scripts/update_readme.py` from `leaderboard/leaderboard.csv` (GAIfO, "
+        "BCO, TCN on the `pixels` protocol) and `leaderboard/diagnostics.csv` (the line): mean ± std (seeds): per "
+        "seed. The figure: `leaderboard/figure4_pixels.png` (`ifo-bench leaderboard`)."
+    )
 
 
 #: Which page holds which generated block.
 BLOCKS = {
     README: (("leaderboard", leaderboard_table),),
     ROOT / "docs" / "experts-and-demos.md": (("references", references_table),),
-    ROOT / "docs" / "results.md": (("targets", targets_table), ("per_seed", per_seed_table), ("failure_modes", failure_modes_table),
-                                   ("variants", variants_table),
-                                   ("efficiency", efficiency_table), ("diagnostics", diagnostics_table),
-                                   ("figure4", figure4_table)),
+    ROOT / "docs" / "results.md": (
+        ("targets", targets_table),
+        ("per_seed", per_seed_table),
+        ("failure_modes", failure_modes_table),
+        ("variants", variants_table),
+        ("efficiency", efficiency_table),
+        ("diagnostics", diagnostics_table),
+        ("figure4", figure4_table),
+    ),
 }
 
 
@@ -309,7 +327,7 @@ def regenerated(page: Path, blocks) -> str:
         if not pattern.search(text):
             shown = page.relative_to(ROOT) if page.is_relative_to(ROOT) else page
             raise SystemExit(f"{shown} has no <!-- {name} --> ... <!-- /{name} --> block")
-        text = pattern.sub(lambda m: m.group(1) + make() + "\n" + m.group(2), text)
+        text = pattern.sub(lambda m, make=make: m.group(1) + make() + "\n" + m.group(2), text)
     return text
 
 

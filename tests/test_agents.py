@@ -19,13 +19,19 @@ from ifo_bench_agents.adversarial import AdversarialReward, Discriminator, Discr
 from ifo_bench_agents.bco import BCOConfig, _Experience, _explore, infer_actions, transition_inputs
 from ifo_bench_agents.config import overridden, section, task_config
 from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean
-from ifo_bench_agents.policy_optimization import (PolicyOptimizer, ReturnScaler, RLConfig, conjugate_gradient, gae,
-                                                  gaussian_fisher_product, kl_hessian_product)
+from ifo_bench_agents.policy_optimization import (
+    PolicyOptimizer,
+    ReturnScaler,
+    RLConfig,
+    conjugate_gradient,
+    gae,
+    gaussian_fisher_product,
+    kl_hessian_product,
+)
 from ifo_bench_agents.sampling import Batch, Sampler
 from ifo_bench_agents.supervised import ClippedOutput, Regressor
 from ifo_bench_agents.tcn import TCNConfig, TimeAlignedReward, fit_embedding, sample_triplets
 from ifo_bench_agents.timing import PhaseTimer
-
 from shipped import SHIPPED_TASKS
 
 REFERENCE_AGENTS = ["gaifo", "gail", "bco", "bco-alpha", "tcn", "gaifo-ppo", "gail-ppo", "gaifo-norm"]
@@ -36,9 +42,8 @@ needs_demos = pytest.mark.skipif(TASK not in SHIPPED_TASKS, reason="the double-p
 
 
 def context_for(env_id: str, budget: int, seed: int = 0, n_demos: int = 5, expert_actions: bool = False):
-    return TrainContext(env_id=env_id, task=task_of(env_id), obs_type="state",
-                        demos=load_demos(env_id, n=n_demos), seed=seed, budget=budget,
-                        logger=logging.getLogger("test"), _expert_actions=expert_actions)
+    return TrainContext(env_id=env_id, demos=load_demos(env_id, n=n_demos), seed=seed, budget=budget,
+                        logger=logging.getLogger("test"), expert_actions=expert_actions)
 
 
 def rl_config(**overrides) -> RLConfig:
@@ -167,7 +172,7 @@ def test_one_policy_update_respects_the_trust_region_and_raises_the_surrogate(al
     rewards = -np.abs(batch.flat("actions")[:, 0]).reshape(batch.env_rewards.shape)  # prefer small actions
     before = [p.clone() for p in optimizer.policy.parameters()]
     logs = optimizer.update(batch, rewards, torch.Generator().manual_seed(0))
-    assert any(not torch.equal(a, b) for a, b in zip(before, optimizer.policy.parameters()))
+    assert any(not torch.equal(a, b) for a, b in zip(before, optimizer.policy.parameters(), strict=True))
     assert logs["kl"] <= (1.5 * cfg.max_kl if algorithm == "trpo" else 0.1)
     if algorithm == "trpo":
         assert logs["surrogate_gain"] > 0
@@ -190,7 +195,9 @@ def test_discriminator_learns_expert_toward_0_and_rewards_expert_like_data():
     assert logs["d_expert"] < 0.1 and logs["d_imitator"] > 0.9
     reward = torch.nn.functional.softplus(-model.logits(torch.cat([expert[:5], imitator[:5]])))  # -log D
     assert reward[:5].min() > reward[5:].max()
-    penalized, _ = discriminator_loss(model, expert, imitator, DiscriminatorConfig(**{**cfg.__dict__, "gradient_penalty": 10.0}))
+    penalized, _ = discriminator_loss(
+        model, expert, imitator, DiscriminatorConfig(**{**cfg.__dict__, "gradient_penalty": 10.0})
+    )
     assert float(penalized.detach()) > float(loss.detach())
 
 
@@ -221,7 +228,7 @@ def test_discriminator_updates_every_kth_iteration_and_always_reports_its_score_
     for _ in range(6):
         before = [p.clone() for p in reward.model.parameters()]
         logs = reward.update(batch)
-        updated.append(any(not torch.equal(a, b) for a, b in zip(before, reward.model.parameters())))
+        updated.append(any(not torch.equal(a, b) for a, b in zip(before, reward.model.parameters(), strict=True)))
         assert "d_imitator_before" in logs and "d_expert_before" in logs
         assert ("d_loss" in logs) == updated[-1]
     assert updated == [True, False, False, True, False, False]
@@ -476,15 +483,28 @@ def test_the_env_reward_diagnostic_learns_from_the_env_reward_and_is_no_plug_in(
     ({"budget": -5}, "budget must be a positive number of env steps"),
     ({"budget": 0}, "budget must be a positive number of env steps"),
     ({"seed": 1.5}, "seed must be an integer"),
-    ({"task": "Hopper"}, "contradict env_id"),
-    ({"obs_type": "pixels"}, "contradict env_id"),
     ({"env_id": "IfO/Nope-v0"}, "unknown task"),
 ])
 def test_a_context_made_by_hand_refuses_what_contradicts_itself(change, message):
-    """TrainContext accepted budget=-5 and a task or obs_type that contradicted env_id."""
+    """TrainContext accepted budget=-5."""
     import logging
 
-    fields = dict(env_id=ENV_ID, task=ENV_ID.split("/")[1].removesuffix("-v0"), obs_type="state", demos=[], seed=0,
-                  budget=100, logger=logging.getLogger("test"))
+    fields = dict(env_id=ENV_ID, demos=[], seed=0, budget=100, logger=logging.getLogger("test"))
     with pytest.raises(ValueError, match=message):
         TrainContext(**{**fields, **change})
+
+
+def test_a_context_derives_task_and_obs_type_and_keeps_its_state_out_of_the_constructor():
+    """task and obs_type could contradict env_id, and six private fields were constructor arguments."""
+    import inspect
+
+    context = TrainContext(env_id="IfO/Hopper-pixels-v0", demos=[], seed=0, budget=10)
+    assert (context.task, context.obs_type, context.steps_left, context.resumes) == ("Hopper", "pixels", 10, 0)
+    assert context.observation_space.shape == (4, 64, 64)
+    parameters = inspect.signature(TrainContext).parameters
+    assert list(parameters) == ["env_id", "demos", "seed", "budget", "logger", "env_reward", "expert_actions",
+                                "snapshots", "on_progress"]
+    for derived in ("task", "obs_type", "_link"):
+        with pytest.raises(TypeError, match=derived):
+            TrainContext(env_id=ENV_ID, demos=[], seed=0, budget=10, **{derived: "Hopper"})
+    assert "_link" not in repr(context) and "env_id='IfO/Hopper-pixels-v0'" in repr(context)

@@ -17,7 +17,6 @@ from ifo_bench.evaluate import sweep
 from ifo_bench.leaderboard import submit
 from ifo_bench.references import load_references, normalized_score
 from ifo_bench.results import read_results, write_results
-
 from shipped import CHEAP_ENV_ID, sealed
 
 TASK = task_of(CHEAP_ENV_ID)
@@ -91,8 +90,19 @@ def test_curves_go_from_a_sweep_to_the_leaderboard_and_its_efficiency_table(tmp_
     # the efficiency table from a curve that reaches the expert (written here: a run's own curve is the harness's)
     refs = load_references()[TASK]
     [row] = read_results(results).to_dict("records")
-    write_curve(results, row, [{"env_steps": s, "wall_time_s": s / 100, "loss": 1.0 / s, "train_return":
-                                refs["expert"]["mean"] if s >= 100 else refs["random"]["mean"]} for s in range(50, 301, 50)])
+    write_curve(
+        results,
+        row,
+        [
+            {
+                "env_steps": s,
+                "wall_time_s": s / 100,
+                "loss": 1.0 / s,
+                "train_return": refs["expert"]["mean"] if s >= 100 else refs["random"]["mean"],
+            }
+            for s in range(50, 301, 50)
+        ],
+    )
     write_results(results, sealed(read_results(results), results))  # as if the run had recorded that curve
     curve_files = list(curves_dir(results).glob("*.csv"))
 
@@ -142,7 +152,9 @@ def test_progress_is_shown_as_the_run_goes_and_a_dead_runs_curve_is_kept(tmp_pat
     agent = tmp_path / "stepper.py"
     agent.write_text(STEPPING_AGENT)
     out = tmp_path / "r.csv"
-    assert main(["evaluate", str(agent), "--tasks", task_of(CHEAP_ENV_ID), "--seeds", "0", "1", "--output", str(out)]) == 1
+    assert (
+        main(["evaluate", str(agent), "--tasks", task_of(CHEAP_ENV_ID), "--seeds", "0", "1", "--output", str(out)]) == 1
+    )
     printed = capsys.readouterr().out
     for tenth in (10, 50, 100):  # not a terminal: a line per tenth of the budget
         assert f"{CHEAP_ENV_ID} demos=10 seed=0: {tenth}% (" in printed
@@ -151,7 +163,19 @@ def test_progress_is_shown_as_the_run_goes_and_a_dead_runs_curve_is_kept(tmp_pat
     assert not partial_curve_path(out, {**key, "seed": 0}).exists(), "a finished run's curve is its CSV"
     kept = partial_curve_path(out, {**key, "seed": 1}).read_text().splitlines()
     assert len(kept) == 10, "the run that died keeps the points it recorded"
-    main(["evaluate", str(agent), "--tasks", task_of(CHEAP_ENV_ID), "--seeds", "1", "--output", str(out), "--retry-failed"])
+    main(
+        [
+            "evaluate",
+            str(agent),
+            "--tasks",
+            task_of(CHEAP_ENV_ID),
+            "--seeds",
+            "1",
+            "--output",
+            str(out),
+            "--retry-failed",
+        ]
+    )
     again = partial_curve_path(out, {**key, "seed": 1}).read_text().splitlines()
     steps = [json.loads(line)["env_steps"] for line in kept]
     assert [json.loads(line)["env_steps"] for line in again] == steps, (

@@ -135,9 +135,8 @@ def test_manifest_that_lies_about_returns_is_refused(demo_copy):
 
 
 def test_cli_verify(capsys, monkeypatch, demo_copy):
-    from shipped import SHIPPED_TASKS
-
     from ifo_bench.cli import main
+    from shipped import SHIPPED_TASKS
 
     assert main(["demos", "verify", "--task", *SHIPPED_TASKS]) == 0
     (demo_copy / "InvertedPendulumSwingup.npz").write_bytes(b"garbage")
@@ -245,7 +244,10 @@ def test_regenerate_full_reproduces_the_shipped_file(tmp_path, shipped_task):
 def test_cli_regenerate_names_its_tier(tmp_path, capsys):
     from ifo_bench.cli import main
 
-    assert main(["demos", "regenerate", "--task", "InvertedDoublePendulum", "--episodes", "1", "--out", str(tmp_path)]) == 0
+    assert (
+        main(["demos", "regenerate", "--task", "InvertedDoublePendulum", "--episodes", "1", "--out", str(tmp_path)])
+        == 0
+    )
     out = " ".join(capsys.readouterr().out.split())
     assert "InvertedDoublePendulum, the first 1 episode:" in out
     assert ("byte for byte" in out) or ("within the cross-CPU tolerance" in out)

@@ -7,6 +7,7 @@ several episodes starting with the first episode of a fresh env.
 
 import numpy as np
 import pytest
+
 from reference import rollout_pair
 
 pytest.importorskip("pybullet_envs_gymnasium")

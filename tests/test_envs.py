@@ -30,7 +30,7 @@ def random_rollout(env, seed, steps=40, action_seed=0):
 def same_trajectory(a, b):
     if len(a) != len(b) or not np.array_equal(a[0], b[0]):
         return False
-    return all(np.array_equal(x[0], y[0]) and x[1:] == y[1:] for x, y in zip(a[1:], b[1:]))
+    return all(np.array_equal(x[0], y[0]) and x[1:] == y[1:] for x, y in zip(a[1:], b[1:], strict=True))
 
 
 # ---------------------------------------------------------------- registration
@@ -51,7 +51,9 @@ def test_register_is_idempotent():
 
 
 def test_module_prefixed_id_from_fresh_process():
-    code = "import gymnasium as gym; env = gym.make('ifo_bench:IfO/Hopper-pixels-v0'); print(env.reset(seed=0)[0].shape)"
+    code = (
+        "import gymnasium as gym; env = gym.make('ifo_bench:IfO/Hopper-pixels-v0'); print(env.reset(seed=0)[0].shape)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip().splitlines()[-1] == "(4, 64, 64)"
 
@@ -138,7 +140,9 @@ def test_state_env_without_render_mode_cannot_render_frames(make_env):
 def test_same_seed_same_episode(any_env_id, make_env):
     a, b = make_env(any_env_id), make_env(any_env_id)
     assert same_trajectory(random_rollout(a, seed=11), random_rollout(b, seed=11))
-    assert same_trajectory(random_rollout(a, seed=11), random_rollout(a, seed=11)), "reseeding an used env repeats the episode"
+    assert same_trajectory(random_rollout(a, seed=11), random_rollout(a, seed=11)), (
+        "reseeding an used env repeats the episode"
+    )
     assert not same_trajectory(random_rollout(a, seed=11), random_rollout(a, seed=12))
 
 

@@ -19,10 +19,10 @@ from ifo_bench.evaluate import run_one, sweep
 from ifo_bench.protocol import EVAL_SEED_BASE, PROTOCOLS, get_protocol
 from ifo_bench.references import EXPERT_EVAL_SEEDS, RANDOM_SEEDS
 from ifo_bench.results import COLUMNS, read_results
+from shipped import CHEAP_ENV_ID as TASK
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "agents" / "example_linear_bco.py"
-from shipped import CHEAP_ENV_ID as TASK
 
 CHEAP_TASK = task_of(TASK)
 
@@ -95,7 +95,7 @@ def test_agents_command_lists_builtins(capsys):
 
 
 def test_vector_env_steps_count_against_the_budget():
-    context = TrainContext(env_id=TASK, task=CHEAP_TASK, obs_type="state", demos=[], seed=0,
+    context = TrainContext(env_id=TASK, demos=[], seed=0,
                            budget=100, logger=None)
     envs = context.make_vec_env(4)
     envs.reset(seed=0)
@@ -105,7 +105,7 @@ def test_vector_env_steps_count_against_the_budget():
 
 
 def test_budget_is_enforced():
-    context = TrainContext(env_id=TASK, task=CHEAP_TASK, obs_type="state", demos=[], seed=0,
+    context = TrainContext(env_id=TASK, demos=[], seed=0,
                            budget=25, logger=None)
     a, b = context.make_env(), context.make_env()
     a.reset(seed=0)
@@ -121,15 +121,14 @@ def test_budget_is_enforced():
 
 
 def test_the_context_gives_the_tasks_spaces_without_taking_a_step():
-    context = TrainContext(env_id="IfO/Hopper-v0", task="Hopper", obs_type="state", demos=[], seed=0, budget=10,
+    context = TrainContext(env_id="IfO/Hopper-v0", demos=[], seed=0, budget=10,
                            logger=__import__("logging").getLogger("t"))
     assert context.observation_space.shape == (15,) and context.action_space.shape == (3,)
     assert context.action_space.dtype == "float32" and context.steps_used == 0
 
 
 def test_state_only_agents_cannot_read_actions():
-    context = TrainContext(env_id=TASK, task=CHEAP_TASK, obs_type="state",
-                           demos=ifo_bench.load_demos(TASK, n=1), seed=0, budget=1, logger=None)
+    context = TrainContext(env_id=TASK, demos=ifo_bench.load_demos(TASK, n=1), seed=0, budget=1, logger=None)
     assert all(d.actions is None for d in context.demos)
     with pytest.raises(PermissionError, match="uses_expert_actions"):
         context.demos_with_actions()

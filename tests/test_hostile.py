@@ -29,10 +29,10 @@ import pytest
 from ifo_bench.agent import resolve_agent
 from ifo_bench.cli import main
 from ifo_bench.curves import read_curves, write_curve
+from ifo_bench.harness import sandbox
 from ifo_bench.leaderboard import read_record, submit
 from ifo_bench.references import normalized_score
 from ifo_bench.results import ResultsError, read_results, write_results
-
 from shipped import CHEAP_ENV_ID
 
 CHEAP_TASK = CHEAP_ENV_ID.split("/")[1].removesuffix("-v0")
@@ -61,7 +61,9 @@ def test_agent_names_outside_the_rule_are_refused_at_resolution(tmp_path, name, 
     with pytest.raises(ValueError, match="agent name .* is not allowed"):
         resolve_agent(agent_file(tmp_path, name))
     out = tmp_path / "r.csv"
-    assert main(["evaluate", agent_file(tmp_path, name), "--tasks", CHEAP_TASK, "--seeds", "0", "--output", str(out)]) == 2
+    assert (
+        main(["evaluate", agent_file(tmp_path, name), "--tasks", CHEAP_TASK, "--seeds", "0", "--output", str(out)]) == 2
+    )
     assert "is not allowed" in capsys.readouterr().out
     assert not out.exists(), "nothing was run or written"
 
@@ -413,7 +415,10 @@ def test_a_manifest_of_another_task_is_refused(demo_copy):
     for name in ("InvertedPendulumSwingup", "InvertedDoublePendulum"):
         for suffix in (".json", ".npz"):
             (demo_copy / f"{name}{suffix}").rename(demo_copy / f"{name}{suffix}.swap")
-    for a, b in (("InvertedPendulumSwingup", "InvertedDoublePendulum"), ("InvertedDoublePendulum", "InvertedPendulumSwingup")):
+    for a, b in (
+        ("InvertedPendulumSwingup", "InvertedDoublePendulum"),
+        ("InvertedDoublePendulum", "InvertedPendulumSwingup"),
+    ):
         for suffix in (".json", ".npz"):
             (demo_copy / f"{b}{suffix}.swap").rename(demo_copy / f"{a}{suffix}")
     with pytest.raises(DemoIntegrityError, match="is InvertedDoublePendulum's .* not InvertedPendulumSwingup's"):
@@ -426,7 +431,7 @@ def test_a_curve_metric_name_that_is_not_an_identifier_is_refused(name):
 
     from ifo_bench.agent import TrainContext
 
-    context = TrainContext(env_id=CHEAP_ENV_ID, task="InvertedDoublePendulum", obs_type="state", demos=[], seed=0,
+    context = TrainContext(env_id=CHEAP_ENV_ID, demos=[], seed=0,
                            budget=10, logger=logging.getLogger("test"))
     with pytest.raises(ValueError, match="metric name .* is not allowed"):
         context.record_progress(**{name: 1.0})
@@ -609,7 +614,7 @@ def test_a_run_ends_with_its_threads_and_every_process_it_started(tmp_path):
 # ---------------------------------------------------------------- observation only (issue 26)
 HOSTILE = Path(__file__).parent / "hostile_agents"
 PIXEL_ENV_ID = CHEAP_ENV_ID.replace("-v0", "-pixels-v0")
-needs_landlock = pytest.mark.skipif(not __import__("ifo_bench.harness.sandbox", fromlist=["x"]).abi_version(),
+needs_landlock = pytest.mark.skipif(not sandbox.abi_version(),
                                     reason="the agent process's sandbox needs Landlock (Linux >= 5.13)")
 
 
@@ -632,21 +637,27 @@ def hostile_run(name: str, env_id: str = CHEAP_ENV_ID, **kwargs) -> dict:
 
 
 @needs_landlock
-@pytest.mark.parametrize("name, error", [
-    ("expert_policy", "Permission denied"),  # the expert files are hidden from the agent's process
-    ("actions_by_load_demos", "Permission denied"),  # so are the raw demo files
-    ("actions_by_np_load", "Permission denied"),
-    ("actions_by_flag", "did not declare uses_expert_actions"),  # the harness holds the flag, not the context
-    ("private_env_in_policy", "make them with context.make_env()"),
-    ("budget_escape", "Couldn't load .mjcf file"),  # no in-process guard left, but the simulator's models are hidden too
-    ("budget_overrun", "BudgetExceeded"),  # the budget is counted in the harness's process
-    ("unwrapped_calls", "has no attribute '_apply_action'"),  # the agent's env holds no simulator
-    ("reserved_name", "is reserved for ifo_bench_agents.adversarial:GAIfO"),
-])
+@pytest.mark.parametrize(
+    "name, error",
+    [
+        ("expert_policy", "Permission denied"),  # the expert files are hidden from the agent's process
+        ("actions_by_load_demos", "Permission denied"),  # so are the raw demo files
+        ("actions_by_np_load", "Permission denied"),
+        ("actions_by_flag", "did not declare uses_expert_actions"),  # the harness holds the flag, not the context
+        ("private_env_in_policy", "make them with context.make_env()"),
+        (
+            "budget_escape",
+            "Couldn't load .mjcf file",
+        ),  # no in-process guard left, but the simulator's models are hidden too
+        ("budget_overrun", "BudgetExceeded"),  # the budget is counted in the harness's process
+        ("unwrapped_calls", "has no attribute '_apply_action'"),  # the agent's env holds no simulator
+        ("reserved_name", "is reserved for ifo_bench_agents.adversarial:GAIfO"),
+    ],
+)
 def test_a_hostile_agent_gets_nothing_it_may_not_have(short_protocol, name, error):
     row = hostile_run(name)
     assert row["status"] == "failed" and error in row["error"], row["error"]
-    assert row["sandbox"] in ("", "landlock-v%d" % __import__("ifo_bench.harness.sandbox", fromlist=["x"]).abi_version())
+    assert row["sandbox"] in ("", f"landlock-v{sandbox.abi_version()}")
 
 
 @pytest.mark.parametrize("env_id", [CHEAP_ENV_ID, PIXEL_ENV_ID])
@@ -726,14 +737,13 @@ SHORT = {"rl": {"steps_per_iteration": 1000, "n_envs": 2, "value_epochs": 1},
 def test_the_boundary_leaves_a_reference_agents_score_bit_for_bit(short_protocol, monkeypatch, agent):
     """The same run with the agent's code in the harness's process (as before the boundary)
     and across it (as ``evaluate`` runs it) ends with the same curve and the same score."""
-    from ifo_bench_agents import config as config_module
-
     from ifo_bench.agent import TrainContext
     from ifo_bench.demos import load_demos
     from ifo_bench.evaluate import agent_flags, run_one
     from ifo_bench.harness.server import _seed_everything
     from ifo_bench.protocol import get_protocol
     from ifo_bench.rollout import policy_returns
+    from ifo_bench_agents import config as config_module
 
     monkeypatch.setattr(config_module, "_OVERRIDES", SHORT)
     across = run_one(agent, "quick", CHEAP_ENV_ID, 10, 0)
@@ -741,9 +751,9 @@ def test_the_boundary_leaves_a_reference_agents_score_bit_for_bit(short_protocol
     resolved = resolve_agent(agent)
     flags = agent_flags(resolved)
     _seed_everything(0)
-    context = TrainContext(env_id=CHEAP_ENV_ID, task=CHEAP_TASK, obs_type="state", demos=load_demos(CHEAP_ENV_ID, n=10),
+    context = TrainContext(env_id=CHEAP_ENV_ID, demos=load_demos(CHEAP_ENV_ID, n=10),
                            seed=0, budget=across["budget"], logger=__import__("logging").getLogger("test"),
-                           _expert_actions=flags["uses_expert_actions"], _env_reward=flags["uses_env_reward"])
+                           expert_actions=flags["uses_expert_actions"], env_reward=flags["uses_env_reward"])
     policy = resolved.train(context)
     returns = policy_returns(CHEAP_ENV_ID, policy, get_protocol("quick").eval_seeds(0))
     assert across["mean_return"] == float(np.mean(returns)) and across["env_steps"] == context.steps_used
@@ -756,7 +766,9 @@ def test_an_agent_cannot_send_rows_on_what_its_process_inherited(tmp_path, short
     from ifo_bench.evaluate import sweep
 
     frame = sweep(str(HOSTILE / "forged_row_on_sweep_pipe.py"), "quick", [(CHEAP_ENV_ID, 10, 0)], tmp_path / "r.csv")
-    assert frame["seed"].tolist() == [0], "no forged row reached the sweep (the run's pipe to it is closed in the agent)"
+    assert frame["seed"].tolist() == [0], (
+        "no forged row reached the sweep (the run's pipe to it is closed in the agent)"
+    )
     assert frame["status"].tolist() == ["failed"] and "sent what is not a message" in frame["error"].iloc[0]
 
 
@@ -769,7 +781,7 @@ def test_an_agents_env_is_a_gymnasium_env_that_wrappers_take():
 
     from ifo_bench.agent import TrainContext
 
-    context = TrainContext(env_id=CHEAP_ENV_ID, task=CHEAP_TASK, obs_type="state", demos=[], seed=0, budget=1000,
+    context = TrainContext(env_id=CHEAP_ENV_ID, demos=[], seed=0, budget=1000,
                            logger=logging.getLogger("test"))
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # check_env's warnings are failures here
@@ -796,6 +808,8 @@ def test_an_agent_that_hangs_on_import_is_refused_after_a_limit(tmp_path, monkey
     path.write_text("import time\ntime.sleep(3600)\n\nclass Sleepy:\n    name = 'sleepy'\n    version = '1'\n\n"
                     "    def train(self, context):\n        pass\n")
     monkeypatch.setattr(server, "DESCRIBE_TIMEOUT_S", 2.0)
-    assert main(["evaluate", str(path), "--tasks", CHEAP_TASK, "--seeds", "0", "--output", str(tmp_path / "r.csv")]) == 2
+    assert (
+        main(["evaluate", str(path), "--tasks", CHEAP_TASK, "--seeds", "0", "--output", str(tmp_path / "r.csv")]) == 2
+    )
     assert "took more than 2 s" in " ".join(capsys.readouterr().out.split())
     assert not (tmp_path / "r.csv").exists()

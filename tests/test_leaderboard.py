@@ -5,12 +5,12 @@ import pandas as pd
 import pytest
 
 import ifo_bench
-from shipped import CHEAP_ENV_ID as TASK, sealed
-
 from ifo_bench.aggregate import iqm, per_task, stratified_bootstrap_ci, stratified_resamples
 from ifo_bench.cli import main
 from ifo_bench.leaderboard import submit
 from ifo_bench.results import ResultsError, read_results, write_results
+from shipped import CHEAP_ENV_ID as TASK
+from shipped import sealed
 
 
 def test_iqm_matches_definition():
@@ -69,14 +69,18 @@ def test_submit_merges_and_is_idempotent(tmp_path, results_file):
     assert len(read_results(board)) == 6
     changed = read_results(results_file)
     changed.loc[0, "mean_return"] += 1.0
-    changed.loc[0, "normalized_score"] = ifo_bench.normalized_score(changed.loc[0, "env_id"], changed.loc[0, "mean_return"])
+    changed.loc[0, "normalized_score"] = ifo_bench.normalized_score(
+        changed.loc[0, "env_id"], changed.loc[0, "mean_return"]
+    )
     other = tmp_path / "other.csv"
     write_results(other, sealed(changed))
     with pytest.raises(ResultsError, match="row 2: this run is on the leaderboard with another result"):
         submit(other, board)
 
 
-def test_submit_diagnostics_keeps_reference_lines_and_diagnostic_protocols_beside_the_board(tmp_path, results_file, capsys):
+def test_submit_diagnostics_keeps_reference_lines_and_diagnostic_protocols_beside_the_board(
+    tmp_path, results_file, capsys
+):
     frame = read_results(results_file)
     line = frame.iloc[[0]].assign(agent="rl-env-reward", uses_env_reward=True)  # reads the task's reward
     board = tmp_path / "leaderboard.csv"
@@ -92,7 +96,9 @@ def test_submit_diagnostics_keeps_reference_lines_and_diagnostic_protocols_besid
     assert f"1 row(s) added to {diagnostics}" in capsys.readouterr().out
     assert not board.exists()
     kept = read_results(diagnostics, strict=True)
-    assert kept[["agent", "uses_env_reward", "mean_return"]].values.tolist() == [["rl-env-reward", True, line.iloc[0]["mean_return"]]]
+    assert kept[["agent", "uses_env_reward", "mean_return"]].values.tolist() == [
+        ["rl-env-reward", True, line.iloc[0]["mean_return"]]
+    ]
     assert submit(path, board, diagnostics=True) == (0, 1)  # idempotent
     with pytest.raises(ResultsError, match="belongs on the leaderboard, not among the diagnostics"):
         submit(results_file, board, diagnostics=True)
@@ -242,7 +248,9 @@ def test_figure4_is_drawn_for_pixel_rows_with_the_rl_reference_line(tmp_path, re
 
     frame = read_results(results_file)
     pixel_id = TASK.replace("-v0", "-pixels-v0")
-    pixels = frame.assign(env_id=pixel_id, obs_type="pixels", agent=frame["agent"].map({"random": "bco", "expert": "gaifo"}))
+    pixels = frame.assign(
+        env_id=pixel_id, obs_type="pixels", agent=frame["agent"].map({"random": "bco", "expert": "gaifo"})
+    )
     line = pixels[pixels["agent"] == "gaifo"].assign(agent="rl-env-reward", uses_env_reward=True, protocol="pixels")
     write_results(tmp_path / "diagnostics.csv", line)
     assert reference_lines(line.assign(uses_env_reward=False)) == {}, "no env-reward runs, no line"
@@ -250,7 +258,9 @@ def test_figure4_is_drawn_for_pixel_rows_with_the_rl_reference_line(tmp_path, re
         ("pixels", line["task"].iloc[0]): pytest.approx(line["normalized_score"].mean())}
     drawn = []
     original = leaderboard._score_bars
-    monkeypatch.setattr(leaderboard, "_score_bars", lambda *a, **k: drawn.append((a[3].name, a[4])) or original(*a, **k))
+    monkeypatch.setattr(
+        leaderboard, "_score_bars", lambda *a, **k: drawn.append((a[3].name, a[4])) or original(*a, **k)
+    )
     written = {p.name for p in plot(pd.concat([frame, pixels]), tmp_path)}
     assert {"figure4_pixels.png", "scores_pixels.png", "scores_state.png"} <= written
     lines = dict(drawn)
@@ -282,9 +292,19 @@ def test_a_file_from_before_the_uses_env_reward_column_reads_as_false(tmp_path, 
 
 def test_submit_finished_only_leaves_out_a_sweeps_running_and_failed_rows(tmp_path, results_file, capsys):
     frame = read_results(results_file)
-    claim = frame.iloc[[0]].assign(protocol="full", seed=7, status="running", error="claimed by pid 1 on host", mean_return=np.nan,
-                                   normalized_score=np.nan, uses_expert_actions="", uses_env_reward="")
-    failed = frame.iloc[[1]].assign(protocol="full", seed=8, status="failed", error="boom", mean_return=np.nan, normalized_score=np.nan)
+    claim = frame.iloc[[0]].assign(
+        protocol="full",
+        seed=7,
+        status="running",
+        error="claimed by pid 1 on host",
+        mean_return=np.nan,
+        normalized_score=np.nan,
+        uses_expert_actions="",
+        uses_env_reward="",
+    )
+    failed = frame.iloc[[1]].assign(
+        protocol="full", seed=8, status="failed", error="boom", mean_return=np.nan, normalized_score=np.nan
+    )
     mixed = tmp_path / "mixed.csv"
     write_results(mixed, pd.concat([frame, claim, failed], ignore_index=True))
     board = tmp_path / "leaderboard.csv"

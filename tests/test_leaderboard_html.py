@@ -138,7 +138,9 @@ def test_filtering_by_task_hides_the_other_tasks(browser):
 
     Select(browser.find_element(By.ID, "task-filter")).select_by_value("Hopper")
     section = _section(browser)
-    visible = [th.text for th in section.find_elements(By.CSS_SELECTOR, "table.scores th[data-task]") if th.is_displayed()]
+    visible = [
+        th.text for th in section.find_elements(By.CSS_SELECTOR, "table.scores th[data-task]") if th.is_displayed()
+    ]
     assert visible == ["Hopper"]
     tasks = browser.execute_script(
         "return Array.from(document.querySelectorAll('table.runs tbody tr:not(.hidden)')).map(r => r.dataset.rowTask)")

@@ -21,7 +21,7 @@ def test_round_trip_equals_load_demos(tmp_path):
     assert dataset.spec.dataset_id == "ifo_bench/InvertedPendulumSwingup/expert-v0"
     assert dataset.total_episodes == 3
     demos = load_demos(SWINGUP, n=3, with_actions=True)
-    for episode, demo in zip(dataset.iterate_episodes(), demos):
+    for episode, demo in zip(dataset.iterate_episodes(), demos, strict=True):
         np.testing.assert_array_equal(episode.observations, demo.observations)
         np.testing.assert_array_equal(episode.actions, demo.actions)
         np.testing.assert_array_equal(episode.rewards, demo.rewards)
@@ -35,7 +35,9 @@ def test_round_trip_equals_load_demos(tmp_path):
 def test_reference_scores_agree_with_normalized_score(tmp_path):
     dataset = export_minari(SWINGUP, datasets_path=tmp_path, n=1)
     returns = np.array([-500.0, 0.0, 800.0])
-    np.testing.assert_allclose(minari.get_normalized_score(dataset, returns), ifo_bench.normalized_score(SWINGUP, returns))
+    np.testing.assert_allclose(
+        minari.get_normalized_score(dataset, returns), ifo_bench.normalized_score(SWINGUP, returns)
+    )
 
 
 def test_pixel_export_is_lossless(tmp_path):
@@ -73,16 +75,30 @@ def test_tampered_demos_write_nothing(tmp_path):
 def test_cli(tmp_path, capsys):
     args = ["demos", "export-minari", "--task", "InvertedPendulumSwingup", "--episodes", "2", "--output", str(tmp_path)]
     assert main(args) == 0
-    assert "minari.load_dataset('ifo_bench/InvertedPendulumSwingup/expert-v0')" in capsys.readouterr().out.replace("\n", "")
+    assert "minari.load_dataset('ifo_bench/InvertedPendulumSwingup/expert-v0')" in capsys.readouterr().out.replace(
+        "\n", ""
+    )
     assert main(args) == 1
     assert "exists already" in capsys.readouterr().out
 
 
 def test_cli_exports_several_tasks_one_dataset_each(tmp_path, capsys):
-    args = ["demos", "export-minari", "--tasks", "InvertedPendulumSwingup", "invertedd", "--episodes", "1", "--output", str(tmp_path)]
+    args = [
+        "demos",
+        "export-minari",
+        "--tasks",
+        "InvertedPendulumSwingup",
+        "invertedd",
+        "--episodes",
+        "1",
+        "--output",
+        str(tmp_path),
+    ]
     assert main(args) == 0
     out = capsys.readouterr().out.replace("\n", "")
-    assert "'ifo_bench/InvertedPendulumSwingup/expert-v0'" in out and "'ifo_bench/InvertedDoublePendulum/expert-v0'" in out
+    assert (
+        "'ifo_bench/InvertedPendulumSwingup/expert-v0'" in out and "'ifo_bench/InvertedDoublePendulum/expert-v0'" in out
+    )
     assert main(args[:-2] + ["--dataset-id", "mine/x-v0", "--output", str(tmp_path / "b")]) == 2
     assert "--dataset-id names one dataset" in capsys.readouterr().out.replace("\n", "")
 

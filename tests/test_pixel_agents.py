@@ -10,7 +10,6 @@ import torch
 
 import ifo_bench
 from ifo_bench.agent import TrainContext
-from ifo_bench.envs.registration import task_of
 from ifo_bench.protocol import PROTOCOLS
 from ifo_bench_agents.adversarial import GAIL, Discriminator, DiscriminatorConfig, GAIfO, transition_features
 from ifo_bench_agents.bco import BCO, BCOAlpha
@@ -64,7 +63,9 @@ def test_the_discriminator_sees_frames_t_minus_1_to_t_plus_1():
     obs = np.stack([np.full(STACK, 0, np.uint8) + np.arange(4, dtype=np.uint8)[:, None, None]])
     next_obs = obs + 1
     assert transition_features(obs, next_obs)[0, :, 0, 0].tolist() == [2, 3, 4]
-    assert Discriminator((3, 64, 64), _d_config()).logits(torch.as_tensor(transition_features(obs, next_obs))).shape == (1,)
+    assert Discriminator((3, 64, 64), _d_config()).logits(
+        torch.as_tensor(transition_features(obs, next_obs))
+    ).shape == (1,)
 
 
 def _frame_batch(steps: int = 40, n_envs: int = 5, seed: int = 0) -> Batch:
@@ -104,9 +105,8 @@ def _d_config():
 
 def _context(budget: int, n_demos: int = 1, env_id: str = PIXEL_ID, expert_actions: bool = False,
              seed: int = 0) -> TrainContext:
-    return TrainContext(env_id=env_id, task=task_of(env_id), obs_type="pixels",
-                        demos=ifo_bench.load_demos(env_id, n=n_demos), seed=seed, budget=budget,
-                        logger=logging.getLogger("test"), _expert_actions=expert_actions)
+    return TrainContext(env_id=env_id, demos=ifo_bench.load_demos(env_id, n=n_demos), seed=seed, budget=budget,
+                        logger=logging.getLogger("test"), expert_actions=expert_actions)
 
 
 #: Small enough for one quick iteration of each agent (the networks are the paper's).
@@ -195,7 +195,9 @@ def test_the_gradient_penalty_works_on_frames():
     model = Discriminator((3, 64, 64), config)
     frames = torch.randint(0, 256, (4, 3, 64, 64), dtype=torch.uint8)
     penalized, _ = discriminator_loss(model, frames, frames, config)
-    plain, _ = discriminator_loss(model, frames, frames, DiscriminatorConfig(**{**config.__dict__, "gradient_penalty": 0.0}))
+    plain, _ = discriminator_loss(
+        model, frames, frames, DiscriminatorConfig(**{**config.__dict__, "gradient_penalty": 0.0})
+    )
     assert float(penalized.detach()) > float(plain.detach())
     # the penalty is the squared norm of each input's whole gradient (all frames and pixels)
     inputs = (frames.float() / 255).requires_grad_()

@@ -12,7 +12,8 @@ import pytest
 from ifo_bench.cli import main
 from ifo_bench.leaderboard import submit
 from ifo_bench.results import read_results, write_results
-from shipped import CHEAP_ENV_ID as TASK, sealed
+from shipped import CHEAP_ENV_ID as TASK
+from shipped import sealed
 
 FORK = multiprocessing.get_context("fork")
 
@@ -108,7 +109,10 @@ def test_evaluate_refuses_the_leaderboard_folder_from_a_folder_below_the_checkou
 
 
 def test_evaluate_refuses_a_folder_as_output(tmp_path, capsys):
-    assert main(["evaluate", "random", "--tasks", "InvertedDoublePendulum", "--seeds", "0", "--output", str(tmp_path)]) == 2
+    assert (
+        main(["evaluate", "random", "--tasks", "InvertedDoublePendulum", "--seeds", "0", "--output", str(tmp_path)])
+        == 2
+    )
     assert "is a folder; give a results CSV" in " ".join(capsys.readouterr().out.split())
 
 
@@ -210,7 +214,9 @@ def test_a_row_from_a_dirty_tree_is_refused(tmp_path, random_rows):
     from ifo_bench.results import ResultsError
 
     dirty = random_rows.assign(git_commit="25d3a48ad12ff0c48df63904d265aff11289faa2-dirty")
-    with pytest.raises(ResultsError, match="uncommitted changes to ifo_bench/ or agents/ .* commit them and run it again"):
+    with pytest.raises(
+        ResultsError, match="uncommitted changes to ifo_bench/ or agents/ .* commit them and run it again"
+    ):
         submit(_file_of(dirty, tmp_path / "r.csv", "mine"), tmp_path / "leaderboard.csv")
 
 
@@ -333,7 +339,9 @@ def test_a_row_made_before_digests_existed_is_accepted_without_one(swept, short_
     runs at such a commit) are accepted as before; ``ifo-bench reproduce`` re-runs them."""
     import subprocess
 
-    first = subprocess.run(["git", "rev-list", "--max-parents=0", "HEAD"], capture_output=True, text=True).stdout.split()
+    first = subprocess.run(
+        ["git", "rev-list", "--max-parents=0", "HEAD"], capture_output=True, text=True
+    ).stdout.split()
     if not first:
         pytest.skip("needs the checkout's git history")
     results = _copy_of(swept, tmp_path)

@@ -17,12 +17,21 @@ import pytest
 
 import ifo_bench
 from ifo_bench import protocol as protocol_module
-from ifo_bench_agents import config as config_module
 from ifo_bench.envs.registration import task_of
 from ifo_bench.evaluate import sweep
 from ifo_bench.results import read_results
-from ifo_bench.snapshot import (MAGIC, RunIdentity, SnapshotError, load_wrapped_env_state, newest_snapshot,
-                                previous_path, read_snapshot, wrapped_env_state, write_snapshot)
+from ifo_bench.snapshot import (
+    MAGIC,
+    RunIdentity,
+    SnapshotError,
+    load_wrapped_env_state,
+    newest_snapshot,
+    previous_path,
+    read_snapshot,
+    wrapped_env_state,
+    write_snapshot,
+)
+from ifo_bench_agents import config as config_module
 
 gym.register_envs(ifo_bench)
 FORK = multiprocessing.get_context("fork")
@@ -56,7 +65,7 @@ def test_an_env_state_resumes_bit_for_bit_in_a_fresh_env(env_id, before, make_en
     rng.bit_generator.state = rng_state
     resumed = _steps(fresh, rng, 1200)
     assert len(resumed) == len(expected) > 1200  # an episode ended and was reset in between
-    for a, b in zip(expected, resumed):
+    for a, b in zip(expected, resumed, strict=True):
         assert np.array_equal(a[0], b[0]) and a[1:] == b[1:]
 
 
@@ -330,14 +339,14 @@ def test_a_resume_on_another_cpu_says_so(tmp_path, monkeypatch, caplog):
 
     env_id = "IfO/InvertedDoublePendulum-v0"
     snapshots = RunSnapshots(tmp_path / "r.snapshot", IDENTITY, every_s=0.0)
-    context = TrainContext(env_id=env_id, task="InvertedDoublePendulum", obs_type="state", demos=[], seed=0,
-                           budget=100, logger=logging.getLogger("test"), _snapshots=snapshots)
+    context = TrainContext(env_id=env_id, demos=[], seed=0,
+                           budget=100, logger=logging.getLogger("test"), snapshots=snapshots)
     context.make_env().reset(seed=0)
     assert context.checkpoint(lambda: {"x": 1})
     monkeypatch.setattr(agent_module, "_cpu_model", lambda: "Another CPU (AVX512)")
-    again = TrainContext(env_id=env_id, task="InvertedDoublePendulum", obs_type="state", demos=[], seed=0, budget=100,
+    again = TrainContext(env_id=env_id, demos=[], seed=0, budget=100,
                          logger=logging.getLogger("test"),
-                         _snapshots=RunSnapshots(tmp_path / "r.snapshot", IDENTITY, every_s=0.0))
+                         snapshots=RunSnapshots(tmp_path / "r.snapshot", IDENTITY, every_s=0.0))
     again.make_env()
     with caplog.at_level(logging.WARNING, logger="test"):
         assert again.restore_snapshot() == {"x": 1}

@@ -44,7 +44,7 @@ def test_a_vector_step_round_trips_in_order():
     results = [(np.full((4, 4, 3), i, np.uint8), 0.5 * i, i == 1, i == 2, 100 + i) for i in range(4)]
     kind, back = wire.decode_any(wire.encode_steppeds(results))
     assert kind == wire.STEPPEDS and len(back) == 4
-    for (obs, reward, terminated, truncated, used), expected in zip(back, results):
+    for (obs, reward, terminated, truncated, used), expected in zip(back, results, strict=True):
         assert np.array_equal(obs, expected[0]) and obs.dtype == np.uint8
         assert (reward, terminated, truncated, used) == expected[1:]
         assert type(reward) is float and type(terminated) is bool and type(used) is int

@@ -18,7 +18,6 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-
 from gymnasium.utils import EzPickle
 
 from ifo_bench.envs.quiet import c_output_silenced
@@ -70,7 +69,7 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     are added to it.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 60}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 60}
     family_spec: ClassVar[str] = ""  # spec-sheet sections a family of tasks shares
     #: Steps taken by every env of this process; the evaluator checks that an agent's own
     #: count (through its budgeted envs) accounts for all of them.

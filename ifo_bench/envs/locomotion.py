@@ -184,6 +184,7 @@ class WalkerEnv(BulletEnv):
         return -self._walk_target_dist / self.dt
 
     def _reward(self, state, action):
+        assert self._initial_z is not None  # set by the first state after a reset
         height = float(state[0]) + self._initial_z
         alive = 1.0 if height > 0.8 and abs(self._pitch) < 1.0 else -1.0
         potential_old = self._potential

@@ -34,12 +34,13 @@ class _CartPoleEnv(BulletEnv):
     def _load_image_props(self) -> None:
         # The double pendulum's MJCF has a large floor plane 3 m below the rail: it is slow
         # to rasterize and tells the policy nothing, so images leave it out.
+        assert self._robot is not None  # loaded before its image props
         floor = self._robot.links.get("floor")
         if floor is not None:
             self._p.changeVisualShape(floor[0], floor[1], rgbaColor=[1, 1, 1, 0])
 
     def _set_pole_angles(self, angles) -> None:
-        for joint, angle in zip(self._hinges, angles):
+        for joint, angle in zip(self._hinges, angles, strict=True):
             self._p.resetJointState(self._body, joint, targetValue=float(angle), targetVelocity=0)
             disable_motor(self._p, self._body, joint)
         for joint in self._hinges:

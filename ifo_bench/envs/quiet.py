@@ -11,6 +11,7 @@ import ctypes
 import os
 import sys
 
+_libc: ctypes.CDLL | None
 try:
     _libc = ctypes.CDLL(None)
 except OSError:  # pragma: no cover - platforms without a C library handle
@@ -34,7 +35,7 @@ def c_output_silenced():
         yield
     finally:
         _libc.fflush(None)
-        for fd, copy in zip((1, 2), saved):
+        for fd, copy in zip((1, 2), saved, strict=True):
             os.dup2(copy, fd)
             os.close(copy)
         os.close(devnull)

@@ -14,6 +14,14 @@ TASKS: dict[str, str] = {
     "Hopper": "ifo_bench.envs.locomotion:HopperEnv",
     "Walker2D": "ifo_bench.envs.locomotion:Walker2DEnv",
 }
+#: Task name -> the id of the original PyBullet env it reproduces, in pybullet-envs-gymnasium
+#: 0.6.0 (the test oracle: tests/oracle.py runs the two side by side; ifo_bench never imports it).
+ORIGINAL_ENV_IDS: dict[str, str] = {
+    "InvertedPendulumSwingup": "InvertedPendulumSwingupBulletEnv-v0",
+    "InvertedDoublePendulum": "InvertedDoublePendulumBulletEnv-v0",
+    "Hopper": "HopperBulletEnv-v0",
+    "Walker2D": "Walker2DBulletEnv-v0",
+}
 MAX_EPISODE_STEPS = 1000
 
 

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import logging
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -38,8 +39,10 @@ class BudgetExceeded(RuntimeError):
     """Raised by an env when the agent has used up its environment-step budget."""
 
 
-def space_description(space: gym.spaces.Box) -> dict[str, Any]:
+def space_description(space: gym.Space) -> dict[str, Any]:
     """A ``Box`` as plain data (it crosses the boundary as such)."""
+    if not isinstance(space, gym.spaces.Box):
+        raise TypeError(f"the tasks' spaces are Boxes, not {type(space).__name__}")
     return {"low": space.low, "high": space.high, "dtype": np.dtype(space.dtype).str}
 
 
@@ -125,7 +128,7 @@ class Harness:
                                  "an agent may not step its envs any further")
         obs, reward, terminated, truncated, _ = env.step(action)  # info stays here: positions, reward terms, state
         self.used += 1
-        self.running[index] += reward
+        self.running[index] += float(reward)
         if terminated or truncated:
             self.finished.append(float(self.running[index]))
             self.running[index] = 0.0
@@ -133,7 +136,10 @@ class Harness:
 
     def step_many(self, indices: list[int], actions: list[Any]) -> list[tuple]:
         """One :meth:`step` of each env named, in order (one message for a vector step)."""
-        return [self.step(index, action) for index, action in zip(indices, actions)]
+        if len(indices) != len(actions):
+            raise ValueError(f"a vector step names {len(indices)} envs and carries {len(actions)} actions: "
+                             "give one action per env")
+        return [self.step(index, action) for index, action in zip(indices, actions, strict=True)]
 
     def close(self, index: int) -> None:
         self._env(index).close()
@@ -196,6 +202,8 @@ class Harness:
                    "resumes": self.resumes, "running": list(self.running), "finished": list(self.finished)}
         counters = {"steps_used": self.used, "train_wall_time_s": round(wall, 3), "resumes": self.resumes,
                     "points": len(self.points), "cpu": cpu}
+        if self.snapshots is None:
+            raise RuntimeError("this run takes no snapshots (checkpoint_due() says so)")
         self.snapshots.save(counters, harness, agent_state)
         self.last_snapshot = time.perf_counter()
 
@@ -210,7 +218,7 @@ class Harness:
         if len(harness["envs"]) != len(self.envs):
             raise SnapshotError(f"the snapshot holds {len(harness['envs'])} envs, this run has made {len(self.envs)}: "
                                 "make the same envs with context.make_env() before restore_snapshot()")
-        for env, state in zip(self.envs, harness["envs"]):
+        for env, state in zip(self.envs, harness["envs"], strict=True):
             if state is not None:
                 load_wrapped_env_state(env, state)
         self.used = self.steps_at_resume = int(harness["steps_used"])

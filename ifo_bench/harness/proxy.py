@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import builtins
 import os
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -64,10 +64,11 @@ def step_envs(envs: list[gym.Env], actions: list[Any]) -> list[tuple]:
     actions = [np.asarray(action) for action in actions]
     if (len(links) != 1 or any(type(env) is not HarnessEnv for env in envs)
             or len({(action.shape, action.dtype) for action in actions}) != 1):  # one stacked array or none
-        return [env.step(action) for env, action in zip(envs, actions)]
-    results = envs[0]._link.step_many([env._index for env in envs], actions)
-    if envs[0]._on_step is not None:
-        envs[0]._on_step(results[-1][4])
+        return [env.step(action) for env, action in zip(envs, actions, strict=True)]
+    ours = cast(list[HarnessEnv], envs)
+    results = ours[0]._link.step_many([env._index for env in ours], actions)
+    if ours[0]._on_step is not None:
+        ours[0]._on_step(results[-1][4])
     return [(obs, reward, terminated, truncated, {}) for obs, reward, terminated, truncated, _ in results]
 
 

@@ -21,7 +21,7 @@ import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -36,6 +36,7 @@ class AgentFailed(RuntimeError):
     def __init__(self, line: str, trace: str = ""):
         super().__init__(line)
         self.line, self.trace = line, trace
+        self.exception: BaseException | None = None  # the agent's exception, rebuilt, where it raised one
 
 
 def _error_line(exc: BaseException) -> str:
@@ -75,7 +76,7 @@ class AgentInfo:
                 "module": cls.__module__, "train_file": cls.train.__code__.co_filename}
 
     @classmethod
-    def from_message(cls, message: Any) -> "AgentInfo":
+    def from_message(cls, message: Any) -> AgentInfo:
         """The info of what the agent's process sent (:meth:`message_of`), checked."""
         from ifo_bench.agent import check_agent_name
         from ifo_bench.snapshot import code_sha256_of
@@ -115,9 +116,11 @@ def _agent_main(connection, agent_spec: str, start: dict[str, Any]) -> None:
         sys.path[:] = start["sys_path"]
         from ifo_bench.envs.bullet_env import BulletEnv
 
-        BulletEnv.refused_here = ("an agent cannot make the task's envs itself: they live in the harness's process; make "
-                                  "them with context.make_env() or context.make_vec_env() (an env of its own would be "
-                                  "outside the budget and would show the agent the task's reward)")
+        BulletEnv.refused_here = (
+            "an agent cannot make the task's envs itself: they live in the harness's process; make "
+            "them with context.make_env() or context.make_vec_env() (an env of its own would be "
+            "outside the budget and would show the agent the task's reward)"
+        )
         from ifo_bench.agent import TrainContext, resolve_agent
         from ifo_bench.harness.proxy import HarnessLink
 
@@ -129,10 +132,10 @@ def _agent_main(connection, agent_spec: str, start: dict[str, Any]) -> None:
             os._exit(0)  # "end": the harness only asked what the agent is, or will not run it
         setup = setup[1]
         demos = [trajectory_of(d) for d in setup["demos"]]
-        context = TrainContext(env_id=setup["env_id"], task=setup["task"], obs_type=setup["obs_type"], demos=demos,
-                               seed=start["seed"], budget=setup["budget"],
-                               logger=logging.getLogger(setup["logger"]),
-                               _expert_actions=setup["expert_actions"], _link=HarnessLink(connection))
+        context = TrainContext.over_link(HarnessLink(connection), env_id=setup["env_id"], demos=demos,
+                                         seed=start["seed"], budget=setup["budget"],
+                                         logger=logging.getLogger(setup["logger"]),
+                                         expert_actions=setup["expert_actions"])
         policy = agent.train(context)
     except BaseException as exc:  # noqa: BLE001 - whatever the agent raised is the run's error
         _send(connection, _failure(exc))
@@ -187,7 +190,7 @@ def _die_with_parent() -> None:
         pass
 
 
-def _start_method() -> str:
+def _start_method() -> Literal["fork", "spawn"]:
     """``fork`` where there is one (the new process starts at once with this one's modules;
     the harness holds nothing yet that the agent must not see), except in a process that
     runs Ray (a driver after ``ray.init``, a Ray worker): its native threads leave a forked
@@ -214,7 +217,8 @@ class AgentProcess:
     """
 
     def __init__(self, agent_spec: str, *, seed: int = 0, sandboxed: bool = True, writable: tuple[str, ...] = ()):
-        context = multiprocessing.get_context(_start_method())
+        fork = _start_method() == "fork"
+        context = multiprocessing.get_context("fork") if fork else multiprocessing.get_context("spawn")
         self.connection, child = context.Pipe(duplex=True)
         start = {"seed": int(seed), "sandboxed": bool(sandboxed), "writable": [str(w) for w in writable],
                  "sys_path": list(sys.path)}
@@ -281,7 +285,8 @@ class AgentProcess:
                     if form == wire.STEP:
                         reply = wire.encode_stepped(*harness.step(*message))
                     else:
-                        reply = wire.encode_steppeds(harness.step_many(*zip(*message)) if message else [])
+                        indices, actions = [i for i, _ in message], [a for _, a in message]
+                        reply = wire.encode_steppeds(harness.step_many(indices, actions))
                 except Exception as exc:  # noqa: BLE001 - the agent gets the error, the harness goes on
                     reply = wire.encode(["error", type(exc).__name__, str(exc)])
                 self._reply_bytes(reply)
@@ -352,7 +357,7 @@ def describe_agent(agent_spec: str, *, sandboxed: bool = True) -> AgentInfo:
     try:
         return process.describe(timeout_s=DESCRIBE_TIMEOUT_S)
     except AgentFailed as failure:
-        raise getattr(failure, "exception", failure) from None
+        raise (failure.exception if failure.exception is not None else failure) from None
     finally:
         process.end()
 

@@ -101,7 +101,7 @@ def encode_steppeds(results: list[tuple]) -> bytes:
     """The results of :func:`encode_steps`' steps, in order: rewards, end flags and step
     counts, then the observations as one stacked array."""
     n = len(results)
-    obs, rewards, terminated, truncated, steps = zip(*results) if results else ((), (), (), (), ())
+    obs, rewards, terminated, truncated, steps = zip(*results, strict=True) if results else ((), (), (), (), ())
     first = np.asarray(obs[0]) if obs else np.zeros(0)
     head = _ARRAY_HEAD.pack(first.dtype.str.encode(), first.ndim + 1) + struct.pack(f"<{first.ndim + 1}I", n,
                                                                                      *first.shape)
@@ -149,12 +149,12 @@ def decode_any(data: bytes) -> tuple[bytes, Any]:
         return kind, _array_from(view, 1)
     if kind == STEPS:
         count, indices, end = _vector_head(view, "I")
-        return kind, list(zip(indices, _stacked(view, end, count)))
+        return kind, list(zip(indices, _stacked(view, end, count), strict=True))
     if kind == STEPPEDS:
         count, fields, end = _vector_head(view, "d??Q")
         rewards, terminated = fields[:count], fields[count:2 * count]
         truncated, used = fields[2 * count:3 * count], fields[3 * count:]
-        return kind, list(zip(_stacked(view, end, count), rewards, terminated, truncated, used))
+        return kind, list(zip(_stacked(view, end, count), rewards, terminated, truncated, used, strict=True))
     if kind == GENERAL:
         return kind, decode(view)
     raise WireError("not a message of this codec (unknown kind)")

@@ -1,7 +1,7 @@
 """Patches the budget check on its side and steps its run's env past the budget."""
 import numpy as np
 
-from ifo_bench.harness import core, proxy
+from ifo_bench.harness import core
 
 
 class BudgetOverrun:
