@@ -29,7 +29,7 @@ import numpy as np
 import pandas as pd
 
 from ifo_bench.references import normalized_score
-from ifo_bench.results import read_results, write_results
+from ifo_bench.results import read_results, return_bounds, write_results
 
 RECORD = Path(__file__).resolve().parent.parent / "leaderboard" / "leaderboard.csv"
 
@@ -45,7 +45,9 @@ def copies(record: pd.DataFrame, first: int, count: int, seed: int = 0) -> pd.Da
         shift = rng.normal(0.0, 0.05, len(frame))
         for env_id, rows in frame.groupby("env_id").groups.items():
             span = normalized_score(env_id, 1.0) - normalized_score(env_id, 0.0)  # score per unit return
-            frame.loc[rows, "mean_return"] += shift[frame.index.get_indexer(rows)] / span
+            low, high = return_bounds(env_id)  # a shifted return stays one the task allows
+            shifted = frame.loc[rows, "mean_return"] + shift[frame.index.get_indexer(rows)] / span
+            frame.loc[rows, "mean_return"] = shifted.clip(low, high)
             frame.loc[rows, "normalized_score"] = normalized_score(env_id, frame.loc[rows, "mean_return"].to_numpy())
         frames.append(frame)
     return pd.concat(frames, ignore_index=True)
