@@ -1,21 +1,26 @@
 #!/usr/bin/env bash
-# The Figure 4 campaign (issue 25) across sessions. A session's results/ does not survive it, so the campaign's
-# state (rows, curves, snapshots of the runs in progress) is saved into scripts/campaign_runs/ and committed.
+# The Figure 4 campaign across sessions. A session's results/ does not survive it, so the campaign's state
+# (rows, curves, snapshots of the runs in progress, the workers' logs) is saved into scripts/campaign_runs/
+# and committed on the branch campaign-state, not on main: main carries no campaign state (it was ~10 MB of
+# snapshots per save); the finished rows reach main by ifo-bench submit, as any agent's do.
 #
 #   . .venv/bin/activate && bash scripts/figure4_campaign.sh start COMMIT   # at a session's start
-#   bash scripts/figure4_campaign.sh save                                   # before it ends; then commit
+#   bash scripts/figure4_campaign.sh save                                   # before it ends
+#   git show campaign-state --stat                                          # what the last save holds
 #
-# start: (WORKERS=1 for one worker) puts the saved state back into results/ (never over newer files there), makes a worktree of COMMIT beside
+# start: (WORKERS=1 for one worker) puts the saved state back into results/ (never over newer files there; from
+#        the branch campaign-state where scripts/campaign_runs/ is absent), makes a worktree of COMMIT beside
 #        the checkout (its results/ and scripts/tuning_runs are the checkout's), and starts two workers on
 #        scripts/figure4_queue.txt in it: finished runs are skipped, and runs killed at the last session's end
 #        resume from their snapshots (they must run at the commit that wrote them: a snapshot of other code is
 #        refused and the run starts again).
-# save:  copies results/pixels-*.csv (less the claims of runs in progress), their curves and snapshots into
-#        scripts/campaign_runs/.
+# save:  copies results/pixels-*.csv (less the claims of runs in progress), their curves and snapshots and the
+#        workers' logs into scripts/campaign_runs/, and commits that folder alone on the branch campaign-state.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
 saved=scripts/campaign_runs
+branch=campaign-state
 prune_finished() {  # remove the snapshots of runs whose row is in (as ifo-bench evaluate does when it writes the row)
   python - <<'EOF'
 import glob
@@ -34,7 +39,10 @@ case "${1:-}" in
   start)
     commit=$(git rev-parse --short "${2:?give the commit the campaign runs at}")
     mkdir -p results
-    if [ -d "$saved" ]; then cp -rn "$saved"/. results/; fi
+    if [ ! -d "$saved" ] && git rev-parse -q --verify "refs/heads/$branch" >/dev/null; then
+      git archive "$branch" "$saved" | tar -x
+    fi
+    if [ -d "$saved" ]; then cp -rn "$saved"/. results/ && rm -rf results/logs; fi
     prune_finished  # a saved snapshot of a run that has finished since must not come back
     tree=$(dirname "$root")/campaign-$commit
     if [ ! -d "$tree" ]; then
@@ -74,7 +82,18 @@ frame = read_results(sys.argv[1])
 write_results(sys.argv[2], frame[frame["status"] != "running"])  # a claim's pid means nothing in another session
 EOF
     done
-    echo "saved into $saved: $(ls "$saved" | tr '\n' ' ')"
+    mkdir -p "$saved/logs"
+    for log in /tmp/figure4-worker-*.log; do cp "$log" "$saved/logs/"; done
+    # a commit of the folder alone on $branch (its own index: the checkout's index and branch are untouched)
+    index=$(mktemp -u)
+    GIT_INDEX_FILE=$index git add -f "$saved"
+    tree_id=$(GIT_INDEX_FILE=$index git write-tree)
+    rm -f "$index"
+    parent=$(git rev-parse -q --verify "refs/heads/$branch" || true)
+    commit=$(git commit-tree "$tree_id" ${parent:+-p "$parent"} \
+      -m "Figure 4 campaign state, $(date -u +%Y-%m-%dT%H:%MZ): $(ls "$saved" | grep -v logs | tr '\n' ' ')")
+    git update-ref "refs/heads/$branch" "$commit"
+    echo "saved into $saved and committed on $branch ($(git rev-parse --short "$commit")): $(ls "$saved" | tr '\n' ' ')"
     ;;
   *)
     echo "usage: bash scripts/figure4_campaign.sh start COMMIT | save" >&2
