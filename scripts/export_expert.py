@@ -25,7 +25,7 @@ import ifo_bench
 from ifo_bench.experts import EXPERT_DIR, load_expert
 
 sys.path.insert(0, str(Path(__file__).parent))
-from train_expert import TRAIN_SEED, algorithm, load_config, run_name  # noqa: E402  (the script beside this one)
+from train_expert import TRAIN_SEED, algorithm, load_config, require_checkpoint, run_name  # noqa: E402  (the script beside this one)
 
 
 def _policy_layers(model) -> tuple[list[torch.nn.Linear], str]:
@@ -50,6 +50,7 @@ def export(task: str, config: str, seed: int, run_dir: Path, checkpoint: str) ->
 
     prefix = "best_" if checkpoint == "best" else ""
     run_dir = run_dir / run_name(config, seed)
+    require_checkpoint(run_dir, prefix)
     model = algorithm(load_config(config, task, seed)).load(run_dir / f"{prefix}model.zip", device="cpu")
     env_id = ifo_bench.get_env_id(task)
     norm = VecNormalize.load(str(run_dir / f"{prefix}vecnormalize.pkl"), DummyVecEnv([lambda: gym.make(env_id)]))

@@ -40,7 +40,19 @@ import ifo_bench
 
 CONFIG_PATH = Path(__file__).with_name("expert_config.json")
 TRAIN_SEED = 0
+#: The last commit whose tree holds the shipped experts' SB3 checkpoints (best_model.zip,
+#: best_vecnormalize.pkl); they left the tree after it (7 MB of training leftovers), not the history.
+CHECKPOINTS_COMMIT = "e8962d4"
 EVAL_SEED_BASE = 900_000  # checkpoint evaluations; far from the demo and protocol seeds
+
+
+def require_checkpoint(run_dir: Path, prefix: str = "best_") -> None:
+    """Refuse, saying how to get them back, when a run's checkpoint files are not here."""
+    missing = [name for name in (f"{prefix}model.zip", f"{prefix}vecnormalize.pkl") if not (run_dir / name).exists()]
+    if missing:
+        raise SystemExit(f"no {' or '.join(missing)} in {run_dir}: train that run first, or, for a shipped "
+                         "expert's lineage, restore them from the history: "
+                         f"git restore --source {CHECKPOINTS_COMMIT} -- {run_dir}")
 
 
 def _schedule(value):
@@ -141,8 +153,7 @@ def _fine_tune_start(cls, cfg: dict, venv, source: Path, seed: int):
     normalization statistics) with this entry's hyperparameters and a fresh step count."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    if not (source / "best_model.zip").exists():
-        raise SystemExit(f"init_from: no best_model.zip in {source}; train that run first")
+    require_checkpoint(source)
     venv = VecNormalize.load(str(source / "best_vecnormalize.pkl"), venv)
     kwargs = {k: v for k, v in _algo_kwargs(cfg).items() if k != "policy_kwargs"}  # the architecture is the source's
     model = cls.load(source / "best_model.zip", env=venv, device="cpu", **kwargs)
