@@ -52,7 +52,7 @@ def require_checkpoint(run_dir: Path, prefix: str = "best_") -> None:
     if missing:
         raise SystemExit(f"no {' or '.join(missing)} in {run_dir}: train that run first, or, for a shipped "
                          "expert's lineage, restore them from the history: "
-                         f"git restore --source {CHECKPOINTS_COMMIT} -- {run_dir}")
+                         f"git restore --source {CHECKPOINTS_COMMIT} -- '{run_dir}/best_*'")
 
 
 def _schedule(value):
