@@ -6,6 +6,7 @@ import argparse
 import os
 import sys
 import time
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -124,7 +125,7 @@ def cmd_demos_regenerate(args: argparse.Namespace) -> int:
 
     status = 0
     for task in args.task:
-        episodes = args.episodes or N_DEMOS
+        episodes = args.demos or N_DEMOS
         if args.write:
             manifest = write_demos(task, episodes)
             console.print(f"{task}: wrote {episodes} episodes, sha256 {next(iter(manifest['files'].values()))}")
@@ -153,8 +154,8 @@ def cmd_demos_export_minari(args: argparse.Namespace) -> int:
         env_id = ifo_bench.get_env_id(task, args.obs)
         try:
             dataset = export_minari(env_id, dataset_id=args.dataset_id,
-                                    datasets_path=Path(args.path) if args.path else None, n=args.episodes)
-        # no extra; the id exists already or a bad --episodes; no frozen references; demos missing or tampered
+                                    datasets_path=Path(args.path) if args.path else None, n=args.demos)
+        # no extra; the id exists already or a bad --demos; no frozen references; demos missing or tampered
         except (ImportError, ValueError, LookupError, DemoIntegrityError) as exc:
             console.print(f"[red]{escape(str(exc))}[/red]")
             failed += 1
@@ -496,6 +497,39 @@ def cmd_submit(args: argparse.Namespace) -> int:
     return 0
 
 
+class _OldSpelling(argparse.Action):
+    """An option's spelling from before the CLI had one grammar: still accepted for one release,
+    hidden from ``--help``, with a line on stderr saying what to write instead."""
+
+    def __init__(self, option_strings: list[str], dest: str, new: str, **kwargs):
+        super().__init__(option_strings, dest, **kwargs)
+        self.new = new
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        Console(stderr=True).print(f"[yellow]{option_string} is deprecated and goes in the next release; "
+                                   f"write {self.new}[/yellow]")
+        setattr(namespace, self.dest, values)
+
+
+def _option(parser: argparse.ArgumentParser, new: str, *old: str, required: bool = False, **kwargs) -> None:
+    """The option ``new``, and its ``old`` spellings (:class:`_OldSpelling`). A required one is
+    checked after parsing (:func:`_check_required`): argparse would not count an old spelling."""
+    action = parser.add_argument(new, **kwargs)
+    same: dict[str, Any] = {key: value for key, value in (("nargs", action.nargs), ("type", action.type))
+                            if value is not None}
+    for spelling in old:
+        parser.add_argument(spelling, action=_OldSpelling, new=new, dest=action.dest, metavar=action.metavar,
+                            help=argparse.SUPPRESS, **same)
+    if required:
+        parser.set_defaults(_required=[*(parser.get_default("_required") or []), (action.dest, new, parser)])
+
+
+def _check_required(args: argparse.Namespace) -> None:
+    for dest, flag, parser in getattr(args, "_required", []):
+        if getattr(args, dest) is None:
+            parser.error(f"the following arguments are required: {flag}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from ifo_bench.protocol import PROTOCOLS
 
@@ -513,31 +547,33 @@ def build_parser() -> argparse.ArgumentParser:
     demos = sub.add_parser("demos", help="check or rebuild the frozen demonstrations")
     demos_sub = demos.add_subparsers(dest="demos_command", required=True)
     verify = demos_sub.add_parser("verify", help="check every demo file against its manifest (sha256)")
-    verify.add_argument("--tasks", "--task", dest="task", nargs="+", type=task_name, metavar="TASK",
-                        help="tasks to check (default: all)")
+    _option(verify, "--tasks", "--task", dest="task", nargs="+", type=task_name, metavar="TASK",
+            help="tasks to check (default: all)")
     verify.set_defaults(func=cmd_demos_verify)
     regen = demos_sub.add_parser(
         "regenerate",
         help="re-roll the frozen expert with the recorded seeds and compare with the shipped demos",
     )
-    regen.add_argument("--tasks", "--task", dest="task", nargs="+", required=True, type=task_name, metavar="TASK",
-                       help="tasks whose demos to re-roll")
-    regen.add_argument("--episodes", type=int, help="how many of the recorded seeds (default: all 50)")
-    regen.add_argument("--output", "--out", dest="out", metavar="FOLDER",
-                       help="folder for the new files (default: a temporary folder)")
+    _option(regen, "--tasks", "--task", dest="task", nargs="+", required=True, type=task_name, metavar="TASK",
+            help="tasks whose demos to re-roll (required)")
+    _option(regen, "--demos", "--episodes", dest="demos", type=int, metavar="N",
+            help="the first N demos, by their recorded seeds (default: all 50)")
+    _option(regen, "--output", "--out", dest="out", metavar="FOLDER",
+            help="folder for the new files (default: a temporary folder)")
     regen.add_argument("--write", action="store_true", help="overwrite the shipped files instead of comparing")
     regen.set_defaults(func=cmd_demos_regenerate)
     export = demos_sub.add_parser(
         "export-minari", help="write a task's frozen demos as a Minari dataset (needs the minari extra)"
     )
-    export.add_argument("--tasks", "--task", dest="task", nargs="+", required=True, type=task_name, metavar="TASK",
-                        help="the tasks whose demos to export (one dataset each)")
+    _option(export, "--tasks", "--task", dest="task", nargs="+", required=True, type=task_name, metavar="TASK",
+            help="the tasks whose demos to export, one dataset each (required)")
     export.add_argument("--obs", choices=["state", "pixels"], default="state",
                         help="observations of the low-dim or the pixel variant (default: state)")
-    export.add_argument("--episodes", type=int, help="the first N demos (default: all 50)")
+    _option(export, "--demos", "--episodes", dest="demos", type=int, metavar="N",
+            help="the first N demos (default: all 50)")
     export.add_argument("--dataset-id", help="the Minari dataset id (default: ifo_bench/<task>[-pixels]/expert-v0)")
-    export.add_argument("--output", "--path", dest="path", metavar="FOLDER",
-                        help="Minari datasets folder (default: $MINARI_DATASETS_PATH or ~/.minari/datasets)")
+    _option(export, "--output", "--path", dest="path", metavar="FOLDER",
+            help="Minari datasets folder (default: $MINARI_DATASETS_PATH or ~/.minari/datasets)")
     export.set_defaults(func=cmd_demos_export_minari)
 
     refs = sub.add_parser("references", help="show or recompute the random and expert reference returns")
@@ -545,8 +581,8 @@ def build_parser() -> argparse.ArgumentParser:
     show = refs_sub.add_parser("show", help="print the frozen reference returns and the commands that made them")
     show.set_defaults(func=cmd_references, action="show")
     compute = refs_sub.add_parser("compute", help="re-measure reference returns and write them to the package data")
-    compute.add_argument("--tasks", "--task", dest="task", nargs="+", default=list(ifo_bench.TASKS), type=task_name,
-                         metavar="TASK", help="tasks to measure (default: all)")
+    _option(compute, "--tasks", "--task", dest="task", nargs="+", default=list(ifo_bench.TASKS), type=task_name,
+            metavar="TASK", help="tasks to measure (default: all)")
     compute.add_argument("--which", nargs="+", default=["random", "expert"], choices=["random", "expert"],
                          help="which references (default: both)")
     compute.set_defaults(func=cmd_references, action="compute")
@@ -558,8 +594,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("agent", help="an agent name (see ifo-bench agents), module:Class, or path/to/agent.py")
     evaluate.add_argument("--protocol", default="quick", choices=list(PROTOCOLS),
                           help="which protocol's runs (default: quick; see docs/protocol.md)")
-    evaluate.add_argument("--tasks", "--task", nargs="+", type=task_name, metavar="TASK",
-                          help="restrict to these tasks (any case, the full id, or a unique start: hopper, walker)")
+    _option(evaluate, "--tasks", "--task", nargs="+", type=task_name, metavar="TASK",
+            help="restrict to these tasks (any case, the full id, or a unique start: hopper, walker)")
     evaluate.add_argument("--obs", choices=["state", "pixels"],
                           help="with --tasks: which variant (default: pixels for the pixels protocol, else state)")
     evaluate.add_argument("--demos", nargs="+", type=int, help="restrict to these demo counts")
@@ -595,8 +631,8 @@ def build_parser() -> argparse.ArgumentParser:
     again.set_defaults(func=cmd_reproduce)
 
     board = sub.add_parser("leaderboard", help="print the leaderboard and write its tables and plots")
-    board.add_argument("--leaderboard", "--file", dest="leaderboard", metavar="CSV",
-                       help="the record (default: the checkout's leaderboard/leaderboard.csv)")
+    _option(board, "--leaderboard", "--file", dest="leaderboard", metavar="CSV",
+            help="the record (default: the checkout's leaderboard/leaderboard.csv)")
     board.add_argument("--plot-agents", nargs="+", metavar="AGENT",
                        help="agents the plots show besides the paper's four (default: all of a board of at most "
                             "12 agents, else the shipped reference agents)")
@@ -606,8 +642,8 @@ def build_parser() -> argparse.ArgumentParser:
     submit.add_argument("results", help="a results CSV written by ifo-bench evaluate")
     submit.add_argument("--finished-only", action="store_true",
                         help="leave out rows of runs still running or failed (a sweep in progress) instead of refusing")
-    submit.add_argument("--leaderboard", "--file", dest="leaderboard", metavar="CSV",
-                        help="the record (default: the checkout's leaderboard/leaderboard.csv)")
+    _option(submit, "--leaderboard", "--file", dest="leaderboard", metavar="CSV",
+            help="the record (default: the checkout's leaderboard/leaderboard.csv)")
     submit.add_argument("--archive-old", action="store_true",
                         help="a new version of an agent moves the record's rows of its other versions to "
                              "leaderboard/archive/ (without it such a submission is refused)")
@@ -621,6 +657,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _check_required(args)
     if args.command is None:
         parser.print_help()
         return 0

@@ -77,7 +77,7 @@ class Trajectory:
 def _restore_hint(task: str) -> str:
     return (
         f"restore it by reinstalling ifo-bench (pip install --force-reinstall ifo-bench, or git checkout "
-        f"ifo_bench/data/demos in a clone), or rebuild it with: ifo-bench demos regenerate --task {task} --write"
+        f"ifo_bench/data/demos in a clone), or rebuild it with: ifo-bench demos regenerate --tasks {task} --write"
     )
 
 
@@ -313,7 +313,7 @@ def write_demos(task: str, n_episodes: int = N_DEMOS, directory: Path | None = N
             "file": f"ifo_bench/data/experts/{expert_path(get_env_id(task)).name}",
             "sha256": expert_sha256(get_env_id(task)),
         },
-        "command": f"ifo-bench demos regenerate --task {task} --episodes {n_episodes} --write",
+        "command": f"ifo-bench demos regenerate --tasks {task} --demos {n_episodes} --write",
         "versions": _versions(),
         "made_on": cpu_kind(),
         "files": {name: sha256_of(_dir(directory) / name)},

@@ -84,7 +84,7 @@ def verify_expert(env_id: str) -> None:
             f"expert file {expert_path(env_id)} is corrupt or was modified: expected sha256 {expected} (from the "
             f"demo manifest), got {actual}; restore it with: git checkout -- ifo_bench/data/experts/{task}.pt "
             f"(or reinstall ifo-bench). If you exported a new expert on purpose, record its demos first: "
-            f"ifo-bench demos regenerate --task {task} --write"
+            f"ifo-bench demos regenerate --tasks {task} --write"
         )
 
 

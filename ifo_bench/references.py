@@ -115,7 +115,7 @@ def reference_returns(env_id: str) -> tuple[float, float]:
     if missing:
         raise LookupError(
             f"no frozen {' and '.join(missing)} reference return for {task} in {REFERENCES_PATH}; "
-            f"compute it with: ifo-bench references compute --task {task}"
+            f"compute it with: ifo-bench references compute --tasks {task}"
         )
     return refs["random"]["mean"], refs["expert"]["mean"]
 
@@ -158,7 +158,7 @@ def compute_references(tasks: Iterable[str], which: Iterable[str]) -> dict:
                 "episodes": len(returns),
                 "seeds": f"{seeds[0]}..{seeds[-1]}",
                 "policy": "uniform random actions in [-1, 1]" if kind == "random" else "frozen expert, deterministic",
-                "command": f"ifo-bench references compute --task {task} --which {kind}",
+                "command": f"ifo-bench references compute --tasks {task} --which {kind}",
                 "machine": f"{platform.machine()} {platform.system()}, python {platform.python_version()}",
                 "wall_s": round(time.time() - start, 1),
             }

@@ -81,8 +81,8 @@ def references_table() -> str:
         )
     lines.append("")
     lines.append(
-        "Random and expert: 100 episodes each, `ifo-bench references compute --task T --which random|expert`; "
-        "demos: `ifo-bench demos regenerate --task T --write` (50 episodes, seeds 10000-10049)."
+        "Random and expert: 100 episodes each, `ifo-bench references compute --tasks T --which random|expert`; "
+        "demos: `ifo-bench demos regenerate --tasks T --write` (50 episodes, seeds 10000-10049)."
     )
     return "\n".join(lines)
 

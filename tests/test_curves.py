@@ -109,7 +109,7 @@ def test_curves_go_from_a_sweep_to_the_leaderboard_and_its_efficiency_table(tmp_
     board = tmp_path / "board" / "leaderboard.csv"
     assert submit(results, board) == (1, 0)
     assert (board.parent / "curves" / curve_files[0].name).read_bytes() == curve_files[0].read_bytes()
-    assert main(["leaderboard", "--file", str(board)]) == 0
+    assert main(["leaderboard", "--leaderboard", str(board)]) == 0
     efficiency = pd.read_csv(board.parent / "efficiency.csv")
     row = efficiency.iloc[0]
     assert (row["agent"], row["task"], row["runs"], row["reached"]) == ("curve-agent", TASK, 1, 1)

@@ -107,7 +107,7 @@ def test_tampered_file_is_refused(demo_copy):
         load_demos("IfO/InvertedPendulumSwingup-v0", directory=demo_copy)
     message = str(info.value)
     assert str(path) in message and expected in message and "got" in message
-    assert "ifo-bench demos regenerate --task InvertedPendulumSwingup" in message
+    assert "ifo-bench demos regenerate --tasks InvertedPendulumSwingup" in message
 
 
 def test_truncated_file_is_refused(demo_copy):
@@ -138,10 +138,10 @@ def test_cli_verify(capsys, monkeypatch, demo_copy):
     from ifo_bench.cli import main
     from shipped import SHIPPED_TASKS
 
-    assert main(["demos", "verify", "--task", *SHIPPED_TASKS]) == 0
+    assert main(["demos", "verify", "--tasks", *SHIPPED_TASKS]) == 0
     (demo_copy / "InvertedPendulumSwingup.npz").write_bytes(b"garbage")
     monkeypatch.setattr(demo_module, "DEMO_DIR", demo_copy)
-    assert main(["demos", "verify", "--task", *SHIPPED_TASKS]) == 1
+    assert main(["demos", "verify", "--tasks", *SHIPPED_TASKS]) == 1
     assert "InvertedPendulumSwingup: demo file" in capsys.readouterr().out
 
 
@@ -245,7 +245,7 @@ def test_cli_regenerate_names_its_tier(tmp_path, capsys):
     from ifo_bench.cli import main
 
     assert (
-        main(["demos", "regenerate", "--task", "InvertedDoublePendulum", "--episodes", "1", "--out", str(tmp_path)])
+        main(["demos", "regenerate", "--tasks", "InvertedDoublePendulum", "--demos", "1", "--output", str(tmp_path)])
         == 0
     )
     out = " ".join(capsys.readouterr().out.split())

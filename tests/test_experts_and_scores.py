@@ -53,7 +53,7 @@ def test_a_tampered_expert_is_refused_naming_the_file_and_the_fix(monkeypatch, t
     with pytest.raises(experts.ExpertIntegrityError, match="Hopper.pt is corrupt or was modified.*git checkout"):
         ifo_bench.load_expert("IfO/Hopper-v0")
     assert ifo_bench.load_expert("IfO/Hopper-v0", verify=False) is not None  # what export and regenerate use
-    assert main(["demos", "verify", "--task", "Hopper"]) == 1
+    assert main(["demos", "verify", "--tasks", "Hopper"]) == 1
     assert "FAILED" in capsys.readouterr().out
 
 
@@ -102,7 +102,7 @@ def test_missing_reference_says_how_to_compute_it(monkeypatch, tmp_path):
     path = tmp_path / "references.json"
     monkeypatch.setattr(references, "REFERENCES_PATH", path)
     references.write_references({"Hopper": {"random": {"mean": 1.0, "std": 0.0}}})
-    with pytest.raises(LookupError, match="ifo-bench references compute --task Hopper"):
+    with pytest.raises(LookupError, match="ifo-bench references compute --tasks Hopper"):
         ifo_bench.normalized_score("IfO/Hopper-v0", [1.0])
 
 
@@ -154,7 +154,7 @@ def test_the_cli_refuses_in_one_line_and_demos_verify_reports_it(reference_copy,
     from ifo_bench.cli import main
 
     reference_copy.write_text("{}")
-    assert main(["demos", "verify", "--task", "Hopper"]) == 1
+    assert main(["demos", "verify", "--tasks", "Hopper"]) == 1
     assert "references: the frozen references" in capsys.readouterr().out
     assert main(["references", "show"]) == 2
     out = capsys.readouterr().out

@@ -122,7 +122,7 @@ def test_a_truncated_or_corrupt_record_is_refused_with_how_to_restore_it(tmp_pat
     board.write_text(text[: len(text) - 40])  # a write cut short: half a line
     with pytest.raises(ResultsError, match="record is corrupt.*git checkout"):
         read_record(board)
-    assert main(["leaderboard", "--file", str(board)]) == 2
+    assert main(["leaderboard", "--leaderboard", str(board)]) == 2
     assert "git checkout" in capsys.readouterr().out
     frame = _raw(good_results)
     frame.loc[0, "normalized_score"] = "n/a"

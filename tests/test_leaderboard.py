@@ -164,7 +164,7 @@ def test_duplicates_and_malformed_files_are_refused(tmp_path, results_file, caps
 def test_leaderboard_outputs(tmp_path, results_file):
     board = tmp_path / "leaderboard.csv"
     submit(results_file, board)
-    assert main(["leaderboard", "--file", str(board)]) == 0
+    assert main(["leaderboard", "--leaderboard", str(board)]) == 0
     for name in ("leaderboard.md", "aggregate.csv", "per_task.csv", "scores_state.png", "iqm.png"):
         assert (tmp_path / name).stat().st_size > 0
     agg = pd.read_csv(tmp_path / "aggregate.csv")

@@ -73,7 +73,7 @@ def test_tampered_demos_write_nothing(tmp_path):
 
 
 def test_cli(tmp_path, capsys):
-    args = ["demos", "export-minari", "--task", "InvertedPendulumSwingup", "--episodes", "2", "--output", str(tmp_path)]
+    args = ["demos", "export-minari", "--tasks", "InvertedPendulumSwingup", "--demos", "2", "--output", str(tmp_path)]
     assert main(args) == 0
     assert "minari.load_dataset('ifo_bench/InvertedPendulumSwingup/expert-v0')" in capsys.readouterr().out.replace(
         "\n", ""
@@ -89,7 +89,7 @@ def test_cli_exports_several_tasks_one_dataset_each(tmp_path, capsys):
         "--tasks",
         "InvertedPendulumSwingup",
         "invertedd",
-        "--episodes",
+        "--demos",
         "1",
         "--output",
         str(tmp_path),
@@ -108,6 +108,6 @@ def test_cli_reports_tampered_demos_without_a_traceback(tmp_path, capsys, monkey
     shutil.copytree(demo_module.DEMO_DIR, demo_dir)
     (demo_dir / "InvertedPendulumSwingup.npz").write_bytes(b"not the shipped file")
     monkeypatch.setattr(demo_module, "DEMO_DIR", demo_dir)
-    assert main(["demos", "export-minari", "--task", "InvertedPendulumSwingup", "--path", str(tmp_path / "m")]) == 1
+    assert main(["demos", "export-minari", "--tasks", "InvertedPendulumSwingup", "--output", str(tmp_path / "m")]) == 1
     out = capsys.readouterr().out.replace("\n", "")
-    assert "corrupt or was modified" in out and "ifo-bench demos regenerate --task InvertedPendulumSwingup" in out
+    assert "corrupt or was modified" in out and "ifo-bench demos regenerate --tasks InvertedPendulumSwingup" in out
