@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ifo_bench.references import normalized_score
 from ifo_bench.results import read_results, return_bounds, write_results
+from ifo_bench.scoring import normalized_score
 
 RECORD = Path(__file__).resolve().parent.parent / "leaderboard" / "leaderboard.csv"
 

@@ -1,6 +1,7 @@
 """ifo-bench: the benchmark for imitation from observation (GAIfO, Torabi et al., 2019)."""
 
-from ifo_bench.envs import ENV_IDS, TASKS, env_id, get_env_id, make, register_envs
+from ifo_bench.envs import ENV_IDS, TASKS, get_env_id, make, register_envs
+from ifo_bench.envs import env_id as env_id  # deprecated, not in __all__: goes in the next release
 
 __version__ = "0.1.0"
 
@@ -8,7 +9,8 @@ register_envs()
 
 from ifo_bench.agent import Agent, TrainContext  # noqa: E402
 from ifo_bench.demos import DemoIntegrityError, Trajectory, load_demos  # noqa: E402
-from ifo_bench.references import normalized_score, reference_returns  # noqa: E402
+from ifo_bench.references import reference_returns  # noqa: E402
+from ifo_bench.scoring import normalized_score  # noqa: E402
 
 
 def __getattr__(name: str):
@@ -28,7 +30,6 @@ __all__ = [
     "TrainContext",
     "Trajectory",
     "__version__",
-    "env_id",
     "get_env_id",
     "load_demos",
     "load_expert",

@@ -121,7 +121,8 @@ def cmd_demos_regenerate(args: argparse.Namespace) -> int:
     import tempfile
     from pathlib import Path
 
-    from ifo_bench.demos import N_DEMOS, regenerate, write_demos
+    from ifo_bench.demo_recording import regenerate, write_demos
+    from ifo_bench.demos import N_DEMOS
 
     status = 0
     for task in args.task:

@@ -18,8 +18,8 @@ import numpy as np
 import pandas as pd
 
 from ifo_bench.fileio import atomic_write_bytes
-from ifo_bench.references import normalized_score
 from ifo_bench.results import read_results
+from ifo_bench.scoring import normalized_score
 
 
 def curves_dir(results_path: Path) -> Path:

@@ -35,10 +35,10 @@ from ifo_bench.fileio import atomic_write_bytes
 from ifo_bench.harness.core import BudgetExceeded, Harness, stripped
 from ifo_bench.harness.server import AgentFailed, AgentInfo, AgentProcess, describe_agent, reads_experts
 from ifo_bench.protocol import get_protocol
-from ifo_bench.references import normalized_score
 from ifo_bench.results import KEY, append_row, claim_is_live, claim_run, read_results
 from ifo_bench.rollout import policy_returns
 from ifo_bench.run_digest import DIGEST_COLUMN, run_digest
+from ifo_bench.scoring import normalized_score
 from ifo_bench.snapshot import (
     RunIdentity,
     RunSnapshots,
@@ -283,7 +283,7 @@ def sweep(
     Args:
         agent_spec: as for :func:`~ifo_bench.agent.resolve_agent`.
         protocol_name: a key of :data:`~ifo_bench.protocol.PROTOCOLS`.
-        runs: the runs, e.g. from :meth:`Protocol.runs <ifo_bench.protocol.Protocol.runs>`.
+        runs: the runs, e.g. from :meth:`EvaluationProtocol.runs <ifo_bench.protocol.EvaluationProtocol.runs>`.
         output: the results CSV; rows are added to it (atomically, one per finished run).
         workers: local processes running at once.
         backend: ``"local"`` or ``"ray"``.
@@ -302,7 +302,7 @@ def sweep(
         Every row of ``output`` after the sweep (earlier runs included).
 
     ``backend="local"``: each run in a process of its own, ``workers`` at a time, stopped
-    after ``time_limit_s`` (default: the protocol's :meth:`~ifo_bench.protocol.Protocol.time_limit_s`);
+    after ``time_limit_s`` (default: the protocol's :meth:`~ifo_bench.protocol.EvaluationProtocol.time_limit_s`);
     a run that crashes its process (``os._exit``, a segfault, the OOM killer), hangs or
     overruns becomes a ``failed`` row saying so, and the sweep goes on.
     ``backend="ray"`` sends each run to a Ray cluster (``address``, default: a local one),

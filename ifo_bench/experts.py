@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from ifo_bench.demos import read_manifest
 from ifo_bench.envs.registration import task_of
 
 _ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh}
@@ -74,8 +75,6 @@ class ExpertIntegrityError(RuntimeError):
 def verify_expert(env_id: str) -> None:
     """Check the expert file against the sha256 that the task's demo manifest records
     (the demos and the expert references came from exactly that file)."""
-    from ifo_bench.demos import read_manifest
-
     task = task_of(env_id)
     expected = read_manifest(task)["expert"]["sha256"]
     actual = expert_sha256(env_id)

@@ -41,7 +41,7 @@ STEP_BUDGETS = {
 
 
 @dataclass(frozen=True)
-class Protocol:
+class EvaluationProtocol:
     name: str
     env_ids: tuple[str, ...]
     demo_counts: tuple[int, ...]
@@ -89,10 +89,10 @@ LOW_DIM = tuple(get_env_id(t) for t in TASKS)
 PIXELS = tuple(get_env_id(t, "pixels") for t in TASKS)
 #: Seeds for choosing hyperparameters; no leaderboard protocol uses them.
 TUNING_SEEDS = (100, 101, 102, 103, 104)
-QUICK = Protocol("quick", env_ids=LOW_DIM, demo_counts=(10,), seeds=(0, 1, 2))
+QUICK = EvaluationProtocol("quick", env_ids=LOW_DIM, demo_counts=(10,), seeds=(0, 1, 2))
 PROTOCOLS = {
     "quick": QUICK,
-    "full": Protocol(
+    "full": EvaluationProtocol(
         "full",
         env_ids=LOW_DIM + PIXELS,
         demo_counts=(1, 5, 10, 25),
@@ -107,7 +107,7 @@ PROTOCOLS = {
 }
 
 
-def get_protocol(name: str) -> Protocol:
+def get_protocol(name: str) -> EvaluationProtocol:
     """The protocol of that name; an unknown one is a ``ValueError`` listing them."""
     if name not in PROTOCOLS:
         raise ValueError(f"unknown protocol {name!r}; the protocols are: {', '.join(PROTOCOLS)}")

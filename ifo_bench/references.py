@@ -1,4 +1,5 @@
-"""Reference returns (random policy and frozen expert) and the normalized score.
+"""Reference returns (random policy and frozen expert), the anchors of the normalized score
+(:mod:`ifo_bench.scoring`).
 
 The numbers are frozen in ``ifo_bench/data/references.json``, each with the command that
 computed it, and checksummed in ``references.json.sha256`` beside it (``sha256sum -c``'s
@@ -17,7 +18,6 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-from numpy.typing import ArrayLike
 
 from ifo_bench.envs.registration import TASKS, get_env_id, task_of
 from ifo_bench.fileio import atomic_write_bytes, atomic_write_json, sha256_of
@@ -118,30 +118,6 @@ def reference_returns(env_id: str) -> tuple[float, float]:
             f"compute it with: ifo-bench references compute --tasks {task}"
         )
     return refs["random"]["mean"], refs["expert"]["mean"]
-
-
-def normalized_score(env_id: str, returns: float | ArrayLike) -> float | np.ndarray:
-    """``(R - R_random) / (R_expert - R_random)``: random = 0, expert = 1, not clipped.
-
-    Args:
-        env_id: an ifo-bench id (pixel ids score against their task's references).
-        returns: one episode return, or an array of them.
-
-    Returns:
-        A float for one return, else an array of the same shape.
-
-    Raises:
-        ValueError: an unknown id, no returns, or a non-finite return.
-        LookupError: no reference recorded for the task.
-    """
-    values = np.asarray(returns, dtype=np.float64)
-    if values.size == 0:
-        raise ValueError(f"normalized_score({env_id!r}, ...) got no returns; pass at least one")
-    if not np.isfinite(values).all():
-        raise ValueError(f"normalized_score({env_id!r}, ...) got a non-finite return: {values.tolist()}")
-    random, expert = reference_returns(env_id)
-    scores = (values - random) / (expert - random)
-    return float(scores) if scores.ndim == 0 else scores
 
 
 def compute_references(tasks: Iterable[str], which: Iterable[str]) -> dict:

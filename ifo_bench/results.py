@@ -254,7 +254,7 @@ def validate(frame: pd.DataFrame, source: str, *, diagnostics: bool = False) -> 
     diagnostic protocol's, or a reference line's that learns from the task's reward)."""
     from ifo_bench.agent import check_agent_name
     from ifo_bench.protocol import PROTOCOLS
-    from ifo_bench.references import normalized_score
+    from ifo_bench.scoring import normalized_score
 
     runs = {name: set(protocol.runs()) for name, protocol in PROTOCOLS.items()}
     for i, row in zip(frame.index, frame.to_dict("records"), strict=True):  # i: the row's place in its file

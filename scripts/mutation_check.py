@@ -46,6 +46,7 @@ RELEVANT_TESTS = {
     "ifo_bench/envs/": ["tests/test_envs.py", "tests/test_differential.py", "tests/test_hostile.py"],
     "ifo_bench/demos.py": ["tests/test_demos.py"],
     "ifo_bench/references.py": ["tests/test_experts_and_scores.py", "tests/test_leaderboard.py"],
+    "ifo_bench/scoring.py": ["tests/test_experts_and_scores.py", "tests/test_leaderboard.py"],
     "ifo_bench/aggregate.py": ["tests/test_leaderboard.py"],
     "ifo_bench/evaluate.py": ["tests/test_evaluate.py", "tests/test_hostile.py"],
     "agents/": ["tests/test_agents.py"],
@@ -104,7 +105,7 @@ MUTANTS = [
     ),
     Mutant("ifo_bench/demos.py", "        if e >= n:", "        if e >= n - 1:", "demos: one demo too few"),
     Mutant(
-        "ifo_bench/references.py",
+        "ifo_bench/scoring.py",
         "scores = (values - random) / (expert - random)",
         "scores = (values - random) / (expert - random + 1.0)",
         "score: wrong denominator",

@@ -15,8 +15,9 @@ from ifo_bench.curves import curves_dir, late_means, read_curves, time_to_thresh
 from ifo_bench.envs.registration import task_of
 from ifo_bench.evaluate import sweep
 from ifo_bench.leaderboard import submit
-from ifo_bench.references import load_references, normalized_score
+from ifo_bench.references import load_references
 from ifo_bench.results import read_results, write_results
+from ifo_bench.scoring import normalized_score
 from shipped import CHEAP_ENV_ID, sealed
 
 TASK = task_of(CHEAP_ENV_ID)

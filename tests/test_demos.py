@@ -8,7 +8,8 @@ import pytest
 import ifo_bench
 from ifo_bench import demos as demo_module
 from ifo_bench.demo_check import expert_action_gap
-from ifo_bench.demos import N_DEMOS, DemoIntegrityError, load_demos, read_manifest, regenerate, verify_task
+from ifo_bench.demo_recording import regenerate
+from ifo_bench.demos import N_DEMOS, DemoIntegrityError, load_demos, read_manifest, verify_task
 from ifo_bench.experts import expert_sha256
 
 
@@ -172,7 +173,7 @@ def _perturbed_expert(monkeypatch, task: str, scale: float) -> None:
     ``1 + scale * N(0, 1)`` (a slightly different expert)."""
     import torch
 
-    from ifo_bench import experts
+    from ifo_bench import demo_recording, experts
 
     load = experts.load_expert
 
@@ -184,7 +185,8 @@ def _perturbed_expert(monkeypatch, task: str, scale: float) -> None:
                 weight.mul_(1 + scale * torch.randn(weight.shape, generator=generator))
         return policy
 
-    monkeypatch.setattr(experts, "load_expert", load_perturbed)
+    for module in (experts, demo_recording):  # where the recording and the checks look it up
+        monkeypatch.setattr(module, "load_expert", load_perturbed)
 
 
 def test_demos_of_a_slightly_perturbed_expert_are_refused(tmp_path, monkeypatch, shipped_task):

@@ -8,7 +8,7 @@ several episodes starting with the first episode of a fresh env.
 import numpy as np
 import pytest
 
-from reference import rollout_pair
+from oracle import rollout_pair
 
 pytest.importorskip("pybullet_envs_gymnasium")
 

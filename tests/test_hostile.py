@@ -31,8 +31,8 @@ from ifo_bench.cli import main
 from ifo_bench.curves import read_curves, write_curve
 from ifo_bench.harness import sandbox
 from ifo_bench.leaderboard import read_record, submit
-from ifo_bench.references import normalized_score
 from ifo_bench.results import ResultsError, read_results, write_results
+from ifo_bench.scoring import normalized_score
 from shipped import CHEAP_ENV_ID
 
 CHEAP_TASK = CHEAP_ENV_ID.split("/")[1].removesuffix("-v0")

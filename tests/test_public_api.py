@@ -19,9 +19,20 @@ def test_get_env_id_names_both_variants():
     assert ifo_bench.get_env_id("Hopper", "pixels") == "IfO/Hopper-pixels-v0"
 
 
-def test_the_old_env_id_helper_still_works_and_warns():
-    with pytest.warns(DeprecationWarning, match="get_env_id"):
+def test_the_old_env_id_helper_still_works_and_warns_but_is_not_exported():
+    with pytest.warns(DeprecationWarning, match="goes in the next release; use ifo_bench.get_env_id"):
         assert ifo_bench.env_id("Walker2D", "pixels") == "IfO/Walker2D-pixels-v0"
+    assert "env_id" not in ifo_bench.__all__
+
+
+def test_names_say_what_they_hold():
+    """The normalized score has a home of its own, and the protocol class does not shadow typing.Protocol."""
+    import ifo_bench.protocol
+    import ifo_bench.scoring
+
+    assert ifo_bench.normalized_score is ifo_bench.scoring.normalized_score
+    assert not hasattr(ifo_bench.protocol, "Protocol")
+    assert type(ifo_bench.protocol.get_protocol("quick")).__name__ == "EvaluationProtocol"
 
 
 def test_the_package_itself_uses_no_deprecated_name():

@@ -294,8 +294,8 @@ def test_rows_as_evaluate_wrote_them_are_accepted_after_the_file_is_rewritten(sw
 @pytest.mark.parametrize("column, value", [("mean_return", None), ("uses_expert_actions", True), ("seed", 2),
                                            ("git_commit", "0" * 40), ("run_digest", "")])
 def test_a_row_changed_after_evaluate_wrote_it_is_refused(swept, short_budget, tmp_path, column, value):
-    from ifo_bench.references import normalized_score
     from ifo_bench.results import ResultsError
+    from ifo_bench.scoring import normalized_score
 
     results = _copy_of(swept, tmp_path)
     frame = read_results(results)

@@ -48,9 +48,10 @@ def get_env_id(task: str, obs_type: str = "state") -> str:
 
 
 def env_id(task: str, obs_type: str = "state") -> str:
-    """Deprecated alias of :func:`get_env_id` (renamed in 0.2 so that parameters can be
-    called ``env_id``); removed in 0.3."""
-    warnings.warn("ifo_bench.env_id() is deprecated; use ifo_bench.get_env_id()", DeprecationWarning, stacklevel=2)
+    """Deprecated alias of :func:`get_env_id` (renamed before 0.1.0 so that parameters can be
+    called ``env_id``); removed in the next release. Not in ``__all__``."""
+    warnings.warn("ifo_bench.env_id() is deprecated and goes in the next release; use ifo_bench.get_env_id()",
+                  DeprecationWarning, stacklevel=2)
     return get_env_id(task, obs_type)
 
 

@@ -6,20 +6,14 @@ import gymnasium as gym
 import numpy as np
 
 import ifo_bench
-
-#: Our task -> the id of the same task in pybullet-envs-gymnasium 0.6.0.
-REFERENCE_IDS = {
-    "InvertedPendulumSwingup": "InvertedPendulumSwingupBulletEnv-v0",
-    "InvertedDoublePendulum": "InvertedDoublePendulumBulletEnv-v0",
-    "Hopper": "HopperBulletEnv-v0",
-    "Walker2D": "Walker2DBulletEnv-v0",
-}
+from ifo_bench.envs.registration import ORIGINAL_ENV_IDS
 
 
 def make_reference(task: str) -> gym.Env:
-    import pybullet_envs_gymnasium  # noqa: F401  (registers the reference ids)
+    """The original PyBullet env of ``task`` (pybullet-envs-gymnasium 0.6.0)."""
+    import pybullet_envs_gymnasium  # noqa: F401  (registers the original ids)
 
-    return gym.make(REFERENCE_IDS[task])
+    return gym.make(ORIGINAL_ENV_IDS[task])
 
 
 def rollout_pair(task: str, seed: int, episodes: int, action_scale: float, max_steps: int = 1000):
