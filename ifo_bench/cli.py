@@ -390,13 +390,14 @@ def _record_refusal(output) -> str | None:
     a folder is not a results file."""
     from pathlib import Path
 
-    from ifo_bench.leaderboard import LEADERBOARD_DIR, find_leaderboard
+    from ifo_bench.leaderboard import find_leaderboard
 
     real = Path(os.path.realpath(output))
     if real.is_dir():
         return f"--output {output} is a folder; give a results CSV, e.g. {Path(output) / 'my-agent-quick.csv'}"
     board = find_leaderboard()  # the checkout's, also from a folder below it
-    folders = {Path(os.path.realpath(LEADERBOARD_DIR))} | ({Path(os.path.realpath(board.parent))} if board else set())
+    # the checkout's leaderboard folder, and a leaderboard/ in the working directory (a checkout being set up)
+    folders = {Path(os.path.realpath("leaderboard"))} | ({Path(os.path.realpath(board.parent))} if board else set())
     inside = any(folder in real.parents for folder in folders)
     if inside or real.name in ("leaderboard.csv", "diagnostics.csv"):
         return (f"--output {output} is {'in the leaderboard folder' if inside else 'a leaderboard record'}: evaluate "

@@ -18,8 +18,9 @@ from ifo_bench.protocol import PROTOCOLS
 from ifo_bench.results import KEY, ResultsError, exclusive, read_results, validate, write_results
 from ifo_bench.run_digest import digest_problem
 
-LEADERBOARD_DIR = Path("leaderboard")
-LEADERBOARD_CSV = LEADERBOARD_DIR / "leaderboard.csv"
+#: Where the record lies in an ifo-bench checkout, relative to its root (:func:`find_leaderboard`);
+#: the functions below take the record's path itself, never one relative to the working directory.
+RECORD_IN_CHECKOUT = Path("leaderboard") / "leaderboard.csv"
 EFFICIENCY_THRESHOLD = 0.9  # the issue's "0.9 of expert"
 MAX_SUBMISSION_BYTES = 32 * 2**20  # about 80,000 rows: larger files are split, not merged at once
 #: The methods of the paper's Figure 3, in its order (random and expert are its 0 and 1 lines).
@@ -48,13 +49,13 @@ def find_leaderboard(start: Path | None = None) -> Path | None:
     here = Path.cwd() if start is None else Path(start)
     installed = Path(__file__).resolve().parent.parent
     for folder in [here.resolve(), *here.resolve().parents, installed]:
-        candidate = folder / LEADERBOARD_CSV
+        candidate = folder / RECORD_IN_CHECKOUT
         if candidate.is_file() and (folder / "pyproject.toml").is_file():
             return candidate
     return None
 
 
-def read_record(leaderboard: Path = LEADERBOARD_CSV) -> pd.DataFrame:
+def read_record(leaderboard: Path) -> pd.DataFrame:
     """The leaderboard record, read strictly: a corrupt record (a truncated line, a
     non-numeric score) is refused with how to restore it, never silently used."""
     try:
@@ -317,7 +318,7 @@ def plot_learning_curves(curves: pd.DataFrame, path: Path) -> Path:
     return _save_panels(fig, axes, "normalized score of training episodes", path)
 
 
-def write_outputs(frame: pd.DataFrame, directory: Path = LEADERBOARD_DIR,
+def write_outputs(frame: pd.DataFrame, directory: Path,
                   plot_agents: list[str] | None = None) -> list[Path]:
     """The aggregate tables (CSV and Markdown), the plots and the web page ``index.html``,
     next to the record; with the runs' learning curves (``curves/``), the sample-efficiency
@@ -373,7 +374,7 @@ def archive_rows(leaderboard: Path, board: pd.DataFrame, retire: np.ndarray) -> 
     return staying
 
 
-def submit(results: Path, leaderboard: Path = LEADERBOARD_CSV, *, finished_only: bool = False,
+def submit(results: Path, leaderboard: Path, *, finished_only: bool = False,
            diagnostics: bool = False, archive_old: bool = False,
            on_archive: Callable[[str], None] | None = None) -> tuple[int, int]:
     """Validate a results file and merge its rows into the leaderboard (or, with

@@ -83,11 +83,8 @@ def test_a_symlinked_results_file_is_followed_by_evaluate(tmp_path):
 @pytest.mark.parametrize("output", ["leaderboard/leaderboard.csv", "leaderboard/anything.csv",
                                     "elsewhere/diagnostics.csv"])
 def test_evaluate_refuses_to_write_into_the_record(tmp_path, monkeypatch, capsys, output):
-    from ifo_bench import leaderboard
-
     monkeypatch.chdir(tmp_path)
     (tmp_path / "leaderboard").mkdir()
-    monkeypatch.setattr(leaderboard, "LEADERBOARD_DIR", tmp_path / "leaderboard")
     assert main(["evaluate", "random", "--tasks", "InvertedDoublePendulum", "--seeds", "0", "--output", output]) == 2
     message = " ".join(capsys.readouterr().out.split())
     assert "rows reach the board only through ifo-bench submit" in message
