@@ -33,7 +33,7 @@ from ifo_bench.demos import load_demos
 
 def fresh_run(name: str, env_id: str, steps: int, n_demos: int) -> tuple[Agent, TrainContext]:
     """A new agent ``name`` and a context of ``steps`` env steps on ``env_id``'s first demos."""
-    context = TrainContext(env_id=env_id, demos=load_demos(env_id, n=n_demos), seed=0,
+    context = TrainContext(env_id=env_id, demos=load_demos(env_id, n_demos=n_demos), seed=0,
                            budget=steps, logger=logging.getLogger("benchmark"), expert_actions=True)
     return resolve_agent(name), context
 

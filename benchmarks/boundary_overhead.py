@@ -35,7 +35,7 @@ def in_process(agent_spec: str, env_id: str, steps: int, seed: int) -> float:
 
     start = time.perf_counter()
     agent = resolve_agent(agent_spec)
-    context = TrainContext(env_id=env_id, demos=load_demos(env_id, n=10), seed=seed, budget=steps,
+    context = TrainContext(env_id=env_id, demos=load_demos(env_id, n_demos=10), seed=seed, budget=steps,
                            logger=logging.getLogger("bench"))
     agent.train(context)
     return time.perf_counter() - start
@@ -52,7 +52,7 @@ def across(agent_spec: str, env_id: str, steps: int, seed: int) -> float:
         info = process.describe()
         process.start_training({"env_id": env_id, "task": task_of(env_id), "obs_type": obs_type_of(env_id),
                                 "budget": steps, "expert_actions": info.uses_expert_actions, "logger": "bench",
-                                "demos": [stripped(d, False) for d in load_demos(env_id, n=10)]})
+                                "demos": [stripped(d, False) for d in load_demos(env_id, n_demos=10)]})
         process.serve_training(harness)
         return time.perf_counter() - start
     finally:

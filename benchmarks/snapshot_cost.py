@@ -36,7 +36,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         identity = run_identity(agent, "quick" if args.obs == "state" else "pixels", env_id, 10, 100, "benchmark")
         snapshots = RunSnapshots(Path(folder) / "run.snapshot", identity, every_s=0.0)
-        context = TrainContext(env_id=env_id, demos=load_demos(env_id, n=10),
+        context = TrainContext(env_id=env_id, demos=load_demos(env_id, n_demos=10),
                                seed=100, budget=args.steps, logger=logging.getLogger("benchmark"), snapshots=snapshots)
         start = time.perf_counter()
         agent.train(context)

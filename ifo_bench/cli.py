@@ -155,7 +155,7 @@ def cmd_demos_export_minari(args: argparse.Namespace) -> int:
         env_id = ifo_bench.get_env_id(task, args.obs)
         try:
             dataset = export_minari(env_id, dataset_id=args.dataset_id,
-                                    datasets_path=Path(args.path) if args.path else None, n=args.demos)
+                                    datasets_path=Path(args.path) if args.path else None, n_demos=args.demos)
         # no extra; the id exists already or a bad --demos; no frozen references; demos missing or tampered
         except (ImportError, ValueError, LookupError, DemoIntegrityError) as exc:
             console.print(f"[red]{escape(str(exc))}[/red]")

@@ -21,11 +21,11 @@ from ifo_bench.fileio import atomic_write_bytes, atomic_write_json, deterministi
 from ifo_bench.rollout import run_episode
 
 
-def record_demos(task: str, n_episodes: int = N_DEMOS) -> tuple[dict[str, np.ndarray], list]:
+def record_demos(task: str, n_demos: int = N_DEMOS) -> tuple[dict[str, np.ndarray], list]:
     """Roll out the frozen expert for the recorded seeds; returns the arrays and episodes."""
     env = gym.make(get_env_id(task))
     expert = load_expert(get_env_id(task), verify=False)  # the demos' manifest is what records its hash
-    episodes = [run_episode(env, expert, DEMO_SEED_BASE + i, record=True) for i in range(n_episodes)]
+    episodes = [run_episode(env, expert, DEMO_SEED_BASE + i, record=True) for i in range(n_demos)]
     env.close()
     arrays = {
         "episode_lengths": np.array([ep.length for ep in episodes], dtype=np.int64),
@@ -46,9 +46,9 @@ def _versions() -> dict[str, str]:
     return {"python": platform.python_version(), "platform": f"{platform.system()} {platform.machine()}", **packages}
 
 
-def write_demos(task: str, n_episodes: int = N_DEMOS, directory: Path | None = None) -> dict:
+def write_demos(task: str, n_demos: int = N_DEMOS, directory: Path | None = None) -> dict:
     """Record and write a task's demo file and manifest (npz first, then the manifest)."""
-    arrays, episodes = record_demos(task, n_episodes)
+    arrays, episodes = record_demos(task, n_demos)
     name = f"{task}.npz"
     data = deterministic_npz_bytes(arrays)
     atomic_write_bytes(_dir(directory) / name, data)
@@ -56,7 +56,7 @@ def write_demos(task: str, n_episodes: int = N_DEMOS, directory: Path | None = N
         "format_version": FORMAT_VERSION,
         "task": task,
         "env_id": get_env_id(task),
-        "episodes": n_episodes,
+        "episodes": n_demos,
         "seeds": [ep.seed for ep in episodes],
         "lengths": [ep.length for ep in episodes],
         "returns": [ep.episode_return for ep in episodes],
@@ -64,7 +64,7 @@ def write_demos(task: str, n_episodes: int = N_DEMOS, directory: Path | None = N
             "file": f"ifo_bench/data/experts/{expert_path(get_env_id(task)).name}",
             "sha256": expert_sha256(get_env_id(task)),
         },
-        "command": f"ifo-bench demos regenerate --tasks {task} --demos {n_episodes} --write",
+        "command": f"ifo-bench demos regenerate --tasks {task} --demos {n_demos} --write",
         "versions": _versions(),
         "made_on": cpu_kind(),
         "files": {name: sha256_of(_dir(directory) / name)},
@@ -73,7 +73,7 @@ def write_demos(task: str, n_episodes: int = N_DEMOS, directory: Path | None = N
     return manifest
 
 
-def regenerate(task: str, n_episodes: int, directory: Path, reference_dir: Path | None = None) -> Comparison:
+def regenerate(task: str, n_demos: int, directory: Path, reference_dir: Path | None = None) -> Comparison:
     """Re-roll the frozen expert into ``directory`` and compare with the shipped demos (or
     those in ``reference_dir``).
 
@@ -82,5 +82,5 @@ def regenerate(task: str, n_episodes: int, directory: Path, reference_dir: Path 
     first episodes); within the cross-CPU tolerances of :mod:`ifo_bench.demo_check` elsewhere.
     The returned :class:`~ifo_bench.demo_check.Comparison` says which, and why.
     """
-    write_demos(task, n_episodes, directory)
+    write_demos(task, n_demos, directory)
     return compare_demos(task, directory, reference_dir)

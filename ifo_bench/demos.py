@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import platform
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib import resources
@@ -187,45 +188,52 @@ def stack_frames(frames: np.ndarray, k: int) -> np.ndarray:
     return np.stack([padded[i : i + len(frames)] for i in range(k)], axis=1)
 
 
-def load_demos(
-    env_id: str, n: int | None = None, *, with_actions: bool = False, directory: Path | None = None
-) -> list[Trajectory]:
-    """The first ``n`` frozen expert demonstrations of a task, state-only.
+def load_demos(env_id: str, n_demos: int | None = None, *, with_actions: bool = False,
+               directory: Path | None = None, n: int | None = None) -> list[Trajectory]:
+    """The first ``n_demos`` frozen expert demonstrations of a task, state-only.
 
     A pixel id gives the same episodes with observations re-rendered from the stored
     simulator states as frame stacks, identical to what the pixel env shows.
 
     Args:
         env_id: an ifo-bench id, e.g. ``"IfO/Hopper-v0"`` or ``"IfO/Hopper-pixels-v0"``.
-        n: how many demonstrations, from the first (default: all 50).
+        n_demos: how many demonstrations, from the first (default: all 50).
         with_actions: also return the expert's actions; only agents that the paper gives
             actions (GAIL) may ask for them.
         directory: a folder of demo files to read instead of the shipped ones.
+        n: the old name of ``n_demos``, deprecated (it goes in the next release).
 
     Returns:
-        ``n`` trajectories; each has ``observations`` of shape ``(T+1, obs_dim)`` (pixels:
+        ``n_demos`` trajectories; each has ``observations`` of shape ``(T+1, obs_dim)`` (pixels:
         ``(T+1, 4, 64, 64)`` ``uint8``), ``rewards`` ``(T,)`` and, with actions,
         ``actions`` ``(T, action_dim)``.
 
     Raises:
-        ValueError: an id that is not ifo-bench's, or ``n`` outside 1..50.
+        ValueError: an id that is not ifo-bench's, or ``n_demos`` outside 1..50.
+        TypeError: both ``n_demos`` and ``n``.
         DemoIntegrityError: a demo file that is missing, corrupt or does not match its
             manifest; the message says how to restore it.
     """
+    if n is not None:
+        if n_demos is not None:
+            raise TypeError("load_demos() takes n_demos; n is its old name: give one")
+        warnings.warn("load_demos(n=) is deprecated and goes in the next release; use n_demos=", DeprecationWarning,
+                      stacklevel=2)
+        n_demos = n
     task = task_of(env_id)
     manifest = read_manifest(task, directory)
     arrays = verify_task(task, directory)
     available = len(arrays["episode_lengths"])
-    if n is None:
-        n = available
-    if not 1 <= n <= available:
-        raise ValueError(f"{env_id} has {available} demonstrations; asked for n={n}")
+    if n_demos is None:
+        n_demos = available
+    if not 1 <= n_demos <= available:
+        raise ValueError(f"{env_id} has {available} demonstrations; asked for n_demos={n_demos}")
     renderer: BulletEnv | None = None
     if obs_type_of(env_id) == "pixels":
         renderer = cast("BulletEnv", gym.make(env_id).unwrapped)
     trajectories = []
     for e, obs_slice, step_slice in episode_slices(arrays):
-        if e >= n:
+        if e >= n_demos:
             break
         if renderer is None:
             observations = arrays["observations"][obs_slice]

@@ -156,7 +156,7 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
         agent_process.start_training({
             "env_id": env_id, "budget": protocol.budget(env_id), "expert_actions": info.uses_expert_actions,
             "logger": logger.name,
-            "demos": [stripped(d, with_actions=False) for d in load_demos(env_id, n=n_demos)]})
+            "demos": [stripped(d, with_actions=False) for d in load_demos(env_id, n_demos=n_demos)]})
         try:
             agent_process.serve_training(harness)
         finally:

@@ -62,7 +62,7 @@ def _move_into(staging: Path, root: Path, dataset_id: str) -> None:
 
 
 def export_minari(env_id: str, *, dataset_id: str | None = None, datasets_path: Path | None = None,
-                  n: int | None = None, demo_dir: Path | None = None) -> minari.MinariDataset:
+                  n_demos: int | None = None, demo_dir: Path | None = None) -> minari.MinariDataset:
     """Write a task's frozen demos as a Minari dataset.
 
     Args:
@@ -70,7 +70,7 @@ def export_minari(env_id: str, *, dataset_id: str | None = None, datasets_path: 
         dataset_id: the dataset's id (default: ``ifo_bench/<task>[-pixels]/expert-v0``).
         datasets_path: Minari's datasets folder (default: ``MINARI_DATASETS_PATH`` or
             ``~/.minari/datasets``).
-        n: the first ``n`` demos (default: all).
+        n_demos: the first ``n_demos`` demos (default: all).
         demo_dir: the demo folder (default: the package's, verified as by
             :func:`ifo_bench.load_demos`).
 
@@ -80,7 +80,7 @@ def export_minari(env_id: str, *, dataset_id: str | None = None, datasets_path: 
     Raises:
         ImportError: the ``minari`` extra is not installed.
         ValueError: the dataset id exists already (it is not overwritten: delete it or pass
-            another ``dataset_id``), or ``n`` is out of range.
+            another ``dataset_id``), or ``n_demos`` is out of range.
     """
     try:
         import minari
@@ -92,7 +92,7 @@ def export_minari(env_id: str, *, dataset_id: str | None = None, datasets_path: 
     manifest = read_manifest(task, demo_dir)
     random_return, expert_return = reference_returns(env_id)
     episodes = []
-    for i, demo in enumerate(load_demos(env_id, n=n, with_actions=True, directory=demo_dir)):
+    for i, demo in enumerate(load_demos(env_id, n_demos, with_actions=True, directory=demo_dir)):
         assert demo.rewards is not None  # load_demos gives the shipped rewards (only an agent's copy lacks them)
         episodes.append(EpisodeBuffer(
             id=i, seed=demo.seed, observations=demo.observations, actions=demo.actions,

@@ -103,7 +103,7 @@ MUTANTS = [
         "    if False:\n        raise DemoIntegrityError(",
         "demos: sha256 never checked",
     ),
-    Mutant("ifo_bench/demos.py", "        if e >= n:", "        if e >= n - 1:", "demos: one demo too few"),
+    Mutant("ifo_bench/demos.py", "        if e >= n_demos:", "        if e >= n_demos - 1:", "demos: one demo too few"),
     Mutant(
         "ifo_bench/scoring.py",
         "scores = (values - random) / (expert - random)",

@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> None:
     agent = resolve_agent(args.agent)
     context = TrainContext(
         env_id=env_id,
-        demos=ifo_bench.load_demos(env_id, n=args.demos),
+        demos=ifo_bench.load_demos(env_id, n_demos=args.demos),
         seed=args.seed,
         budget=args.steps,
         logger=logging.getLogger("diagnostic"),

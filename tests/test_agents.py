@@ -42,7 +42,7 @@ needs_demos = pytest.mark.skipif(TASK not in SHIPPED_TASKS, reason="the double-p
 
 
 def context_for(env_id: str, budget: int, seed: int = 0, n_demos: int = 5, expert_actions: bool = False):
-    return TrainContext(env_id=env_id, demos=load_demos(env_id, n=n_demos), seed=seed, budget=budget,
+    return TrainContext(env_id=env_id, demos=load_demos(env_id, n_demos=n_demos), seed=seed, budget=budget,
                         logger=logging.getLogger("test"), expert_actions=expert_actions)
 
 
@@ -329,7 +329,7 @@ def test_bco_infers_the_recorded_expert_actions_from_state_transitions(make_env)
     x = transition_inputs(states, next_states)
     inverse.set_input_statistics(x)
     inverse.fit(x, actions, 30, 256, 1e-3, torch.Generator().manual_seed(0))
-    demo = load_demos(env_id, n=1, with_actions=True)[0]
+    demo = load_demos(env_id, n_demos=1, with_actions=True)[0]
     inferred = infer_actions(inverse, demo.observations[:-1], demo.observations[1:])
     recorded = np.clip(demo.actions, -1, 1)
     # measured: 0.84 (inferring from (s', s) instead gives about -0.4)
@@ -347,7 +347,7 @@ def test_triplets_respect_the_windows():
 
 @needs_demos
 def test_tcn_embedding_learns_and_the_demo_state_at_t_scores_best():
-    demos = load_demos(ENV_ID, n=5)
+    demos = load_demos(ENV_ID, n_demos=5)
     cfg = section(task_config(TASK), "tcn", TCNConfig, training_steps=300)
     embedding, losses = fit_embedding(demos, cfg, seed=0)
     assert np.mean(losses[-30:]) < np.mean(losses[:30])
@@ -395,7 +395,7 @@ def test_each_agent_trains_within_a_tiny_budget(name):
 def test_a_run_with_a_given_seed_is_reproducible():
     def actions(seed):
         policy = resolve_agent("gaifo").train(context_for(ENV_ID, budget=10_000, seed=seed))
-        obs = load_demos(ENV_ID, n=1)[0].observations[:50]
+        obs = load_demos(ENV_ID, n_demos=1)[0].observations[:50]
         return np.stack([policy(o) for o in obs])
 
     assert np.array_equal(actions(3), actions(3))
@@ -432,7 +432,7 @@ def untrained_policy(name: str, env_id: str) -> DeterministicPolicy:
     if name.startswith("bco"):
         cfg = section(config, "bco", BCOConfig)
         network = Regressor(obs_dim, act_dim, cfg.hidden, cfg.activation)
-        network.set_input_statistics(np.concatenate([d.observations for d in load_demos(env_id, n=10)]))
+        network.set_input_statistics(np.concatenate([d.observations for d in load_demos(env_id, n_demos=10)]))
         return DeterministicPolicy(ClippedOutput(network))
     return PolicyOptimizer(obs_dim, act_dim, section(config, "rl", RLConfig)).deterministic_policy()
 

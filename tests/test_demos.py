@@ -35,7 +35,7 @@ def test_shipped_data_is_small():
 
 
 def test_state_only_by_default(shipped_task, make_env):
-    trajectories = load_demos(ifo_bench.get_env_id(shipped_task), n=3)
+    trajectories = load_demos(ifo_bench.get_env_id(shipped_task), n_demos=3)
     assert len(trajectories) == 3
     env = make_env(ifo_bench.get_env_id(shipped_task))
     for traj in trajectories:
@@ -46,13 +46,13 @@ def test_state_only_by_default(shipped_task, make_env):
 
 
 def test_actions_only_by_opt_in(shipped_task, make_env):
-    (traj,) = load_demos(ifo_bench.get_env_id(shipped_task), n=1, with_actions=True)
+    (traj,) = load_demos(ifo_bench.get_env_id(shipped_task), n_demos=1, with_actions=True)
     assert traj.actions.shape == (len(traj), make_env(ifo_bench.get_env_id(shipped_task)).action_space.shape[0])
 
 
 def test_replaying_recorded_actions_reproduces_the_demo(shipped_task, make_env):
     """Determinism round trip: same seed + same actions -> the stored observations and rewards."""
-    (traj,) = load_demos(ifo_bench.get_env_id(shipped_task), n=1, with_actions=True)
+    (traj,) = load_demos(ifo_bench.get_env_id(shipped_task), n_demos=1, with_actions=True)
     env = make_env(ifo_bench.get_env_id(shipped_task))
     obs, _ = env.reset(seed=traj.seed)
     np.testing.assert_array_equal(obs, traj.observations[0])
@@ -65,8 +65,8 @@ def test_replaying_recorded_actions_reproduces_the_demo(shipped_task, make_env):
 
 def test_pixel_demos_equal_what_the_pixel_env_shows(shipped_task, make_env):
     """Re-rendered from stored states, byte-identical to stepping the pixel env (first 150 steps)."""
-    (pix,) = load_demos(ifo_bench.get_env_id(shipped_task, "pixels"), n=1)
-    (traj,) = load_demos(ifo_bench.get_env_id(shipped_task), n=1, with_actions=True)
+    (pix,) = load_demos(ifo_bench.get_env_id(shipped_task, "pixels"), n_demos=1)
+    (traj,) = load_demos(ifo_bench.get_env_id(shipped_task), n_demos=1, with_actions=True)
     assert pix.observations.shape == (len(traj) + 1, 4, 64, 64) and pix.observations.dtype == np.uint8
     np.testing.assert_array_equal(pix.rewards, traj.rewards)
     env = make_env(ifo_bench.get_env_id(shipped_task, "pixels"))
@@ -85,7 +85,7 @@ def test_expert_demos_are_expert_level(shipped_task):
 
 def test_bad_n():
     with pytest.raises(ValueError, match="demonstrations"):
-        load_demos("IfO/InvertedPendulumSwingup-v0", n=0)
+        load_demos("IfO/InvertedPendulumSwingup-v0", n_demos=0)
     with pytest.raises(ValueError, match="unknown ifo-bench id"):
         load_demos("IfO/Nope-v0")
 

@@ -128,7 +128,7 @@ def test_the_context_gives_the_tasks_spaces_without_taking_a_step():
 
 
 def test_state_only_agents_cannot_read_actions():
-    context = TrainContext(env_id=TASK, demos=ifo_bench.load_demos(TASK, n=1), seed=0, budget=1, logger=None)
+    context = TrainContext(env_id=TASK, demos=ifo_bench.load_demos(TASK, n_demos=1), seed=0, budget=1, logger=None)
     assert all(d.actions is None for d in context.demos)
     with pytest.raises(PermissionError, match="uses_expert_actions"):
         context.demos_with_actions()

@@ -751,7 +751,7 @@ def test_the_boundary_leaves_a_reference_agents_score_bit_for_bit(short_protocol
     resolved = resolve_agent(agent)
     flags = agent_flags(resolved)
     _seed_everything(0)
-    context = TrainContext(env_id=CHEAP_ENV_ID, demos=load_demos(CHEAP_ENV_ID, n=10),
+    context = TrainContext(env_id=CHEAP_ENV_ID, demos=load_demos(CHEAP_ENV_ID, n_demos=10),
                            seed=0, budget=across["budget"], logger=__import__("logging").getLogger("test"),
                            expert_actions=flags["uses_expert_actions"], env_reward=flags["uses_env_reward"])
     policy = resolved.train(context)

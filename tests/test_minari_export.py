@@ -17,10 +17,10 @@ SWINGUP = "IfO/InvertedPendulumSwingup-v0"
 
 
 def test_round_trip_equals_load_demos(tmp_path):
-    dataset = export_minari(SWINGUP, datasets_path=tmp_path, n=3)
+    dataset = export_minari(SWINGUP, datasets_path=tmp_path, n_demos=3)
     assert dataset.spec.dataset_id == "ifo_bench/InvertedPendulumSwingup/expert-v0"
     assert dataset.total_episodes == 3
-    demos = load_demos(SWINGUP, n=3, with_actions=True)
+    demos = load_demos(SWINGUP, n_demos=3, with_actions=True)
     for episode, demo in zip(dataset.iterate_episodes(), demos, strict=True):
         np.testing.assert_array_equal(episode.observations, demo.observations)
         np.testing.assert_array_equal(episode.actions, demo.actions)
@@ -33,7 +33,7 @@ def test_round_trip_equals_load_demos(tmp_path):
 
 
 def test_reference_scores_agree_with_normalized_score(tmp_path):
-    dataset = export_minari(SWINGUP, datasets_path=tmp_path, n=1)
+    dataset = export_minari(SWINGUP, datasets_path=tmp_path, n_demos=1)
     returns = np.array([-500.0, 0.0, 800.0])
     np.testing.assert_allclose(
         minari.get_normalized_score(dataset, returns), ifo_bench.normalized_score(SWINGUP, returns)
@@ -42,18 +42,18 @@ def test_reference_scores_agree_with_normalized_score(tmp_path):
 
 def test_pixel_export_is_lossless(tmp_path):
     env_id = ifo_bench.get_env_id("InvertedPendulumSwingup", "pixels")
-    dataset = export_minari(env_id, datasets_path=tmp_path, n=1)
+    dataset = export_minari(env_id, datasets_path=tmp_path, n_demos=1)
     assert dataset.spec.dataset_id == default_dataset_id(env_id) == "ifo_bench/InvertedPendulumSwingup-pixels/expert-v0"
-    (episode,), (demo,) = list(dataset.iterate_episodes()), load_demos(env_id, n=1)
+    (episode,), (demo,) = list(dataset.iterate_episodes()), load_demos(env_id, n_demos=1)
     assert episode.observations.dtype == np.uint8
     np.testing.assert_array_equal(episode.observations, demo.observations)
 
 
 def test_two_tasks_share_a_root_and_an_existing_dataset_is_kept(tmp_path, monkeypatch):
-    export_minari(SWINGUP, datasets_path=tmp_path, n=1)
-    export_minari("IfO/InvertedDoublePendulum-v0", datasets_path=tmp_path, n=1)
+    export_minari(SWINGUP, datasets_path=tmp_path, n_demos=1)
+    export_minari("IfO/InvertedDoublePendulum-v0", datasets_path=tmp_path, n_demos=1)
     with pytest.raises(ValueError, match="exists already.*another dataset id"):
-        export_minari(SWINGUP, datasets_path=tmp_path, n=2)
+        export_minari(SWINGUP, datasets_path=tmp_path, n_demos=2)
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     listed = set(minari.list_local_datasets())
     assert listed == {"ifo_bench/InvertedPendulumSwingup/expert-v0", "ifo_bench/InvertedDoublePendulum/expert-v0"}

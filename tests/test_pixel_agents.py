@@ -105,7 +105,7 @@ def _d_config():
 
 def _context(budget: int, n_demos: int = 1, env_id: str = PIXEL_ID, expert_actions: bool = False,
              seed: int = 0) -> TrainContext:
-    return TrainContext(env_id=env_id, demos=ifo_bench.load_demos(env_id, n=n_demos), seed=seed, budget=budget,
+    return TrainContext(env_id=env_id, demos=ifo_bench.load_demos(env_id, n_demos=n_demos), seed=seed, budget=budget,
                         logger=logging.getLogger("test"), expert_actions=expert_actions)
 
 

@@ -25,6 +25,22 @@ def test_the_old_env_id_helper_still_works_and_warns_but_is_not_exported():
     assert "env_id" not in ifo_bench.__all__
 
 
+def test_a_count_of_demos_is_n_demos_everywhere_and_the_old_n_still_works_and_warns():
+    import inspect
+
+    from ifo_bench.demo_recording import record_demos, regenerate, write_demos
+    from ifo_bench.minari_export import export_minari
+
+    for function in (ifo_bench.load_demos, record_demos, write_demos, regenerate, export_minari):
+        assert "n_demos" in inspect.signature(function).parameters, function.__name__
+    with pytest.warns(DeprecationWarning, match="load_demos.n=. is deprecated and goes in the next release"):
+        (old,) = ifo_bench.load_demos("IfO/InvertedDoublePendulum-v0", n=1)
+    (new,) = ifo_bench.load_demos("IfO/InvertedDoublePendulum-v0", n_demos=1)
+    assert (old.observations == new.observations).all()
+    with pytest.raises(TypeError, match="give one"):
+        ifo_bench.load_demos("IfO/InvertedDoublePendulum-v0", n_demos=1, n=1)
+
+
 def test_names_say_what_they_hold():
     """The normalized score has a home of its own, and the protocol class does not shadow typing.Protocol."""
     import ifo_bench.protocol
@@ -44,7 +60,7 @@ def test_the_package_itself_uses_no_deprecated_name():
 
 
 @pytest.mark.parametrize("function, keyword_only", [
-    ("ifo_bench.load_demos", {"with_actions", "directory"}),
+    ("ifo_bench.load_demos", {"with_actions", "directory", "n"}),
     ("ifo_bench.rollout.run_episode", {"record"}),
     ("ifo_bench.evaluate.sweep", {"workers", "backend", "address", "on_row", "time_limit_s", "on_progress",
                                   "snapshot_every_s", "sandboxed", "agent_info"}),

@@ -240,4 +240,4 @@ class Harness:
         if not self.expert_actions:
             raise PermissionError("this agent did not declare uses_expert_actions = True; IfO agents get state-only "
                                   "demos")
-        return [stripped(demo, with_actions=True) for demo in load_demos(self.env_id, n=n, with_actions=True)]
+        return [stripped(demo, with_actions=True) for demo in load_demos(self.env_id, n_demos=n, with_actions=True)]
