@@ -16,7 +16,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from ifo_bench.leaderboard import read_record, rich_tables, submit, write_outputs
+from ifo_bench.leaderboard import rich_tables, write_outputs
+from ifo_bench.record import read_record, submit
 from ifo_bench.results import read_results, write_results
 from leaderboard_scale import RECORD, copies
 

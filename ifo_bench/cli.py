@@ -390,7 +390,7 @@ def _record_refusal(output) -> str | None:
     a folder is not a results file."""
     from pathlib import Path
 
-    from ifo_bench.leaderboard import find_leaderboard
+    from ifo_bench.record import find_leaderboard
 
     real = Path(os.path.realpath(output))
     if real.is_dir():
@@ -408,7 +408,8 @@ def _record_refusal(output) -> str | None:
 
 def cmd_leaderboard(args: argparse.Namespace) -> int:
 
-    from ifo_bench.leaderboard import read_record, rich_tables, write_outputs
+    from ifo_bench.leaderboard import rich_tables, write_outputs
+    from ifo_bench.record import read_record
     from ifo_bench.results import ResultsError, exclusive
 
     board = _leaderboard_file(args.leaderboard)
@@ -445,7 +446,7 @@ def _board_scores(agent_name: str) -> dict:
     """``(task, obs_type, n_demos) -> "mean ± std (N seeds, version V)"`` of the agent's rows
     on the checkout's leaderboard, to print next to a fresh result (empty if none)."""
     from ifo_bench.aggregate import per_task
-    from ifo_bench.leaderboard import find_leaderboard, read_record
+    from ifo_bench.record import find_leaderboard, read_record
     from ifo_bench.results import ResultsError
 
     path = find_leaderboard()
@@ -468,7 +469,7 @@ def _leaderboard_file(given: str | None):
     """``--leaderboard`` if given, else the checkout's record; ``None`` (after saying why) outside one."""
     from pathlib import Path
 
-    from ifo_bench.leaderboard import find_leaderboard
+    from ifo_bench.record import find_leaderboard
 
     if given:
         return Path(given)
@@ -482,7 +483,7 @@ def _leaderboard_file(given: str | None):
 def cmd_submit(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ifo_bench.leaderboard import diagnostics_record, submit
+    from ifo_bench.record import diagnostics_record, submit
     from ifo_bench.results import ResultsError
 
     board = _leaderboard_file(args.leaderboard)

@@ -1,4 +1,5 @@
-"""The leaderboard: ``leaderboard/leaderboard.csv`` is the record; tables and plots come from it."""
+"""The leaderboard's renderings: its tables (terminal, Markdown, CSV), plots and web page, made
+from the record (:mod:`ifo_bench.record`: reading, checking and merging it)."""
 
 from __future__ import annotations
 
@@ -10,19 +11,15 @@ import pandas as pd
 from rich.table import Table
 
 from ifo_bench.aggregate import across_tasks, per_task
-from ifo_bench.curves import curve_name, curves_dir, efficiency, read_curves
+from ifo_bench.curves import efficiency, read_curves
 from ifo_bench.envs.registration import TASKS
 from ifo_bench.fileio import atomic_write_bytes
 from ifo_bench.leaderboard_html import demos_text, render_html
 from ifo_bench.protocol import PROTOCOLS
-from ifo_bench.results import KEY, ResultsError, exclusive, read_results, validate, write_results
-from ifo_bench.run_digest import digest_problem
+from ifo_bench.record import board_curves_dir, diagnostics_record
+from ifo_bench.results import read_results
 
-#: Where the record lies in an ifo-bench checkout, relative to its root (:func:`find_leaderboard`);
-#: the functions below take the record's path itself, never one relative to the working directory.
-RECORD_IN_CHECKOUT = Path("leaderboard") / "leaderboard.csv"
 EFFICIENCY_THRESHOLD = 0.9  # the issue's "0.9 of expert"
-MAX_SUBMISSION_BYTES = 32 * 2**20  # about 80,000 rows: larger files are split, not merged at once
 #: The methods of the paper's Figure 3, in its order (random and expert are its 0 and 1 lines).
 PAPER_AGENTS = ("tcn", "bco", "gail", "gaifo")
 #: What the plots of a board of more than MAX_PLOTTED agents show unless asked for others: the
@@ -39,43 +36,6 @@ def plotted_agents(frame: pd.DataFrame, requested: list[str] | None = None) -> s
         return set(PAPER_AGENTS) | set(requested)
     agents = set(frame["agent"])
     return agents if len(agents) <= MAX_PLOTTED else set(PLOT_AGENTS)
-
-
-def find_leaderboard(start: Path | None = None) -> Path | None:
-    """The record of the ifo-bench checkout we are in: ``leaderboard/leaderboard.csv`` in the
-    first folder from ``start`` (default: the current one) upwards that has it beside a
-    ``pyproject.toml``; else that of the checkout ifo-bench is installed from (an editable
-    install); ``None`` outside any."""
-    here = Path.cwd() if start is None else Path(start)
-    installed = Path(__file__).resolve().parent.parent
-    for folder in [here.resolve(), *here.resolve().parents, installed]:
-        candidate = folder / RECORD_IN_CHECKOUT
-        if candidate.is_file() and (folder / "pyproject.toml").is_file():
-            return candidate
-    return None
-
-
-def read_record(leaderboard: Path) -> pd.DataFrame:
-    """The leaderboard record, read strictly: a corrupt record (a truncated line, a
-    non-numeric score) is refused with how to restore it, never silently used."""
-    try:
-        return read_results(leaderboard, strict=True)
-    except ResultsError as exc:
-        raise ResultsError(
-            f"the leaderboard record is corrupt: {exc}. It is kept in git: restore it with "
-            f"git checkout -- {leaderboard} (or git log -- {leaderboard} for an older version)"
-        ) from None
-
-
-def board_curves_dir(leaderboard: Path) -> Path:
-    """Where the leaderboard keeps its runs' learning curves."""
-    return Path(leaderboard).parent / "curves"
-
-
-def diagnostics_record(leaderboard: Path) -> Path:
-    """The record beside the leaderboard that keeps the rows it refuses (diagnostic
-    protocols, reference lines): ``ifo-bench submit --diagnostics`` writes it."""
-    return Path(leaderboard).parent / "diagnostics.csv"
 
 
 def cell_grids(stats: pd.DataFrame, cell: Callable[[dict], str]) -> list[tuple[str, int, pd.DataFrame]]:
@@ -193,7 +153,6 @@ def plot(frame: pd.DataFrame, directory: Path, stats: pd.DataFrame | None = None
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     stats = per_task(frame) if stats is None else stats
     agg = across_tasks(frame) if agg is None else agg
@@ -231,7 +190,6 @@ def _score_bars(stats: pd.DataFrame, agents: list[str], colors: dict, path: Path
     """One panel per task: per demo count, a bar per agent (mean over seeds, std error bar);
     ``lines``: per task, a score drawn as a dotted line (the paper's RL reference)."""
     import matplotlib.pyplot as plt
-    import numpy as np
 
     tasks = [t for t in TASKS if t in set(stats["task"])]
     fig, axes = plt.subplots(1, len(tasks), figsize=(4 * len(tasks), 3.4), squeeze=False)
@@ -295,7 +253,6 @@ def plot_learning_curves(curves: pd.DataFrame, path: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     quick_counts = set(PROTOCOLS["quick"].demo_counts)
     if curves["n_demos"].isin(quick_counts).any():
@@ -347,153 +304,3 @@ def write_outputs(frame: pd.DataFrame, directory: Path,
     atomic_write_bytes(html_path, render_html(frame, stats, agg, directory).encode())
     written.append(html_path)
     return written
-
-
-def archive_rows(leaderboard: Path, board: pd.DataFrame, retire: np.ndarray) -> pd.DataFrame:
-    """Move the rows of ``board`` (the record at ``leaderboard``) where ``retire`` is true,
-    and their learning curves, into ``archive/`` beside it; returns the rows that stay. The
-    archive is written first, so a kill between the two writes loses no row."""
-    moving = board[retire]
-    if moving.empty:
-        return board
-    archive_path = Path(leaderboard).parent / "archive" / Path(leaderboard).name
-    archive = read_results(archive_path, strict=True)
-    merged = pd.concat([archive, moving], ignore_index=True) if not archive.empty else moving
-    if merged.duplicated(subset=KEY).any():
-        raise ResultsError(f"{archive_path} already holds some of the retired runs; nothing was moved")
-    source, target = board_curves_dir(leaderboard), board_curves_dir(archive_path)
-    for row in moving.to_dict("records"):
-        curve = source / curve_name(row)
-        if curve.exists():
-            atomic_write_bytes(target / curve.name, curve.read_bytes())
-    write_results(archive_path, merged)
-    staying = board[~retire]
-    write_results(leaderboard, staying)
-    for row in moving.to_dict("records"):
-        (source / curve_name(row)).unlink(missing_ok=True)
-    return staying
-
-
-def submit(results: Path, leaderboard: Path, *, finished_only: bool = False,
-           diagnostics: bool = False, archive_old: bool = False,
-           on_archive: Callable[[str], None] | None = None) -> tuple[int, int]:
-    """Validate a results file and merge its rows into the leaderboard (or, with
-    ``diagnostics``, into the diagnostics record beside it).
-
-    Nothing is written unless every row is valid. A row whose run is already on the
-    leaderboard with a different result is refused.
-
-    Args:
-        results: a CSV written by ``ifo-bench evaluate``.
-        leaderboard: the record to merge into.
-        finished_only: leave out the rows of runs still running or failed (a sweep in
-            progress) instead of refusing the file for them.
-        diagnostics: merge into ``diagnostics.csv`` beside ``leaderboard`` instead: rows
-            that the leaderboard refuses (a diagnostic protocol's, such as ``long``, or a
-            reference line's that reads the task's reward, such as the env-reward
-            diagnostic), checked the same way; their curves go with the leaderboard's, and
-            ``ifo-bench leaderboard`` draws the pixel reference lines from them.
-        archive_old: a new version of an agent moves the record's rows of its other
-            versions to ``archive/`` (without it, such a submission is refused: a table
-            shows one version of each agent). The diagnostics record keeps versions side
-            by side (its table shows each apart), so neither applies there.
-        on_archive: called with a line saying what was archived.
-
-    Returns:
-        ``(added, already there)``: how many rows were new, and how many were on the
-        leaderboard already with the same result.
-
-    Raises:
-        ResultsError: a missing, oversized or invalid file, or a conflicting row; the
-            message names the row and what is wrong with it.
-    """
-    results = Path(results)
-    if not results.is_file():
-        raise ResultsError(
-            f"no results file {results}; ifo-bench evaluate AGENT writes one (default results/AGENT-PROTOCOL.csv)"
-        )
-    size = results.stat().st_size
-    if size > MAX_SUBMISSION_BYTES:
-        raise ResultsError(f"{results} is {size / 2**20:.0f} MiB, over the {MAX_SUBMISSION_BYTES // 2**20} MiB a "
-                           "submission may have; submit it in parts (e.g. one file per agent)")
-    new = read_results(results, strict=True)
-    if finished_only:
-        new = new[new["status"] == "ok"]
-    validate(new, str(results), diagnostics=diagnostics)
-    check_evidence(new, results)
-    if diagnostics:
-        leaderboard = diagnostics_record(leaderboard)
-    with exclusive(leaderboard):  # concurrent submits wait for each other; a killed one's temp file is removed
-        return _merge(results, new, leaderboard, archive_old and not diagnostics, on_archive,
-                      one_version=not diagnostics)
-
-
-def check_evidence(frame: pd.DataFrame, results: Path) -> None:
-    """Refuse rows that are not as ``ifo-bench evaluate`` wrote them: each row's
-    ``run_digest`` must match the row and its learning curve beside ``results``
-    (:mod:`ifo_bench.run_digest`; rows of commits from before digests are exempt)."""
-    for i, row in zip(frame.index, frame.to_dict("records"), strict=True):
-        problem = digest_problem(row, curves_dir(results) / curve_name(row))
-        if problem:
-            raise ResultsError(f"{results} row {i + 2} ({row['agent']}, {row['env_id']}, n_demos={row['n_demos']}, "
-                               f"seed={row['seed']}): {problem}")
-
-
-def _one_version(new: pd.DataFrame, results: Path) -> None:
-    versions = new.groupby("agent")["agent_version"].unique()
-    for agent, found in versions.items():
-        if len(found) > 1:
-            raise ResultsError(f"{results} holds versions {', '.join(sorted(found))} of {agent}; a table shows one "
-                               "version of each agent: submit one version's rows (the file of a re-run version)")
-
-
-def _merge(results: Path, new: pd.DataFrame, leaderboard: Path, archive_old: bool,
-           on_archive: Callable[[str], None] | None, one_version: bool) -> tuple[int, int]:
-    """Merge validated rows into the record (under its lock): see :func:`submit`. The
-    diagnostics record (``one_version=False``) keeps its versions side by side: its table
-    shows each version apart."""
-    board = read_record(leaderboard)
-    if one_version:
-        _one_version(new, results)
-    if one_version and not board.empty and not new.empty:
-        incoming = dict(zip(new["agent"], new["agent_version"].astype(str), strict=True))
-        older = board["agent"].map(incoming).notna().to_numpy() & (
-            board["agent_version"].astype(str) != board["agent"].map(incoming)).to_numpy()
-        if older.any():
-            stale = board[older].groupby(["agent", "agent_version"]).size()
-            listing = ", ".join(f"{a} {v} ({n} rows)" for (a, v), n in stale.items())
-            if not archive_old:
-                raise ResultsError(f"the record holds other versions of these agents: {listing}; a table shows one "
-                                   "version of each agent: submit again with --archive-old to move those rows to "
-                                   "leaderboard/archive/, or submit rows of the version on the record")
-            board = archive_rows(leaderboard, board, older)
-            if on_archive is not None:
-                on_archive(f"moved {listing} to {Path(leaderboard).parent / 'archive'}")
-    if not board.empty and not new.empty:
-        hashes = board.astype({"agent_version": str}).groupby(["agent", "agent_version"])["code_sha256"].agg(
-            lambda codes: set(codes.astype(str)) - {""}).to_dict()
-        for i, row in new.iterrows():
-            known = hashes.get((row["agent"], str(row["agent_version"])), set())
-            if row["code_sha256"] and known and row["code_sha256"] not in known:
-                raise ResultsError(f"{results} row {i + 2}: {row['agent']} {row['agent_version']}'s code changed "
-                                   f"(code_sha256 {row['code_sha256'][:12]} against the record's "
-                                   f"{sorted(known)[0][:12]}) under the same version; bump the agent's version")
-    known = board.set_index(KEY)["mean_return"].to_dict() if not board.empty else {}
-    added, same = [], 0
-    for i, row in new.iterrows():
-        key = tuple(row[k] for k in KEY)
-        if key in known:
-            if abs(float(known[key]) - float(row["mean_return"])) > 1e-9:
-                raise ResultsError(f"{results} row {i + 2}: this run is on the leaderboard with another result")
-            same += 1
-            continue
-        added.append(row)
-    if added:
-        # the curves first: a row on the board implies its curve (where the run recorded one)
-        for row in added:
-            source = curves_dir(results) / curve_name(row)
-            if source.exists():
-                atomic_write_bytes(board_curves_dir(leaderboard) / source.name, source.read_bytes())
-        frame = pd.concat([board, pd.DataFrame(added)], ignore_index=True) if not board.empty else pd.DataFrame(added)
-        write_results(leaderboard, frame)
-    return len(added), same

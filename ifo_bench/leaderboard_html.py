@@ -186,7 +186,7 @@ def render_html(frame: pd.DataFrame, stats: pd.DataFrame, agg: pd.DataFrame, fig
     """The page for a leaderboard record.
 
     Args:
-        frame: the record's rows (:func:`~ifo_bench.leaderboard.read_record`).
+        frame: the record's rows (:func:`~ifo_bench.record.read_record`).
         stats: :func:`~ifo_bench.aggregate.per_task` of ``frame``.
         agg: :func:`~ifo_bench.aggregate.across_tasks` of ``frame``.
         figures_dir: where the plots are, to embed them (``None``: no figures).

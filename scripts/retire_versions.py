@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from ifo_bench.agent import registered_agents, resolve_agent
-from ifo_bench.leaderboard import archive_rows, find_leaderboard, read_record
+from ifo_bench.record import archive_rows, find_leaderboard, read_record
 
 
 def current_versions(agents) -> dict[str, str]:

@@ -39,7 +39,7 @@ BOARD = ROOT / "leaderboard" / "leaderboard.csv"
 
 def _finished_state_runs(n_demos: int | None = None):
     """The record's finished runs on the low-dim tasks (those at ``n_demos`` demos if given)."""
-    from ifo_bench.leaderboard import read_record
+    from ifo_bench.record import read_record
 
     ok = read_record(BOARD).query("status == 'ok' and obs_type == 'state'")
     return ok if n_demos is None else ok[ok["n_demos"] == n_demos]
@@ -124,7 +124,8 @@ def efficiency_table() -> str:
 def diagnostics_table() -> str:
     import pandas as pd
 
-    from ifo_bench.leaderboard import diagnostics_record, mean_std_cell
+    from ifo_bench.leaderboard import mean_std_cell
+    from ifo_bench.record import diagnostics_record
     from ifo_bench.results import read_results
 
     path = diagnostics_record(BOARD)
@@ -206,7 +207,7 @@ def failure_modes_table() -> str:
     import numpy as np
 
     from ifo_bench.curves import late_means, read_curves, smoothed_train_score
-    from ifo_bench.leaderboard import board_curves_dir
+    from ifo_bench.record import board_curves_dir
 
     runs = _finished_state_runs(n_demos=10).query("agent in ('gaifo', 'gail')")
     curves = read_curves(BOARD, board_curves_dir(BOARD))
@@ -266,7 +267,8 @@ def figure4_table() -> str:
     """Figure 4 against the paper (the campaign's targets), from the record: per pixel task, the
     pixel-RL line (TRPO on frames with the task's reward: the diagnostics record's newest
     ``rl-env-reward`` on the ``pixels`` protocol) and GAIfO, BCO and TCN at 10 demos."""
-    from ifo_bench.leaderboard import REFERENCE_LINE_AGENT, diagnostics_record, read_record
+    from ifo_bench.leaderboard import REFERENCE_LINE_AGENT
+    from ifo_bench.record import diagnostics_record, read_record
     from ifo_bench.results import read_results
 
     board = read_record(BOARD).query("status == 'ok' and obs_type == 'pixels' and n_demos == 10")

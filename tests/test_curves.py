@@ -14,7 +14,7 @@ from ifo_bench.cli import main
 from ifo_bench.curves import curves_dir, late_means, read_curves, time_to_threshold, write_curve
 from ifo_bench.envs.registration import task_of
 from ifo_bench.evaluate import sweep
-from ifo_bench.leaderboard import submit
+from ifo_bench.record import submit
 from ifo_bench.references import load_references
 from ifo_bench.results import read_results, write_results
 from ifo_bench.scoring import normalized_score

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from ifo_bench.leaderboard import read_record
+from ifo_bench.record import read_record
 
 ROOT = Path(__file__).resolve().parents[1]
 

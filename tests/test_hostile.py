@@ -30,7 +30,7 @@ from ifo_bench.agent import resolve_agent
 from ifo_bench.cli import main
 from ifo_bench.curves import read_curves, write_curve
 from ifo_bench.harness import sandbox
-from ifo_bench.leaderboard import read_record, submit
+from ifo_bench.record import read_record, submit
 from ifo_bench.results import ResultsError, read_results, write_results
 from ifo_bench.scoring import normalized_score
 from shipped import CHEAP_ENV_ID
@@ -96,7 +96,7 @@ def _raw(path) -> pd.DataFrame:
 
 
 def test_submit_refuses_a_missing_an_empty_a_folder_and_an_oversized_file(tmp_path, good_results, monkeypatch, capsys):
-    from ifo_bench import leaderboard
+    from ifo_bench import record
 
     board = tmp_path / "leaderboard.csv"
     with pytest.raises(ResultsError, match="no results file"):
@@ -108,7 +108,7 @@ def test_submit_refuses_a_missing_an_empty_a_folder_and_an_oversized_file(tmp_pa
         submit(tmp_path / "empty.csv", board)
     with pytest.raises(ResultsError, match="no results file"):
         submit(tmp_path, board)
-    monkeypatch.setattr(leaderboard, "MAX_SUBMISSION_BYTES", 100)
+    monkeypatch.setattr(record, "MAX_SUBMISSION_BYTES", 100)
     with pytest.raises(ResultsError, match="over the 0 MiB a submission may have"):
         submit(good_results, board)
     assert not board.exists()
@@ -449,7 +449,7 @@ def test_a_curve_metric_name_that_is_not_an_identifier_is_refused(name):
 ])
 def test_a_row_with_a_forged_free_text_cell_is_refused(tmp_path, column, value, reason):
     from ifo_bench.evaluate import run_one
-    from ifo_bench.leaderboard import submit
+    from ifo_bench.record import submit
     from ifo_bench.results import ResultsError, write_results
 
     row = run_one("random", "quick", CHEAP_ENV_ID, 10, 0)
@@ -469,7 +469,7 @@ def test_a_return_the_task_cannot_give_is_refused(tmp_path, env_id, mean_return)
     """mean_return 1e308 was accepted (the board showed '0.17 ± inf')."""
     import ifo_bench
     from ifo_bench.evaluate import run_one
-    from ifo_bench.leaderboard import submit
+    from ifo_bench.record import submit
     from ifo_bench.results import ResultsError, write_results
 
     row = run_one("random", "quick", env_id, 10, 0)

@@ -7,7 +7,7 @@ import pytest
 import ifo_bench
 from ifo_bench.aggregate import iqm, per_task, stratified_bootstrap_ci, stratified_resamples
 from ifo_bench.cli import main
-from ifo_bench.leaderboard import submit
+from ifo_bench.record import submit
 from ifo_bench.results import ResultsError, read_results, write_results
 from shipped import CHEAP_ENV_ID as TASK
 from shipped import sealed
@@ -227,16 +227,16 @@ def test_plots_of_a_large_board_keep_to_the_reference_agents_unless_asked():
 
 
 def test_submit_and_leaderboard_find_the_checkouts_record_from_anywhere_inside_it(tmp_path, monkeypatch):
-    from ifo_bench import leaderboard
+    from ifo_bench import record
 
     checkout = tmp_path / "checkout"
     (checkout / "leaderboard").mkdir(parents=True)
     (checkout / "pyproject.toml").write_text("[project]\nname = 'ifo-bench'\n")
     (checkout / "leaderboard" / "leaderboard.csv").write_text("")
     (checkout / "agents" / "deep").mkdir(parents=True)
-    monkeypatch.setattr(leaderboard, "__file__", str(tmp_path / "site" / "ifo_bench" / "leaderboard.py"))
-    assert leaderboard.find_leaderboard(checkout / "agents" / "deep") == checkout / "leaderboard" / "leaderboard.csv"
-    assert leaderboard.find_leaderboard(tmp_path) is None, "outside a checkout (and no editable install): none"
+    monkeypatch.setattr(record, "__file__", str(tmp_path / "site" / "ifo_bench" / "record.py"))
+    assert record.find_leaderboard(checkout / "agents" / "deep") == checkout / "leaderboard" / "leaderboard.csv"
+    assert record.find_leaderboard(tmp_path) is None, "outside a checkout (and no editable install): none"
     monkeypatch.chdir(tmp_path)
     assert main(["submit", "whatever.csv"]) == 2
     assert not (tmp_path / "leaderboard").exists(), "no stray one-row record is made"

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from ifo_bench.aggregate import across_tasks, per_task
-from ifo_bench.leaderboard import RECORD_IN_CHECKOUT, read_record
 from ifo_bench.leaderboard_html import headless_chromium, render_html
+from ifo_bench.record import RECORD_IN_CHECKOUT, read_record
 
 RECORD = Path(__file__).resolve().parents[1] / RECORD_IN_CHECKOUT
 

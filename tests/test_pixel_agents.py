@@ -138,7 +138,7 @@ def test_gail_is_not_run_on_pixels():
 
 
 def test_the_pixel_rl_reference_line_is_refused_by_submit(tmp_path):
-    from ifo_bench.leaderboard import submit
+    from ifo_bench.record import submit
     from ifo_bench.results import ResultsError, read_results, write_results
 
     board = tmp_path / "leaderboard.csv"

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from ifo_bench.cli import main
-from ifo_bench.leaderboard import submit
+from ifo_bench.record import submit
 from ifo_bench.results import read_results, write_results
 from shipped import CHEAP_ENV_ID as TASK
 from shipped import sealed
