@@ -16,6 +16,7 @@ from rich.table import Table
 
 import ifo_bench
 from ifo_bench.envs.registration import obs_type_of
+from ifo_bench.text import plural
 
 
 def task_name(spelling: str) -> str:
@@ -206,71 +207,10 @@ def cmd_agents(args: argparse.Namespace) -> int:
     return 0
 
 
-class RunProgress:
-    """What a sweep shows while it runs. In a terminal (rich): a bar per running run (env
-    steps against the budget, the latest training score, elapsed and estimated time left)
-    under one for the sweep (runs done, failed, left). Elsewhere (CI, logs): a line per run
-    each time it passes another tenth of its budget, and a line per finished run."""
-
-    def __init__(self, console: Console, protocol, total: int):
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-        self.console, self.protocol, self.total = console, protocol, total
-        self.done = self.failed = 0
-        self.live = console.is_terminal
-        self.bars = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[detail]}"),
-                             TimeElapsedColumn(), TimeRemainingColumn(), console=console, disable=not self.live)
-        self.sweep_bar = self.bars.add_task(self._sweep_text(), total=max(total, 1), detail="")
-        self.runs: dict = {}  # (env_id, n_demos, seed) -> bar id, or the last tenth printed
-
-    def __enter__(self):
-        self.bars.__enter__()
-        return self
-
-    def __exit__(self, *exc):
-        return self.bars.__exit__(*exc)
-
-    def _sweep_text(self) -> str:
-        return f"runs: {self.done} done, {self.failed} failed, {self.total - self.done - self.failed} left"
-
-    def point(self, run: tuple, point: dict) -> None:
-        env_id, n_demos, seed = run
-        budget = self.protocol.budget(env_id)
-        score = point.get("train_return")
-        detail = f"{int(point['env_steps']):,}/{budget:,} steps"
-        if score is not None and np.isfinite(score):
-            detail += f", training score {float(ifo_bench.normalized_score(env_id, score)):.2f}"
-        if self.live:
-            if run not in self.runs:
-                self.runs[run] = self.bars.add_task(f"{env_id} demos={n_demos} seed={seed}", total=budget, detail="")
-            self.bars.update(self.runs[run], completed=point["env_steps"], detail=detail)
-            return
-        tenth = int(10 * point["env_steps"] / budget)
-        if tenth > self.runs.get(run, 0):
-            self.runs[run] = tenth
-            self.console.print(f"{env_id} demos={n_demos} seed={seed}: {10 * tenth}% ({detail}), "
-                               f"{point['wall_time_s']:.0f} s elapsed", highlight=False)
-
-    def finished(self, row: dict) -> None:
-        run = (row["env_id"], row["n_demos"], row["seed"])
-        if self.live and run in self.runs:
-            self.bars.remove_task(self.runs.pop(run))
-        where = f"{row['env_id']} demos={row['n_demos']} seed={row['seed']}"
-        if row["status"] != "ok":
-            self.failed += 1
-            self.bars.console.print(f"[red]failed[/red] {where}: {escape(str(row['error']))}")
-        else:
-            self.done += 1
-            self.bars.console.print(
-                f"{where}: return {row['mean_return']:.1f}, score {row['normalized_score']:.3f} "
-                f"({row['env_steps']:,} env steps, {row['wall_time_s']:.0f} s)")
-        self.bars.update(self.sweep_bar, completed=self.done + self.failed, description=self._sweep_text())
-
-
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ifo_bench.aggregate import per_task
+    from ifo_bench.cli_views import RunProgress, sweep_summary
     from ifo_bench.evaluate import pending_runs, sweep
     from ifo_bench.harness.server import AgentFailed, describe_agent
     from ifo_bench.protocol import get_protocol
@@ -298,9 +238,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     todo = pending_runs(output, agent, protocol.name, runs, retry_failed=args.retry_failed)
     recorded_failed = len(pending_runs(output, agent, protocol.name, runs, retry_failed=True)) - len(todo)
     console.print(
-        f"{agent.name} {agent.version}: {_count(len(runs), 'run')} of the {protocol.name} protocol, "
+        f"{agent.name} {agent.version}: {plural(len(runs), 'run')} of the {protocol.name} protocol, "
         f"{len(runs) - len(todo)} already in {output}, {len(todo)} to run "
-        f"({args.backend}, {_count(args.workers, 'worker')})"
+        f"({args.backend}, {plural(args.workers, 'worker')})"
     )
     if recorded_failed:
         console.print(
@@ -320,17 +260,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                       "their last snapshot)[/yellow]")
         return 130
     failed = watch.failed
-    mine = frame[(frame["agent"] == agent.name) & (frame["agent_version"] == str(agent.version))
-                 & (frame["protocol"] == protocol.name)]  # a table never averages versions
-    stats = per_task(mine)
-    summary = Table(title=f"{agent.name}: normalized score, mean ± std over seeds ({output})")
-    for column in ("task", "obs", "demos", "score", "seeds", "on the leaderboard"):
-        summary.add_column(column, justify="left" if column in ("task", "obs", "demos") else "right")
-    board = _board_scores(agent.name)
-    for row in stats.itertuples():
-        summary.add_row(row.task, row.obs_type, str(row.n_demos), _score(row.mean, row.std, row.seeds), str(row.seeds),
-                        board.get((row.task, row.obs_type, row.n_demos), "-"))
-    console.print(summary)
+    console.print(sweep_summary(frame, agent.name, str(agent.version), protocol.name, output))
     if failed:
         console.print(f"[red]{failed} run(s) failed; their errors are in {output}, their tracebacks in "
                       f"{errors_dir(output)}[/red]")
@@ -430,39 +360,6 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
         for path in write_outputs(frame, board.parent, args.plot_agents):
             console.print(f"wrote {path}")
     return 0
-
-
-def _count(n: int, noun: str) -> str:
-    """``1 run``, ``3 runs``."""
-    return f"{n} {noun}{'' if n == 1 else 's'}"
-
-
-def _score(mean: float, std: float, seeds: int) -> str:
-    """A score cell: ``mean ± std`` over seeds; one seed has no spread to show."""
-    return f"{mean:.3f} ± {std:.3f}" if seeds > 1 else f"{mean:.3f}"
-
-
-def _board_scores(agent_name: str) -> dict:
-    """``(task, obs_type, n_demos) -> "mean ± std (N seeds, version V)"`` of the agent's rows
-    on the checkout's leaderboard, to print next to a fresh result (empty if none)."""
-    from ifo_bench.aggregate import per_task
-    from ifo_bench.record import find_leaderboard, read_record
-    from ifo_bench.results import ResultsError
-
-    path = find_leaderboard()
-    try:
-        record = read_record(path) if path is not None else None
-    except ResultsError:
-        return {}
-    if record is None or record.empty:
-        return {}
-    mine = record[record["agent"] == agent_name]
-    cells = {}
-    for version, rows in mine.groupby("agent_version"):
-        for r in per_task(rows).itertuples():
-            cells[(r.task, r.obs_type, r.n_demos)] = (f"{r.mean:.3f} ± {r.std:.3f} ({r.seeds} seeds, version {version})"
-                                                      if r.seeds > 1 else f"{r.mean:.3f} (1 seed, version {version})")
-    return cells
 
 
 def _leaderboard_file(given: str | None):

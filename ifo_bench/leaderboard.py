@@ -14,10 +14,11 @@ from ifo_bench.aggregate import across_tasks, per_task
 from ifo_bench.curves import efficiency, read_curves
 from ifo_bench.envs.registration import TASKS
 from ifo_bench.fileio import atomic_write_bytes
-from ifo_bench.leaderboard_html import demos_text, render_html
+from ifo_bench.leaderboard_html import render_html
 from ifo_bench.protocol import PROTOCOLS
 from ifo_bench.record import board_curves_dir, diagnostics_record
 from ifo_bench.results import read_results
+from ifo_bench.text import demos_text, plural, score_cell
 
 EFFICIENCY_THRESHOLD = 0.9  # the issue's "0.9 of expert"
 #: The methods of the paper's Figure 3, in its order (random and expert are its 0 and 1 lines).
@@ -82,9 +83,8 @@ def iqm_cell(aggregate: pd.Series | dict, n_tasks: int) -> str:
 
 def mean_std_cell(stats: pd.Series | dict) -> str:
     """``mean ± std`` over seeds; a single seed has no spread, so it says so instead."""
-    if stats["seeds"] == 1:
-        return f"{stats['mean']:.2f} (1 seed)"
-    return f"{stats['mean']:.2f} ± {stats['std']:.2f}"
+    cell = score_cell(stats["mean"], stats["std"], stats["seeds"])
+    return f"{cell} ({plural(1, 'seed')})" if stats["seeds"] == 1 else cell
 
 
 def markdown_table(frame: pd.DataFrame, stats: pd.DataFrame | None = None, agg: pd.DataFrame | None = None) -> str:

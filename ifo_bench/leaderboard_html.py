@@ -17,14 +17,11 @@ from typing import TYPE_CHECKING, Any
 import pandas as pd
 
 from ifo_bench.envs.registration import TASKS
+from ifo_bench.text import demos_text
 
 if TYPE_CHECKING:
     import selenium.webdriver
 
-
-def demos_text(n_demos: int) -> str:
-    """``1 demo``, ``10 demos`` (table titles and labels)."""
-    return f"{int(n_demos)} demo" + ("" if int(n_demos) == 1 else "s")
 
 #: The figures the page shows, if ``ifo-bench leaderboard`` wrote them.
 FIGURES = (
