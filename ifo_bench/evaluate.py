@@ -33,7 +33,7 @@ from ifo_bench.envs.bullet_env import BulletEnv
 from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.fileio import atomic_write_bytes
 from ifo_bench.harness.core import BudgetExceeded, Harness, stripped
-from ifo_bench.harness.server import AgentFailed, AgentInfo, AgentProcess, describe_agent, reads_experts
+from ifo_bench.harness.server import AgentFailed, AgentInfo, AgentProcess, declared_flags, describe_agent, reads_experts
 from ifo_bench.protocol import get_protocol
 from ifo_bench.results import KEY, append_row, claim_is_live, claim_run, read_results
 from ifo_bench.rollout import policy_returns
@@ -87,12 +87,6 @@ def _base_row(agent: str, version: str, protocol_name: str, env_id: str, n_demos
         "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"), "machine": _machine(),
         "env_steps": 0, "error": "", "resumes": 0, "sandbox": "",
     }
-
-
-def agent_flags(agent: Agent | AgentInfo) -> dict[str, bool]:
-    """What an agent declares it reads beyond state-only demos, as its rows record it."""
-    return {"uses_expert_actions": bool(getattr(agent, "uses_expert_actions", False)),
-            "uses_env_reward": bool(getattr(agent, "uses_env_reward", False))}
 
 
 def run_identity(agent: Agent | AgentInfo, protocol_name: str, env_id: str, n_demos: int, seed: int, git_commit: str,
@@ -325,7 +319,7 @@ def sweep(
         """The next runs of ``queue`` that this process claims (others are skipped)."""
         for env_id, n_demos, seed in queue:
             base = {**_base_row(agent.name, str(agent.version), protocol_name, env_id, n_demos, seed),
-                    **agent_flags(agent), "code_sha256": code}
+                    **declared_flags(agent), "code_sha256": code}
             if claim_run(output, base):
                 # a partial curve left by an earlier, killed attempt is not this attempt's (a resumed
                 # run streams its points up to the snapshot again)
@@ -378,7 +372,7 @@ def sweep(
 
         def ray_failed(args, error: str, started: float) -> dict:
             row = _base_row(agent.name, str(agent.version), *args[1:5])
-            return {**row, **agent_flags(agent), "code_sha256": code, "status": "failed", "error": one_line(error),
+            return {**row, **declared_flags(agent), "code_sha256": code, "status": "failed", "error": one_line(error),
                     "wall_time_s": round(time.monotonic() - started, 2)}
 
         _sweep_ray(list(claimed(runs)), address, record, ray_failed,
@@ -388,7 +382,7 @@ def sweep(
 
         def failed(args, error: str, started: float) -> dict:
             row = _base_row(agent.name, str(agent.version), *args[1:5])
-            return {**row, **agent_flags(agent), "code_sha256": code, "status": "failed", "error": error,
+            return {**row, **declared_flags(agent), "code_sha256": code, "status": "failed", "error": error,
                     "wall_time_s": round(time.monotonic() - started, 2)}
 
         def on_point(args, point) -> None:

@@ -739,8 +739,8 @@ def test_the_boundary_leaves_a_reference_agents_score_bit_for_bit(short_protocol
     and across it (as ``evaluate`` runs it) ends with the same curve and the same score."""
     from ifo_bench.agent import TrainContext
     from ifo_bench.demos import load_demos
-    from ifo_bench.evaluate import agent_flags, run_one
-    from ifo_bench.harness.server import _seed_everything
+    from ifo_bench.evaluate import run_one
+    from ifo_bench.harness.server import _seed_everything, declared_flags
     from ifo_bench.protocol import get_protocol
     from ifo_bench.rollout import policy_returns
     from ifo_bench_agents import config as config_module
@@ -749,7 +749,7 @@ def test_the_boundary_leaves_a_reference_agents_score_bit_for_bit(short_protocol
     across = run_one(agent, "quick", CHEAP_ENV_ID, 10, 0)
     assert across["status"] == "ok", across["error"]
     resolved = resolve_agent(agent)
-    flags = agent_flags(resolved)
+    flags = declared_flags(resolved)
     _seed_everything(0)
     context = TrainContext(env_id=CHEAP_ENV_ID, demos=load_demos(CHEAP_ENV_ID, n_demos=10),
                            seed=0, budget=across["budget"], logger=__import__("logging").getLogger("test"),

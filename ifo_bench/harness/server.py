@@ -70,9 +70,7 @@ class AgentInfo:
         """What the agent's process says of a resolved agent: its declarations and where its
         code is (the harness hashes the code itself: the agent's process may not read all of it)."""
         cls = type(agent)
-        return {"name": str(agent.name), "version": str(agent.version),
-                "uses_expert_actions": bool(getattr(agent, "uses_expert_actions", False)),
-                "uses_env_reward": bool(getattr(agent, "uses_env_reward", False)),
+        return {"name": str(agent.name), "version": str(agent.version), **declared_flags(agent),
                 "module": cls.__module__, "train_file": cls.train.__code__.co_filename}
 
     @classmethod
@@ -95,7 +93,14 @@ class AgentInfo:
 
     def flags(self) -> dict[str, bool]:
         """What the agent declares it reads beyond state-only demos, as its rows record it."""
-        return {"uses_expert_actions": self.uses_expert_actions, "uses_env_reward": self.uses_env_reward}
+        return declared_flags(self)
+
+
+def declared_flags(agent: Any) -> dict[str, bool]:
+    """What an agent (or its :class:`AgentInfo`) declares it reads beyond state-only demos, as
+    its rows record it: the one place these declarations are read."""
+    return {"uses_expert_actions": bool(getattr(agent, "uses_expert_actions", False)),
+            "uses_env_reward": bool(getattr(agent, "uses_env_reward", False))}
 
 
 def _failure(exc: BaseException) -> list:
