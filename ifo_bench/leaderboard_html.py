@@ -47,8 +47,9 @@ th { background: #f0f0f0; cursor: pointer; user-select: none; }
 th.sorted-asc::after { content: " \\25B2"; } th.sorted-desc::after { content: " \\25BC"; }
 td:first-child, th:first-child { text-align: left; }
 .seeds, .ci { color: #777; font-size: 0.85em; }
-.runs td { font-size: 0.85em; }
-figure { display: inline-block; margin: 0 1em 1em 0; } figure img { max-width: 640px; }
+.runs { width: 100%; }
+.runs td, .runs th { font-size: 0.85em; white-space: normal; overflow-wrap: anywhere; }
+figure { display: block; margin: 0 0 1.5em; } figure img { max-width: 100%; height: auto; }
 .hidden { display: none; }
 """
 

@@ -168,3 +168,22 @@ def test_screenshot_of_the_page(browser, tmp_path):
     """Not an assertion on pixels: the page renders to a non-empty image (docs/ keeps one)."""
     path = tmp_path / "leaderboard.png"
     assert browser.save_screenshot(str(path)) and path.stat().st_size > 10_000
+
+
+def test_the_provenance_table_fits_the_window_and_the_figures_are_shown_readably(browser):
+    """The runs table ran off the right edge (15 unwrapped columns, machine names of 40
+    characters), and the figures were 640-pixel thumbnails of 16-inch-wide plots."""
+    from selenium.webdriver.common.by import By
+
+    section = _section(browser)
+    section.find_element(By.CSS_SELECTOR, 'a.show-runs[data-agent="gaifo"]').click()
+    viewport = browser.execute_script("return document.documentElement.clientWidth")
+    table = section.find_element(By.CSS_SELECTOR, "table.runs")
+    assert table.is_displayed() and table.rect["x"] + table.rect["width"] <= viewport, (table.rect, viewport)
+    assert browser.execute_script("return document.documentElement.scrollWidth") <= viewport, "the page scrolls sideways"
+    images = browser.find_elements(By.CSS_SELECTOR, "figure img")
+    assert images, "the record's figures are embedded"
+    for image in images:
+        natural = browser.execute_script("return arguments[0].naturalWidth", image)
+        shown = image.rect["width"]
+        assert shown >= min(natural, 0.9 * (viewport - 2 * 32)) - 1, (image.get_attribute("alt"), shown, natural)
