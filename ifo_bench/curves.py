@@ -87,7 +87,7 @@ def read_curves(results_path: Path, directory: Path | None = None) -> pd.DataFra
         path = directory / curve_name(row)
         if path.exists():
             curve = pd.read_csv(path)
-            for key in ("agent", "protocol", "env_id", "task", "n_demos", "seed"):
+            for key in ("agent", "protocol", "env_id", "task", "obs_type", "n_demos", "seed"):
                 curve[key] = row[key]
             frames.append(curve)
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
@@ -123,23 +123,25 @@ def late_means(curve: pd.DataFrame, columns: list[str], fraction: float = 0.1) -
 
 
 def efficiency(curves: pd.DataFrame, threshold: float = 0.9) -> pd.DataFrame:
-    """Per agent, task and demo count: how many runs' training score reached ``threshold``
-    and the median env steps and wall-clock seconds they needed (over the runs that did).
+    """Per agent, observation type, task and demo count: how many runs' training score reached
+    ``threshold`` and the median env steps and wall-clock seconds they needed (over the runs
+    that did).
 
-    Runs of either protocol pool, as in the score tables: a (task, demo count, seed) run is
-    the same experiment under both (same budget and evaluation)."""
-    columns = ["agent", "task", "n_demos", "runs", "reached", "median_env_steps", "median_wall_time_s"]
+    Runs of the low-dim protocols pool, as in the score tables: a (task, demo count, seed) run
+    is the same experiment under quick and full (same budget and evaluation). A pixel run is
+    another experiment (other observations, twice the budget): its own row."""
+    columns = ["agent", "obs_type", "task", "n_demos", "runs", "reached", "median_env_steps", "median_wall_time_s"]
     if curves.empty:
         return pd.DataFrame(columns=columns)
     rows = []
     if "train_score" in curves:  # runs without training episodes (e.g. BCO's) have no curve to read
         curves = curves.groupby(["agent", "protocol", "task", "n_demos", "seed"]).filter(
             lambda run: run["train_score"].notna().any())
-    for (agent, task, n_demos), group in curves.groupby(["agent", "task", "n_demos"]):
+    for (agent, obs_type, task, n_demos), group in curves.groupby(["agent", "obs_type", "task", "n_demos"]):
         hits = [time_to_threshold(run, threshold) for _, run in group.groupby(["protocol", "seed"])]
         reached = [h for h in hits if not np.isnan(h[0])]
         rows.append({
-            "agent": agent, "task": task, "n_demos": n_demos, "runs": len(hits),
+            "agent": agent, "obs_type": obs_type, "task": task, "n_demos": n_demos, "runs": len(hits),
             "reached": len(reached),
             "median_env_steps": float(np.median([h[0] for h in reached])) if reached else float("nan"),
             "median_wall_time_s": float(np.median([h[1] for h in reached])) if reached else float("nan"),

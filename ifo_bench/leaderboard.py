@@ -246,14 +246,15 @@ def _save(fig, path: Path) -> Path:
 
 
 def plot_learning_curves(curves: pd.DataFrame, path: Path) -> Path:
-    """Training score against env steps, per task (mean over seeds, band: min to max), for
-    the quick protocol's demo count where there are such runs (one line per agent stays
-    readable; efficiency.csv has every demo count)."""
+    """Training score against env steps, per low-dim task (mean over seeds, band: min to max),
+    for the quick protocol's demo count where there are such runs (one line per agent stays
+    readable; efficiency.csv has every demo count and the pixel runs)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    curves = curves[curves["obs_type"] == "state"]  # pixel runs: other observations, twice the budget
     quick_counts = set(PROTOCOLS["quick"].demo_counts)
     if curves["n_demos"].isin(quick_counts).any():
         curves = curves[curves["n_demos"].isin(quick_counts)]
@@ -288,7 +289,7 @@ def write_outputs(frame: pd.DataFrame, directory: Path,
         eff_path = directory / "efficiency.csv"
         atomic_write_bytes(eff_path, efficiency(curves, EFFICIENCY_THRESHOLD).to_csv(index=False).encode())
         written.append(eff_path)
-        shown = curves[curves["agent"].isin(plotted_agents(frame, plot_agents))]
+        shown = curves[curves["agent"].isin(plotted_agents(frame, plot_agents)) & (curves["obs_type"] == "state")]
         if not shown.empty:
             written.append(plot_learning_curves(shown, directory / "learning_curves.png"))
     stats, agg = per_task(frame), across_tasks(frame)  # once: every table and plot reads them

@@ -106,8 +106,10 @@ def efficiency_table() -> str:
         return "No learning curves yet."
     frame = pd.read_csv(path)
     tasks = [t for t in ifo_bench.TASKS if t in set(frame["task"])]
-    lines = ["| agent | demos | " + " | ".join(tasks) + " |", "|---|---:|" + "---:|" * len(tasks)]
-    for (agent, n_demos), group in frame.groupby(["agent", "n_demos"]):
+    lines = ["| agent | obs | demos | " + " | ".join(tasks) + " |", "|---|---|---:|" + "---:|" * len(tasks)]
+    order = {"state": 0, "pixels": 1}
+    for (_, agent, obs_type, n_demos), group in frame.assign(order=frame["obs_type"].map(order)).groupby(
+            ["order", "agent", "obs_type", "n_demos"]):
         cells = []
         for task in tasks:
             hit = group[group["task"] == task]
@@ -117,7 +119,7 @@ def efficiency_table() -> str:
             r = hit.iloc[0]
             cells.append(f"{r.reached}/{r.runs}" + (f": {r.median_env_steps / 1e3:,.0f}k steps, "
                                                      f"{r.median_wall_time_s:,.0f} s" if r.reached else ""))
-        lines.append(f"| {agent} | {n_demos} | " + " | ".join(cells) + " |")
+        lines.append(f"| {agent} | {obs_type} | {n_demos} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n\n![learning curves](../leaderboard/learning_curves.png)"
 
 

@@ -181,3 +181,19 @@ def test_progress_is_shown_as_the_run_goes_and_a_dead_runs_curve_is_kept(tmp_pat
     steps = [json.loads(line)["env_steps"] for line in kept]
     assert [json.loads(line)["env_steps"] for line in again] == steps, (
         "a retried run's partial curve is its own, not appended to the dead attempt's")
+
+
+def test_efficiency_keeps_pixel_runs_apart_from_the_low_dim_ones():
+    """A pixel run of a task was pooled with the low-dim runs of the same task (3/13 runs)."""
+    from ifo_bench.curves import efficiency
+
+    def run(obs_type: str, seed: int, reaches: bool) -> pd.DataFrame:
+        score = [0.1, 0.5, 0.95, 0.97, 0.99, 1.0, 1.0] if reaches else [0.1] * 7
+        return pd.DataFrame({"env_steps": range(100, 800, 100), "wall_time_s": range(1, 8), "train_score": score,
+                             "agent": "a", "protocol": "pixels" if obs_type == "pixels" else "quick",
+                             "task": "Hopper", "obs_type": obs_type, "n_demos": 10, "seed": seed})
+
+    curves = pd.concat([run("state", 0, True), run("state", 1, True), run("pixels", 0, False)], ignore_index=True)
+    table = efficiency(curves).set_index("obs_type")
+    assert table.loc["state", ["runs", "reached"]].tolist() == [2, 2]
+    assert table.loc["pixels", ["runs", "reached"]].tolist() == [1, 0]

@@ -180,7 +180,8 @@ def test_the_provenance_table_fits_the_window_and_the_figures_are_shown_readably
     viewport = browser.execute_script("return document.documentElement.clientWidth")
     table = section.find_element(By.CSS_SELECTOR, "table.runs")
     assert table.is_displayed() and table.rect["x"] + table.rect["width"] <= viewport, (table.rect, viewport)
-    assert browser.execute_script("return document.documentElement.scrollWidth") <= viewport, "the page scrolls sideways"
+    scroll_width = browser.execute_script("return document.documentElement.scrollWidth")
+    assert scroll_width <= viewport, "the page scrolls sideways"
     images = browser.find_elements(By.CSS_SELECTOR, "figure img")
     assert images, "the record's figures are embedded"
     for image in images:
