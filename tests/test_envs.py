@@ -1,6 +1,7 @@
 """Behaviour of the eight IfO envs: registration, spaces, Gymnasium conventions, input checks."""
 
 import inspect
+import re
 import subprocess
 import sys
 import warnings
@@ -286,6 +287,29 @@ def test_env_class_docstring_is_a_gymnasium_spec_sheet(cls):
     for name in inspect.signature(cls.__init__).parameters:
         if name != "self":
             assert f"`{name}`" in arguments, f"{cls.__name__}'s Arguments table does not list {name}"
+
+
+def _table_rows(doc: str, heading: str) -> list[list[str]]:
+    section = re.split(r"\n\s*## ", doc[doc.find(f"## {heading}"):])[0]
+    lines = [line.strip() for line in section.splitlines() if line.strip().startswith("|")]
+    return [[cell.strip() for cell in line.strip("|").split("|")] for line in lines[2:]]  # past header and rule
+
+
+@pytest.mark.parametrize("cls", [HopperEnv, Walker2DEnv, InvertedPendulumSwingupEnv, InvertedDoublePendulumEnv])
+def test_the_spec_sheets_tables_match_the_spaces_and_are_written_in_the_class(cls):
+    """Gymnasium v5's action and observation tables: one row per entry, the bounds of the
+    space; the sheet was assembled at import from shared pieces, so a class's source was not its spec."""
+    env = cls()
+    actions = _table_rows(cls.__doc__, "Action Space")
+    assert [row[0] for row in actions] == [str(i) for i in range(env.action_space.shape[0])]
+    assert all((row[2], row[3]) == ("-1", "1") for row in actions)
+    observations = _table_rows(cls.__doc__, "Observation Space")
+    assert [row[0] for row in observations] == [str(i) for i in range(env.observation_space.shape[0])]
+    low, high = env.observation_space.low, env.observation_space.high
+    for row, lo, hi in zip(observations, low, high, strict=True):
+        assert float(row[2]) >= lo and float(row[3]) <= hi, (cls.__name__, row)  # within the space's bounds
+    env.close()
+    assert "## Action Space" in inspect.getsource(cls) and "## Arguments" in inspect.getsource(cls)
 
 
 def test_every_env_pickles_into_an_equal_new_env(any_env_id, make_env):

@@ -33,44 +33,14 @@ from ifo_bench.envs.robot import MJCFRobot, load_mjcf_robot
 OBS_TYPES = ("state", "pixels")
 
 
-#: The sections every task's spec sheet shares; added to each task class's docstring.
-SHARED_SPEC = """
-    ## Pixel Observation Space
-    With ``obs_type="pixels"`` (the ``-pixels-v0`` ids) the observation is what the GAIfO
-    paper's visual agents see: the last ``frame_stack`` grayscale ``frame_size`` x
-    ``frame_size`` images of a side camera, ``Box(0, 255, (4, 64, 64), uint8)`` by default,
-    newest last; after ``reset`` every slot holds the first frame. The low-dimensional
-    state is then in ``info["state"]`` (for debugging and scoring only).
-
-    ## Arguments
-    ``gym.make(id, **kwargs)`` passes these to the constructor:
-
-    | Parameter       | Type          | Default   | Description                                             |
-    |-----------------|---------------|-----------|---------------------------------------------------------|
-    | `obs_type`      | str           | `"state"` | `"state"` or `"pixels"` (the registered ids set it)     |
-    | `render_mode`   | str or None   | `None`    | `"rgb_array"`: `render()` returns an RGB image          |
-    | `frame_size`    | int           | `64`      | side of a pixel observation's square frames             |
-    | `frame_stack`   | int           | `4`       | frames per pixel observation                            |
-    | `render_width`  | int           | `320`     | width of `render()`'s image                             |
-    | `render_height` | int           | `240`     | height of `render()`'s image                            |
-
-    ## Version History
-    * v0: the PyBullet task of ``pybullet-envs-gymnasium`` 0.6.0 (step for step, tested in
-      ``tests/test_differential.py``), on Gymnasium 1.x, with the pixel variant.
-    """
-
-
 class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     """A PyBullet task with a low-dimensional (``obs_type="state"``) or pixel observation.
 
-    Each task class's docstring is its spec sheet, in Gymnasium's headings; the sections
-    its family shares (a class's ``family_spec``) and those all tasks share (the pixel
-    observation, the constructor's arguments, the version history, :data:`SHARED_SPEC`)
-    are added to it.
+    Each task class's docstring is its whole spec sheet, written in the class as Gymnasium's
+    v5 envs have theirs: its headings, action and observation tables (``help(env_class)``).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 60}
-    family_spec: ClassVar[str] = ""  # spec-sheet sections a family of tasks shares
     #: Steps taken by every env of this process; the evaluator checks that an agent's own
     #: count (through its budgeted envs) accounts for all of them.
     steps_in_process: ClassVar[int] = 0
@@ -90,12 +60,6 @@ class BulletEnv(gym.Env[np.ndarray, np.ndarray], EzPickle):
     timestep: ClassVar[float]  # physics sub-step, seconds
     frame_skip: ClassVar[int]  # physics sub-steps per env step
     camera: ClassVar[SideCamera]
-
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        if cls.__doc__ and "## Description" in cls.__doc__:
-            family = cls.family_spec
-            cls.__doc__ = cls.__doc__.rstrip() + "\n" + family + SHARED_SPEC
 
     def __init__(
         self,

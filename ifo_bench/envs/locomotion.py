@@ -3,19 +3,7 @@
 Our own implementation of the PyBullet locomotion tasks the GAIfO paper used; it matches
 ``pybullet-envs-gymnasium`` 0.6.0 step for step (see ``tests/test_differential.py``).
 
-Observation (``8 + 2 * n_joints + n_feet``), clipped to ±5:
-
-- torso height above its start, sin and cos of the angle to the walk target
-  (1 km ahead on +x), torso velocity ×0.3 in the torso's yaw frame (3), roll, pitch;
-- per actuated joint: position scaled to [-1, 1] between its limits, velocity ×0.1;
-- per foot: 1.0 if it touched the floor, else 0.0.
-
-Reward terms (in ``info``): ``reward_alive`` (+1, or -1 once fallen), ``reward_progress``
-(change of the potential ``-distance_to_target / dt``), ``reward_electricity``
-(``-2 mean|a · joint speed| - 0.1 mean a²``), ``reward_joints_at_limit`` (-0.1 per joint
-beyond 0.99 of its range) and ``reward_feet_collision`` (always 0, as in the reference).
-An episode terminates when the torso is lower than 0.8 m or pitched by more than 1 rad
-(or, as in the reference, when the observation is not finite).
+Each task's spec sheet (observation, action, rewards, episode end) is its class's docstring.
 
 Quirks kept from the reference, on purpose:
 
@@ -54,27 +42,6 @@ _TRACK_HALF_WIDTH = 0.3
 
 class WalkerEnv(BulletEnv):
     """Shared by Hopper and Walker2D; a subclass names its robot, feet and motor powers."""
-
-    #: The spec-sheet sections Hopper and Walker2D share (added to their docstrings).
-    family_spec: ClassVar[str] = """    ## Rewards
-    The sum of five terms, each in ``info``: ``reward_alive`` (+1, or -1 once fallen),
-    ``reward_progress`` (the change of the potential ``-distance_to_target / dt``, the walk
-    target 1 km ahead on +x), ``reward_electricity`` (``-2 mean|a · joint speed| - 0.1
-    mean a²``), ``reward_joints_at_limit`` (-0.1 per joint beyond 0.99 of its range) and
-    ``reward_feet_collision`` (always 0, as in the reference).
-
-    ## Starting State
-    Every joint angle ``U(-0.1, 0.1)``, drawn in joint order; the torso's pose and all
-    velocities from the simulator state saved after the first reset.
-
-    ## Episode End
-    Terminates when the torso is lower than 0.8 m or pitched by more than 1 rad (or when
-    the observation is not finite, as in the reference); truncated at 1000 steps.
-
-    ## Info
-    ``reset`` and ``step``: ``x_position``, ``z_position`` (torso, m), ``pitch`` (rad),
-    ``distance_to_target`` (m); ``step`` adds the reward terms.
-    """
 
     timestep: ClassVar[float] = 0.0165 / 4
     frame_skip: ClassVar[int] = 4
@@ -254,24 +221,81 @@ class HopperEnv(WalkerEnv):
     ## Description
     A planar one-legged robot (torso, thigh, leg, foot) on a flat floor; the goal is to
     hop forward (+x) as fast as possible without falling. PyBullet's ``HopperBulletEnv``,
-    as in the GAIfO paper; the module docstring lists the reference's quirks kept.
+    as in the GAIfO paper; the module docstring lists the original's quirks kept.
 
     ## Action Space
-    ``Box(-1, 1, (3,), float32)``: torques of the thigh, leg and foot joints, each
-    ``75 * clip(a, -1, 1)``.
+    ``Box(-1, 1, (3,), float32)``; each entry is clipped to [-1, 1] and scaled to a torque
+    (joints and bodies as named in ``hopper.xml``):
+
+    | Num | Action             | Control Min | Control Max | Name (in XML) | Joint | Type (Unit)         |
+    |-----|--------------------|-------------|-------------|---------------|-------|---------------------|
+    | 0   | thigh joint torque | -1          | 1           | thigh_joint   | hinge | torque (75 × a N·m) |
+    | 1   | leg joint torque   | -1          | 1           | leg_joint     | hinge | torque (75 × a N·m) |
+    | 2   | foot joint torque  | -1          | 1           | foot_joint    | hinge | torque (75 × a N·m) |
 
     ## Observation Space
-    ``Box(-5, 5, (15,), float32)`` (clipped):
+    ``Box(-5, 5, (15,), float32)``: 8 of the torso, 2 per joint, 1 per foot, clipped to ±5 (a
+    joint angle is scaled to [-1, 1] between the joint's limits):
 
-    | Num   | Observation                                                         |
-    |-------|---------------------------------------------------------------------|
-    | 0     | torso height above its start (m)                                    |
-    | 1-2   | sin and cos of the angle to the walk target                         |
-    | 3-5   | torso velocity x 0.3, in the torso's yaw frame                      |
-    | 6-7   | torso roll and pitch (rad)                                          |
-    | 8-13  | per joint (thigh, leg, foot): position scaled to [-1, 1], velocity x 0.1 |
-    | 14    | foot contact with the floor at the previous step (0 or 1)           |
+    | Num | Observation                         | Min | Max | Name (in XML) | Joint | Type (Unit)               |
+    |-----|-------------------------------------|-----|-----|---------------|-------|---------------------------|
+    | 0   | torso height above its start        | -5  | 5   | torso         | free  | position (m)              |
+    | 1   | sin of the angle to the walk target | -5  | 5   | torso         | free  | unitless                  |
+    | 2   | cos of the angle to the walk target | -5  | 5   | torso         | free  | unitless                  |
+    | 3   | torso x velocity × 0.3 (yaw frame)  | -5  | 5   | torso         | free  | velocity (0.3 m/s)        |
+    | 4   | torso y velocity × 0.3 (yaw frame)  | -5  | 5   | torso         | free  | velocity (0.3 m/s)        |
+    | 5   | torso z velocity × 0.3              | -5  | 5   | torso         | free  | velocity (0.3 m/s)        |
+    | 6   | torso roll                          | -5  | 5   | torso         | free  | angle (rad)               |
+    | 7   | torso pitch                         | -5  | 5   | torso         | free  | angle (rad)               |
+    | 8   | thigh joint angle (scaled)          | -5  | 5   | thigh_joint   | hinge | unitless                  |
+    | 9   | thigh joint speed × 0.1             | -5  | 5   | thigh_joint   | hinge | ang. velocity (0.1 rad/s) |
+    | 10  | leg joint angle (scaled)            | -5  | 5   | leg_joint     | hinge | unitless                  |
+    | 11  | leg joint speed × 0.1               | -5  | 5   | leg_joint     | hinge | ang. velocity (0.1 rad/s) |
+    | 12  | foot joint angle (scaled)           | -5  | 5   | foot_joint    | hinge | unitless                  |
+    | 13  | foot joint speed × 0.1              | -5  | 5   | foot_joint    | hinge | ang. velocity (0.1 rad/s) |
+    | 14  | foot on the floor, one step before  | 0   | 1   | foot          | -     | 0 or 1                    |
 
+    ## Rewards
+    The sum of five terms, each in ``info``: ``reward_alive`` (+1, or -1 once fallen),
+    ``reward_progress`` (the change of the potential ``-distance_to_target / dt``, the walk
+    target 1 km ahead on +x), ``reward_electricity`` (``-2 mean|a · joint speed| - 0.1
+    mean a²``), ``reward_joints_at_limit`` (-0.1 per joint beyond 0.99 of its range) and
+    ``reward_feet_collision`` (always 0, as in the original).
+
+    ## Starting State
+    Every joint angle ``U(-0.1, 0.1)``, drawn in joint order; the torso's pose and all
+    velocities from the simulator state saved after the first reset.
+
+    ## Episode End
+    Terminates when the torso is lower than 0.8 m or pitched by more than 1 rad (or when
+    the observation is not finite, as in the original); truncated at 1000 steps.
+
+    ## Info
+    ``reset`` and ``step``: ``x_position``, ``z_position`` (torso, m), ``pitch`` (rad),
+    ``distance_to_target`` (m); ``step`` adds the reward terms.
+
+    ## Pixel Observation Space
+    With ``obs_type="pixels"`` (``IfO/Hopper-pixels-v0``) the observation is what the GAIfO
+    paper's visual agents see: the last ``frame_stack`` grayscale ``frame_size`` x
+    ``frame_size`` images of a side camera, ``Box(0, 255, (4, 64, 64), uint8)`` by default,
+    newest last; after ``reset`` every slot holds the first frame. The low-dimensional
+    state is then in ``info["state"]`` (for debugging and scoring only).
+
+    ## Arguments
+    ``gym.make("IfO/Hopper-v0", **kwargs)`` passes these to the constructor:
+
+    | Parameter       | Type          | Default   | Description                                             |
+    |-----------------|---------------|-----------|---------------------------------------------------------|
+    | `obs_type`      | str           | `"state"` | `"state"` or `"pixels"` (the registered ids set it)     |
+    | `render_mode`   | str or None   | `None`    | `"rgb_array"`: `render()` returns an RGB image          |
+    | `frame_size`    | int           | `64`      | side of a pixel observation's square frames             |
+    | `frame_stack`   | int           | `4`       | frames per pixel observation                            |
+    | `render_width`  | int           | `320`     | width of `render()`'s image                             |
+    | `render_height` | int           | `240`     | height of `render()`'s image                            |
+
+    ## Version History
+    * v0: PyBullet's ``HopperBulletEnv-v0`` of ``pybullet-envs-gymnasium`` 0.6.0, step for step (tested
+      in ``tests/test_differential.py``), on Gymnasium 1.x, with the pixel variant.
     """
 
     mjcf_file = "hopper.xml"
@@ -288,24 +312,91 @@ class Walker2DEnv(WalkerEnv):
     A planar two-legged robot (torso; thigh, leg and foot on each side) on a flat floor;
     the goal is to walk forward (+x) as fast as possible without falling. PyBullet's
     ``Walker2DBulletEnv``, as in the GAIfO paper; the module docstring lists the
-    reference's quirks kept.
+    original's quirks kept.
 
     ## Action Space
-    ``Box(-1, 1, (6,), float32)``: torques of the right then left thigh, leg and foot
-    joints, ``40 * clip(a, -1, 1)`` (feet: ``12 * clip(a, -1, 1)``).
+    ``Box(-1, 1, (6,), float32)``; each entry is clipped to [-1, 1] and scaled to a torque
+    (right leg first, then left; joints and bodies as named in ``walker2d.xml``):
+
+    | Num | Action                  | Control Min | Control Max | Name (in XML)    | Joint | Type (Unit)         |
+    |-----|-------------------------|-------------|-------------|------------------|-------|---------------------|
+    | 0   | thigh joint torque      | -1          | 1           | thigh_joint      | hinge | torque (40 × a N·m) |
+    | 1   | leg joint torque        | -1          | 1           | leg_joint        | hinge | torque (40 × a N·m) |
+    | 2   | foot joint torque       | -1          | 1           | foot_joint       | hinge | torque (12 × a N·m) |
+    | 3   | thigh left joint torque | -1          | 1           | thigh_left_joint | hinge | torque (40 × a N·m) |
+    | 4   | leg left joint torque   | -1          | 1           | leg_left_joint   | hinge | torque (40 × a N·m) |
+    | 5   | foot left joint torque  | -1          | 1           | foot_left_joint  | hinge | torque (12 × a N·m) |
 
     ## Observation Space
-    ``Box(-5, 5, (22,), float32)`` (clipped):
+    ``Box(-5, 5, (22,), float32)``: 8 of the torso, 2 per joint, 1 per foot, clipped to ±5 (a
+    joint angle is scaled to [-1, 1] between the joint's limits):
 
-    | Num   | Observation                                                         |
-    |-------|---------------------------------------------------------------------|
-    | 0     | torso height above its start (m)                                    |
-    | 1-2   | sin and cos of the angle to the walk target                         |
-    | 3-5   | torso velocity x 0.3, in the torso's yaw frame                      |
-    | 6-7   | torso roll and pitch (rad)                                          |
-    | 8-19  | per joint (6): position scaled to [-1, 1], velocity x 0.1           |
-    | 20-21 | right and left foot contact at the previous step (0 or 1)           |
+    | Num | Observation                             | Min | Max | Name (in XML)    | Joint | Type (Unit)               |
+    |-----|-----------------------------------------|-----|-----|------------------|-------|---------------------------|
+    | 0   | torso height above its start            | -5  | 5   | torso            | free  | position (m)              |
+    | 1   | sin of the angle to the walk target     | -5  | 5   | torso            | free  | unitless                  |
+    | 2   | cos of the angle to the walk target     | -5  | 5   | torso            | free  | unitless                  |
+    | 3   | torso x velocity × 0.3 (yaw frame)      | -5  | 5   | torso            | free  | velocity (0.3 m/s)        |
+    | 4   | torso y velocity × 0.3 (yaw frame)      | -5  | 5   | torso            | free  | velocity (0.3 m/s)        |
+    | 5   | torso z velocity × 0.3                  | -5  | 5   | torso            | free  | velocity (0.3 m/s)        |
+    | 6   | torso roll                              | -5  | 5   | torso            | free  | angle (rad)               |
+    | 7   | torso pitch                             | -5  | 5   | torso            | free  | angle (rad)               |
+    | 8   | thigh joint angle (scaled)              | -5  | 5   | thigh_joint      | hinge | unitless                  |
+    | 9   | thigh joint speed × 0.1                 | -5  | 5   | thigh_joint      | hinge | ang. velocity (0.1 rad/s) |
+    | 10  | leg joint angle (scaled)                | -5  | 5   | leg_joint        | hinge | unitless                  |
+    | 11  | leg joint speed × 0.1                   | -5  | 5   | leg_joint        | hinge | ang. velocity (0.1 rad/s) |
+    | 12  | foot joint angle (scaled)               | -5  | 5   | foot_joint       | hinge | unitless                  |
+    | 13  | foot joint speed × 0.1                  | -5  | 5   | foot_joint       | hinge | ang. velocity (0.1 rad/s) |
+    | 14  | thigh left joint angle (scaled)         | -5  | 5   | thigh_left_joint | hinge | unitless                  |
+    | 15  | thigh left joint speed × 0.1            | -5  | 5   | thigh_left_joint | hinge | ang. velocity (0.1 rad/s) |
+    | 16  | leg left joint angle (scaled)           | -5  | 5   | leg_left_joint   | hinge | unitless                  |
+    | 17  | leg left joint speed × 0.1              | -5  | 5   | leg_left_joint   | hinge | ang. velocity (0.1 rad/s) |
+    | 18  | foot left joint angle (scaled)          | -5  | 5   | foot_left_joint  | hinge | unitless                  |
+    | 19  | foot left joint speed × 0.1             | -5  | 5   | foot_left_joint  | hinge | ang. velocity (0.1 rad/s) |
+    | 20  | foot on the floor, one step before      | 0   | 1   | foot             | -     | 0 or 1                    |
+    | 21  | foot left on the floor, one step before | 0   | 1   | foot_left        | -     | 0 or 1                    |
 
+    ## Rewards
+    The sum of five terms, each in ``info``: ``reward_alive`` (+1, or -1 once fallen),
+    ``reward_progress`` (the change of the potential ``-distance_to_target / dt``, the walk
+    target 1 km ahead on +x), ``reward_electricity`` (``-2 mean|a · joint speed| - 0.1
+    mean a²``), ``reward_joints_at_limit`` (-0.1 per joint beyond 0.99 of its range) and
+    ``reward_feet_collision`` (always 0, as in the original).
+
+    ## Starting State
+    Every joint angle ``U(-0.1, 0.1)``, drawn in joint order; the torso's pose and all
+    velocities from the simulator state saved after the first reset.
+
+    ## Episode End
+    Terminates when the torso is lower than 0.8 m or pitched by more than 1 rad (or when
+    the observation is not finite, as in the original); truncated at 1000 steps.
+
+    ## Info
+    ``reset`` and ``step``: ``x_position``, ``z_position`` (torso, m), ``pitch`` (rad),
+    ``distance_to_target`` (m); ``step`` adds the reward terms.
+
+    ## Pixel Observation Space
+    With ``obs_type="pixels"`` (``IfO/Walker2D-pixels-v0``) the observation is what the GAIfO
+    paper's visual agents see: the last ``frame_stack`` grayscale ``frame_size`` x
+    ``frame_size`` images of a side camera, ``Box(0, 255, (4, 64, 64), uint8)`` by default,
+    newest last; after ``reset`` every slot holds the first frame. The low-dimensional
+    state is then in ``info["state"]`` (for debugging and scoring only).
+
+    ## Arguments
+    ``gym.make("IfO/Walker2D-v0", **kwargs)`` passes these to the constructor:
+
+    | Parameter       | Type          | Default   | Description                                             |
+    |-----------------|---------------|-----------|---------------------------------------------------------|
+    | `obs_type`      | str           | `"state"` | `"state"` or `"pixels"` (the registered ids set it)     |
+    | `render_mode`   | str or None   | `None`    | `"rgb_array"`: `render()` returns an RGB image          |
+    | `frame_size`    | int           | `64`      | side of a pixel observation's square frames             |
+    | `frame_stack`   | int           | `4`       | frames per pixel observation                            |
+    | `render_width`  | int           | `320`     | width of `render()`'s image                             |
+    | `render_height` | int           | `240`     | height of `render()`'s image                            |
+
+    ## Version History
+    * v0: PyBullet's ``Walker2DBulletEnv-v0`` of ``pybullet-envs-gymnasium`` 0.6.0, step for step (tested
+      in ``tests/test_differential.py``), on Gymnasium 1.x, with the pixel variant.
     """
 
     mjcf_file = "walker2d.xml"

@@ -66,24 +66,29 @@ class InvertedPendulumSwingupEnv(_CartPoleEnv):
     ``InvertedPendulumSwingupBulletEnv``, as in the GAIfO paper.
 
     ## Action Space
-    ``Box(-1, 1, (1,), float32)``: the force on the cart, ``100 * clip(a, -1, 1)`` N.
+    ``Box(-1, 1, (1,), float32)``, clipped to [-1, 1] and scaled to a force (joints and
+    bodies as named in the task's MJCF file, ``inverted_pendulum.xml``):
+
+    | Num | Action            | Control Min | Control Max | Name (in XML) | Joint | Type (Unit)       |
+    |-----|-------------------|-------------|-------------|---------------|-------|-------------------|
+    | 0   | force on the cart | -1          | 1           | slider        | slide | force (100 × a N) |
 
     ## Observation Space
     ``Box(-inf, inf, (5,), float32)``:
 
-    | Num | Observation                        | Unit    |
-    |-----|------------------------------------|---------|
-    | 0   | cart position x                    | m       |
-    | 1   | cart velocity                      | m/s     |
-    | 2   | cos θ of the pole (θ = 0 upright)  |         |
-    | 3   | sin θ                              |         |
-    | 4   | pole angular velocity θ̇            | rad/s   |
+    | Num | Observation                       | Min  | Max | Name (in XML) | Joint | Type (Unit)           |
+    |-----|-----------------------------------|------|-----|---------------|-------|-----------------------|
+    | 0   | cart position along the rail      | -inf | inf | slider        | slide | position (m)          |
+    | 1   | cart velocity                     | -inf | inf | slider        | slide | velocity (m/s)        |
+    | 2   | cos θ of the pole (θ = 0 upright) | -1   | 1   | hinge         | hinge | unitless              |
+    | 3   | sin θ of the pole                 | -1   | 1   | hinge         | hinge | unitless              |
+    | 4   | pole angular velocity θ̇          | -inf | inf | hinge         | hinge | ang. velocity (rad/s) |
 
     ## Rewards
     ``cos θ`` per step (``info["reward_upright"]``): 1 upright, -1 hanging down.
 
     ## Starting State
-    The pole hangs at ``θ = 3.1415 + U(-0.1, 0.1)`` (3.1415, not π, as in the reference),
+    The pole hangs at ``θ = 3.1415 + U(-0.1, 0.1)`` (3.1415, not π, as in the original),
     at rest; the cart is where the simulator state saved after the first reset has it.
 
     ## Episode End
@@ -92,6 +97,29 @@ class InvertedPendulumSwingupEnv(_CartPoleEnv):
     ## Info
     ``reset`` and ``step``: ``x_position`` (cart), ``pole_angle`` (θ, rad); ``step`` adds
     the reward term.
+
+    ## Pixel Observation Space
+    With ``obs_type="pixels"`` (``IfO/InvertedPendulumSwingup-pixels-v0``) the observation is what the GAIfO
+    paper's visual agents see: the last ``frame_stack`` grayscale ``frame_size`` x
+    ``frame_size`` images of a side camera, ``Box(0, 255, (4, 64, 64), uint8)`` by default,
+    newest last; after ``reset`` every slot holds the first frame. The low-dimensional
+    state is then in ``info["state"]`` (for debugging and scoring only).
+
+    ## Arguments
+    ``gym.make("IfO/InvertedPendulumSwingup-v0", **kwargs)`` passes these to the constructor:
+
+    | Parameter       | Type          | Default   | Description                                             |
+    |-----------------|---------------|-----------|---------------------------------------------------------|
+    | `obs_type`      | str           | `"state"` | `"state"` or `"pixels"` (the registered ids set it)     |
+    | `render_mode`   | str or None   | `None`    | `"rgb_array"`: `render()` returns an RGB image          |
+    | `frame_size`    | int           | `64`      | side of a pixel observation's square frames             |
+    | `frame_stack`   | int           | `4`       | frames per pixel observation                            |
+    | `render_width`  | int           | `320`     | width of `render()`'s image                             |
+    | `render_height` | int           | `240`     | height of `render()`'s image                            |
+
+    ## Version History
+    * v0: PyBullet's ``InvertedPendulumSwingupBulletEnv-v0`` of ``pybullet-envs-gymnasium`` 0.6.0, step for step (tested
+      in ``tests/test_differential.py``), on Gymnasium 1.x, with the pixel variant.
     """
 
     mjcf_file = "inverted_pendulum.xml"
@@ -128,23 +156,32 @@ class InvertedDoublePendulumEnv(_CartPoleEnv):
     ``InvertedDoublePendulumBulletEnv``, as in the GAIfO paper.
 
     ## Action Space
-    ``Box(-1, 1, (1,), float32)``: the force on the cart, ``200 * clip(a, -1, 1)`` N.
+    ``Box(-1, 1, (1,), float32)``, clipped to [-1, 1] and scaled to a force (joints and
+    bodies as named in the task's MJCF file, ``inverted_double_pendulum.xml``):
+
+    | Num | Action            | Control Min | Control Max | Name (in XML) | Joint | Type (Unit)       |
+    |-----|-------------------|-------------|-------------|---------------|-------|-------------------|
+    | 0   | force on the cart | -1          | 1           | slider        | slide | force (200 × a N) |
 
     ## Observation Space
     ``Box(-inf, inf, (9,), float32)``:
 
-    | Num | Observation                                     | Unit  |
-    |-----|-------------------------------------------------|-------|
-    | 0   | cart position x                                 | m     |
-    | 1   | cart velocity                                   | m/s   |
-    | 2   | x of the second pole's centre of mass           | m     |
-    | 3-5 | cos, sin and angular velocity of the first hinge | rad/s |
-    | 6-8 | the same for the second hinge                   | rad/s |
+    | Num | Observation                         | Min  | Max | Name (in XML) | Joint | Type (Unit)           |
+    |-----|-------------------------------------|------|-----|---------------|-------|-----------------------|
+    | 0   | cart position along the rail        | -inf | inf | slider        | slide | position (m)          |
+    | 1   | cart velocity                       | -inf | inf | slider        | slide | velocity (m/s)        |
+    | 2   | x of pole 2's centre of mass        | -inf | inf | pole2         | -     | position (m)          |
+    | 3   | cos of hinge 1's angle (0: upright) | -1   | 1   | hinge         | hinge | unitless              |
+    | 4   | sin of hinge 1's angle              | -1   | 1   | hinge         | hinge | unitless              |
+    | 5   | hinge 1's angular velocity          | -inf | inf | hinge         | hinge | ang. velocity (rad/s) |
+    | 6   | cos of hinge 2's angle (to pole 1)  | -1   | 1   | hinge2        | hinge | unitless              |
+    | 7   | sin of hinge 2's angle              | -1   | 1   | hinge2        | hinge | unitless              |
+    | 8   | hinge 2's angular velocity          | -inf | inf | hinge2        | hinge | ang. velocity (rad/s) |
 
     ## Rewards
     ``reward_alive`` (+10 per step) plus ``reward_distance``, minus
     ``0.01 x² + (z + 0.3 - 2)²`` of the second pole's centre of mass, plus
-    ``reward_velocity`` (always 0, as in the reference). Kept from the reference: the
+    ``reward_velocity`` (always 0, as in the original). Kept from the original: the
     "tip" is that centre of mass plus 0.3, and the target height 2 is above the reachable
     1.2, so the distance penalty never vanishes.
 
@@ -158,6 +195,29 @@ class InvertedDoublePendulumEnv(_CartPoleEnv):
     ## Info
     ``reset`` and ``step``: ``x_position`` (cart), ``tip_x`` and ``tip_z`` (the tip as the
     reward sees it); ``step`` adds the reward terms.
+
+    ## Pixel Observation Space
+    With ``obs_type="pixels"`` (``IfO/InvertedDoublePendulum-pixels-v0``) the observation is what the GAIfO
+    paper's visual agents see: the last ``frame_stack`` grayscale ``frame_size`` x
+    ``frame_size`` images of a side camera, ``Box(0, 255, (4, 64, 64), uint8)`` by default,
+    newest last; after ``reset`` every slot holds the first frame. The low-dimensional
+    state is then in ``info["state"]`` (for debugging and scoring only).
+
+    ## Arguments
+    ``gym.make("IfO/InvertedDoublePendulum-v0", **kwargs)`` passes these to the constructor:
+
+    | Parameter       | Type          | Default   | Description                                             |
+    |-----------------|---------------|-----------|---------------------------------------------------------|
+    | `obs_type`      | str           | `"state"` | `"state"` or `"pixels"` (the registered ids set it)     |
+    | `render_mode`   | str or None   | `None`    | `"rgb_array"`: `render()` returns an RGB image          |
+    | `frame_size`    | int           | `64`      | side of a pixel observation's square frames             |
+    | `frame_stack`   | int           | `4`       | frames per pixel observation                            |
+    | `render_width`  | int           | `320`     | width of `render()`'s image                             |
+    | `render_height` | int           | `240`     | height of `render()`'s image                            |
+
+    ## Version History
+    * v0: PyBullet's ``InvertedDoublePendulumBulletEnv-v0`` of ``pybullet-envs-gymnasium`` 0.6.0, step for step (tested
+      in ``tests/test_differential.py``), on Gymnasium 1.x, with the pixel variant.
     """
 
     mjcf_file = "inverted_double_pendulum.xml"
