@@ -3,7 +3,14 @@
 - per task and demo count: mean ± std over seeds (the paper's bars and error bars);
 - across tasks: the interquartile mean (IQM, the mean of the middle 50% of all runs'
   scores) with a 95% stratified-bootstrap confidence interval: each bootstrap sample
-  resamples the runs of every task separately, with replacement (Agarwal et al., 2021).
+  resamples the runs of every task separately, with replacement (Agarwal et al., 2021);
+- rliable's other recommended views: performance profiles (the fraction of runs above each
+  score τ) and the probability of improvement P(X > Y) between two agents, each with the
+  same stratified-bootstrap interval.
+
+The point estimates are rliable's (1.2.0) to the last digit (``tests/test_aggregate.py``
+holds values it computed); rliable itself is no dependency: its intervals fail on today's
+arch and pandas (``arch<8`` breaks on pandas 3, arch 8 refuses rliable's ``random_state``).
 """
 
 from __future__ import annotations
@@ -58,6 +65,111 @@ def stratified_bootstrap_ci(
     alpha = (1 - confidence) / 2
     low, high = np.quantile(stats, [alpha, 1 - alpha])
     return point, float(min(low, point)), float(max(high, point))
+
+
+def score_distribution(scores_by_task: list[np.ndarray], taus: np.ndarray) -> np.ndarray:
+    """The performance profile at each ``τ`` of ``taus``: the fraction of a task's runs that
+    score above ``τ``, averaged over tasks (rliable's run-score distribution; with as many
+    runs on every task, the fraction of all runs)."""
+    thresholds = np.asarray(taus, dtype=np.float64)
+    return np.mean([(np.asarray(s, dtype=np.float64)[:, None] > thresholds).mean(axis=0) for s in scores_by_task],
+                   axis=0)
+
+
+def probability_of_improvement(x_by_task: list[np.ndarray], y_by_task: list[np.ndarray]) -> float:
+    """P(X > Y): on each task, the chance that a run of X scores above a run of Y (ties count
+    a half: the Mann-Whitney U statistic over ``n·m``), averaged over the tasks."""
+    return float(np.mean([_improvement(np.asarray(x, dtype=np.float64)[None], np.asarray(y, dtype=np.float64)[None])
+                          for x, y in zip(x_by_task, y_by_task, strict=True)]))
+
+
+def _improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """P(X > Y) of one task for each row of ``x`` ``[reps, n]`` against the same row of ``y`` ``[reps, m]``."""
+    above = (x[:, :, None] > y[:, None, :]).mean(axis=(1, 2))
+    ties = (x[:, :, None] == y[:, None, :]).mean(axis=(1, 2))
+    return above + 0.5 * ties
+
+
+def _resampled(scores_by_task: list[np.ndarray], reps: int, rng: np.random.Generator) -> list[np.ndarray]:
+    """Each task's runs, resampled with replacement ``reps`` times: ``[reps, n]`` per task."""
+    tasks = [np.asarray(s, dtype=np.float64) for s in scores_by_task]
+    indices = stratified_resamples(rng, [len(s) for s in tasks], reps)
+    starts = np.cumsum([0] + [len(s) for s in tasks])
+    return [s[indices[:, a:b]] for s, a, b in zip(tasks, starts[:-1], starts[1:], strict=True)]
+
+
+def _interval(samples: np.ndarray, point: np.ndarray | float, confidence: float) -> tuple[np.ndarray, np.ndarray]:
+    alpha = (1 - confidence) / 2
+    low, high = np.quantile(samples, [alpha, 1 - alpha], axis=0)
+    return np.minimum(low, point), np.maximum(high, point)
+
+
+def score_distribution_ci(scores_by_task: list[np.ndarray], taus: np.ndarray, reps: int = 2000,
+                          confidence: float = 0.95, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(profile, low, high)`` at each ``τ``: :func:`score_distribution` and its stratified-bootstrap interval."""
+    point = score_distribution(scores_by_task, taus)
+    thresholds = np.asarray(taus, dtype=np.float64)
+    resampled = _resampled(scores_by_task, reps, np.random.default_rng(seed))
+    samples = np.mean([(r[:, :, None] > thresholds).mean(axis=1) for r in resampled], axis=0)  # [reps, taus]
+    low, high = _interval(samples, point, confidence)
+    return point, low, high
+
+
+def probability_of_improvement_ci(x_by_task: list[np.ndarray], y_by_task: list[np.ndarray], reps: int = 2000,
+                                  confidence: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
+    """``(P(X > Y), low, high)``: :func:`probability_of_improvement` and its interval, each
+    agent's runs resampled within each task, independently of the other's."""
+    point = probability_of_improvement(x_by_task, y_by_task)
+    rng = np.random.default_rng(seed)
+    xs, ys = _resampled(x_by_task, reps, rng), _resampled(y_by_task, reps, rng)
+    samples = np.mean([_improvement(x, y) for x, y in zip(xs, ys, strict=True)], axis=0)
+    low, high = _interval(samples, point, confidence)
+    return point, float(low), float(high)
+
+
+def _groups(frame: pd.DataFrame) -> dict[tuple[str, str, int], dict[str, np.ndarray]]:
+    """``(agent, obs_type, n_demos) -> {task: scores}`` of the finished rows (one version each)."""
+    ok = frame[frame["status"] == "ok"]
+    _one_version_each(ok)
+    groups: dict[tuple[str, str, int], dict[str, np.ndarray]] = {}
+    for (agent, obs_type, n_demos, task), rows in ok.groupby(["agent", "obs_type", "n_demos", "task"]):
+        groups.setdefault((agent, obs_type, n_demos), {})[task] = rows["normalized_score"].to_numpy(np.float64)
+    return groups
+
+
+#: The τ at which :func:`performance_profiles` evaluates (normalized score: random 0, expert 1).
+PROFILE_TAUS = np.round(np.linspace(0.0, 1.2, 25), 3)
+
+
+def performance_profiles(frame: pd.DataFrame, taus: np.ndarray = PROFILE_TAUS, reps: int = 2000) -> pd.DataFrame:
+    """Per agent, observation type and demo count, the performance profile over its tasks at
+    each ``τ``, with its 95% interval."""
+    rows = []
+    for (agent, obs_type, n_demos), tasks in sorted(_groups(frame).items()):
+        point, low, high = score_distribution_ci([tasks[t] for t in sorted(tasks)], taus, reps=reps)
+        rows += [{"agent": agent, "obs_type": obs_type, "n_demos": n_demos, "tasks": len(tasks), "tau": float(t),
+                  "fraction": p, "ci_low": lo, "ci_high": hi}
+                 for t, p, lo, hi in zip(taus, point, low, high, strict=True)]
+    return pd.DataFrame(rows, columns=["agent", "obs_type", "n_demos", "tasks", "tau", "fraction", "ci_low", "ci_high"])
+
+
+def improvement_table(frame: pd.DataFrame, agents: list[str] | None = None, reps: int = 2000) -> pd.DataFrame:
+    """P(X > Y) with its 95% interval for each ordered pair of ``agents`` (default: all) that
+    share an observation type and demo count, over the tasks both ran."""
+    groups = _groups(frame)
+    rows = []
+    for (x, obs_type, n_demos), x_tasks in sorted(groups.items()):
+        for (y, y_obs, y_demos), y_tasks in sorted(groups.items()):
+            shared = sorted(set(x_tasks) & set(y_tasks))
+            if x == y or (y_obs, y_demos) != (obs_type, n_demos) or not shared or (
+                    agents is not None and not {x, y} <= set(agents)):
+                continue
+            point, low, high = probability_of_improvement_ci([x_tasks[t] for t in shared], [y_tasks[t] for t in shared],
+                                                             reps=reps)
+            rows.append({"agent": x, "other": y, "obs_type": obs_type, "n_demos": n_demos, "tasks": len(shared),
+                         "probability": point, "ci_low": low, "ci_high": high})
+    return pd.DataFrame(rows, columns=["agent", "other", "obs_type", "n_demos", "tasks", "probability", "ci_low",
+                                       "ci_high"])
 
 
 def _one_version_each(ok: pd.DataFrame) -> None:

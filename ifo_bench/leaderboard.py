@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 from rich.table import Table
 
-from ifo_bench.aggregate import across_tasks, per_task
+from ifo_bench.aggregate import across_tasks, improvement_table, per_task, performance_profiles
 from ifo_bench.curves import efficiency, read_curves
 from ifo_bench.envs.registration import TASKS
 from ifo_bench.fileio import atomic_write_bytes
@@ -185,6 +185,66 @@ def plot(frame: pd.DataFrame, directory: Path, stats: pd.DataFrame | None = None
     return written
 
 
+def plot_profiles(profiles: pd.DataFrame, directory: Path) -> list[Path]:
+    """Performance profiles (rliable's recommended view beside the IQM): per observation type,
+    the fraction of runs scoring above each τ, for each agent at the quick protocol's demo count
+    (band: 95% interval); ``profiles_<obs>.png``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    quick = PROTOCOLS["quick"].demo_counts[0]
+    for obs_type, group in profiles[profiles["n_demos"] == quick].groupby("obs_type"):
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for k, (agent, curve) in enumerate(group.groupby("agent")):
+            ax.plot(curve["tau"], curve["fraction"], color=_agent_color(k), label=f"{agent} ({curve['tasks'].iloc[0]} "
+                                                                                   "tasks)")
+            ax.fill_between(curve["tau"], curve["ci_low"], curve["ci_high"], color=_agent_color(k), alpha=0.15)
+        ax.set_xlabel("normalized score τ (random 0, expert 1)")
+        ax.set_ylabel("fraction of runs with score > τ")
+        ax.set_title(f"performance profiles ({obs_type}, {demos_text(quick)})")
+        ax.axvline(1.0, color="k", lw=0.8)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        written.append(_save(fig, Path(directory) / f"profiles_{obs_type}.png"))
+        plt.close(fig)
+    return written
+
+
+def plot_improvement(table: pd.DataFrame, path: Path) -> Path | None:
+    """P(X > Y) with 95% intervals of each pair of the paper's methods (X before Y in
+    PAPER_AGENTS' reverse order, so GAIfO's comparisons come first), per observation type at
+    the quick protocol's demo count; 0.5: neither is better."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rank = {agent: k for k, agent in enumerate(reversed(PAPER_AGENTS))}
+    pairs = table[(table["n_demos"] == PROTOCOLS["quick"].demo_counts[0]) & table["agent"].isin(rank)
+                  & table["other"].isin(rank)]
+    pairs = pairs[pairs["agent"].map(rank) < pairs["other"].map(rank)]
+    if pairs.empty:
+        return None
+    pairs = pairs.assign(order=pairs["agent"].map(rank) * 10 + pairs["other"].map(rank)).sort_values(
+        ["obs_type", "order"], ascending=[False, True])
+    fig, ax = plt.subplots(figsize=(6, 0.6 + 0.35 * len(pairs)))
+    y = np.arange(len(pairs))
+    ax.errorbar(pairs["probability"], y, xerr=[pairs["probability"] - pairs["ci_low"],
+                                               pairs["ci_high"] - pairs["probability"]], fmt="o", capsize=3)
+    ax.set_yticks(y, [f"P({r.agent} > {r.other}), {r.obs_type}, {r.tasks} tasks" for r in pairs.itertuples()])
+    ax.axvline(0.5, color="k", lw=0.8, ls=":")
+    ax.set_xlim(0, 1)
+    ax.set_xlabel("probability of improvement (95% stratified-bootstrap CI)")
+    ax.invert_yaxis()
+    fig.tight_layout()
+    saved = _save(fig, path)
+    plt.close(fig)
+    return saved
+
+
 def _score_bars(stats: pd.DataFrame, agents: list[str], colors: dict, path: Path,
                 lines: dict[str, float] | None = None) -> Path:
     """One panel per task: per demo count, a bar per agent (mean over seeds, std error bar);
@@ -297,6 +357,14 @@ def write_outputs(frame: pd.DataFrame, directory: Path,
     atomic_write_bytes(agg_path, agg.to_csv(index=False).encode())
     per_task_path = directory / "per_task.csv"
     atomic_write_bytes(per_task_path, stats.to_csv(index=False).encode())
+    profiles, improvement = performance_profiles(frame), improvement_table(frame)
+    for name, table in (("profiles.csv", profiles), ("improvement.csv", improvement)):
+        atomic_write_bytes(directory / name, table.to_csv(index=False).encode())
+        written.append(directory / name)
+    shown_profiles = profiles[profiles["agent"].isin(plotted_agents(frame, plot_agents))]
+    written += plot_profiles(shown_profiles, directory)
+    improvement_plot = plot_improvement(improvement, directory / "improvement.png")
+    written += [improvement_plot] if improvement_plot is not None else []
     md_path = directory / "leaderboard.md"
     atomic_write_bytes(md_path, markdown_table(frame, stats, agg).encode())
     written += [agg_path, per_task_path, md_path]

@@ -28,6 +28,9 @@ FIGURES = (
     ("figure3_state.png", "The paper's Figure 3: its four methods against the number of demos"),
     ("scores_state.png", "Every agent on the board, in Figure 3's layout"),
     ("iqm.png", "IQM across tasks with 95% CIs"),
+    ("profiles_state.png", "Performance profiles: the fraction of runs above each score (low-dim, 10 demos)"),
+    ("profiles_pixels.png", "Performance profiles from pixels (10 demos)"),
+    ("improvement.png", "Probability of improvement between the paper's methods (10 demos)"),
     ("learning_curves.png", "Learning curves (quick protocol)"),
 )
 #: The run table's columns: (CSV column, header).

@@ -165,8 +165,13 @@ def test_leaderboard_outputs(tmp_path, results_file):
     board = tmp_path / "leaderboard.csv"
     submit(results_file, board)
     assert main(["leaderboard", "--leaderboard", str(board)]) == 0
-    for name in ("leaderboard.md", "aggregate.csv", "per_task.csv", "scores_state.png", "iqm.png"):
+    for name in ("leaderboard.md", "aggregate.csv", "per_task.csv", "scores_state.png", "iqm.png", "profiles.csv",
+                 "profiles_state.png", "improvement.csv"):
         assert (tmp_path / name).stat().st_size > 0
+    profiles = pd.read_csv(tmp_path / "profiles.csv")
+    assert ((profiles["ci_low"] <= profiles["fraction"]) & (profiles["fraction"] <= profiles["ci_high"])).all()
+    pairs = pd.read_csv(tmp_path / "improvement.csv")
+    assert len(pairs) and pairs["probability"].between(0, 1).all()
     agg = pd.read_csv(tmp_path / "aggregate.csv")
     assert ((agg["ci_low"] <= agg["iqm"]) & (agg["iqm"] <= agg["ci_high"])).all()
     stats = per_task(read_results(board)).set_index("agent")
