@@ -103,6 +103,13 @@ class BCO:
 
         if context.steps_left < 1000:
             raise ValueError(f"BCO needs env steps to explore; only {context.steps_left} of the budget are left")
+        pre_demo, round_steps = min(cfg.pre_demo_steps, context.budget), int(cfg.alpha * cfg.pre_demo_steps)
+        if self.post_demo and (round_steps <= 0 or pre_demo + round_steps > context.budget):
+            # without a round it would be plain BCO under BCO(alpha)'s name
+            raise ValueError(f"{self.name} needs room for a post-demonstration round: exploring takes "
+                             f"{pre_demo:,} of the {context.budget:,}-step budget and a round alpha x pre_demo_steps "
+                             f"= {round_steps:,}; give it a larger budget or a smaller pre_demo_steps, with an alpha "
+                             "above 0 that fits a round (the task's [bco] config)")
         experience = _Experience()
         inverse = Regressor(transition_inputs(demo_s[:1], demo_next[:1]).shape[1:], act_dim, cfg.hidden, cfg.activation)
         policy = Regressor(obs_shape, act_dim, cfg.hidden, cfg.activation)
@@ -148,7 +155,7 @@ class BCO:
             first_round = resumed["next_round"]
         if self.post_demo:
             acting = DeterministicPolicy(ClippedOutput(policy))
-            steps = int(cfg.alpha * cfg.pre_demo_steps)
+            steps = round_steps
 
             def noisy(obs):
                 return np.clip(acting(obs) + cfg.exploration_std * rng.standard_normal(act_dim), -1, 1).astype(

@@ -384,7 +384,11 @@ def test_reference_agents_are_registered():
 def test_each_agent_trains_within_a_tiny_budget(name):
     agent = resolve_agent(name)
     context = context_for(ENV_ID, budget=10_000, expert_actions=getattr(agent, "uses_expert_actions", False))
-    policy = agent.train(context)
+    # BCO(alpha)'s rounds must fit: 5,000 steps of exploration, then rounds of 1,000 (it refuses a budget without)
+    with overridden({"bco": {"pre_demo_steps": 5_000}} if name == "bco-alpha" else {}):
+        policy = agent.train(context)
+    if name == "bco-alpha":
+        assert len(context.progress) > 1, "it ran post-demonstration rounds"
     assert 0 < context.steps_used <= 10_000
     action = policy(np.zeros(OBS_DIM, np.float32))
     assert action.shape == (1,) and np.isfinite(action).all()
@@ -508,3 +512,16 @@ def test_a_context_derives_task_and_obs_type_and_keeps_its_state_out_of_the_cons
         with pytest.raises(TypeError, match=derived):
             TrainContext(env_id=ENV_ID, demos=[], seed=0, budget=10, **{derived: "Hopper"})
     assert "_link" not in repr(context) and "env_id='IfO/Hopper-pixels-v0'" in repr(context)
+
+
+@pytest.mark.parametrize("settings, budget", [
+    ({"pre_demo_steps": 2000, "alpha": 0.5}, 2500),  # exploring takes 2,000 and a round 1,000: none fits
+    ({"pre_demo_steps": 2000, "alpha": 0.0}, 10_000),  # a round of no steps
+])
+def test_bco_alpha_refuses_a_budget_without_room_for_a_post_demonstration_round(settings, budget):
+    """bco-alpha returned plain BCO, under its own name, when no round fit the budget."""
+    context = context_for("IfO/InvertedDoublePendulum-v0", budget)
+    with overridden({"bco": settings}), pytest.raises(ValueError, match="needs room for a post-demonstration round"
+                                                      ) as info:
+        resolve_agent("bco-alpha").train(context)
+    assert f"{budget:,}-step budget" in str(info.value) and context.steps_used == 0, "refused before exploring"
