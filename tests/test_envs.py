@@ -322,3 +322,20 @@ def test_every_env_pickles_into_an_equal_new_env(any_env_id, make_env):
         assert same_trajectory(random_rollout(env, seed=3, steps=20), random_rollout(clone, seed=3, steps=20))
     finally:
         clone.close()
+
+
+def _section(cls, heading: str) -> str:
+    doc = cls.__doc__
+    return re.split(r"\n\s*## ", doc[doc.find(f"## {heading}"):])[0]
+
+
+def test_the_sections_the_spec_sheets_share_say_the_same_in_each():
+    """Each sheet is written in full in its class (as Gymnasium's v5 envs are), so the sections the tasks
+    share are written four times (or twice, the walkers'): they must not drift apart."""
+    classes = [HopperEnv, Walker2DEnv, InvertedPendulumSwingupEnv, InvertedDoublePendulumEnv]
+    for heading in ("Pixel Observation Space", "Arguments", "Version History"):
+        texts = {" ".join(_section(cls, heading).split()) for cls in classes}
+        texts = {re.sub(r"IfO/\w+-|``\w+BulletEnv-v0``", "ID", text) for text in texts}  # each names its own task
+        assert len(texts) == 1, f"the {heading} sections differ: {texts}"
+    for heading in ("Rewards", "Starting State", "Episode End", "Info"):
+        assert _section(HopperEnv, heading) == _section(Walker2DEnv, heading), heading
