@@ -42,7 +42,9 @@ case "${1:-}" in
     if [ ! -d "$saved" ] && git rev-parse -q --verify "refs/heads/$branch" >/dev/null; then
       git archive "$branch" "$saved" | tar -x
     fi
-    if [ -d "$saved" ]; then cp -rn "$saved"/. results/ && rm -rf results/logs; fi
+    if [ -d "$saved" ]; then
+      for item in "$saved"/*; do [ "$(basename "$item")" = logs ] || cp -rn "$item" results/; done  # not the logs
+    fi
     prune_finished  # a saved snapshot of a run that has finished since must not come back
     tree=$(dirname "$root")/campaign-$commit
     if [ ! -d "$tree" ]; then
