@@ -15,6 +15,8 @@ arch and pandas (``arch<8`` breaks on pandas 3, arch 8 refuses rliable's ``rando
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pandas as pd
 
@@ -55,16 +57,11 @@ def stratified_bootstrap_ci(
     contain the point estimate should resampling ever leave it outside. Each resample draws
     every task's runs with replacement from that task alone (all ``reps`` at once)."""
     tasks = [np.asarray(s, dtype=np.float64) for s in scores_by_task if len(s)]
-    pooled = np.concatenate(tasks)
-    point = iqm(pooled)
-    sizes = [len(s) for s in tasks]
-    starts = np.repeat(np.cumsum([0] + sizes[:-1]), sizes)  # where each position's task begins in pooled
-    samples = np.sort(pooled[stratified_resamples(np.random.default_rng(seed), sizes, reps) + starts], axis=1)
+    point = iqm(np.concatenate(tasks))
+    samples = np.sort(np.concatenate(_resampled(tasks, reps, np.random.default_rng(seed)), axis=1), axis=1)
     cut = int(0.25 * samples.shape[1])
-    stats = samples[:, cut: samples.shape[1] - cut].mean(axis=1)
-    alpha = (1 - confidence) / 2
-    low, high = np.quantile(stats, [alpha, 1 - alpha])
-    return point, float(min(low, point)), float(max(high, point))
+    low, high = _interval(samples[:, cut: samples.shape[1] - cut].mean(axis=1), point, confidence)
+    return point, float(low), float(high)
 
 
 def score_distribution(scores_by_task: list[np.ndarray], taus: np.ndarray) -> np.ndarray:
@@ -128,12 +125,17 @@ def probability_of_improvement_ci(x_by_task: list[np.ndarray], y_by_task: list[n
 
 
 def _groups(frame: pd.DataFrame) -> dict[tuple[str, str, int], dict[str, np.ndarray]]:
-    """``(agent, obs_type, n_demos) -> {task: scores}`` of the finished rows (one version each)."""
+    """``(agent, obs_type, n_demos) -> {task: scores}`` of the finished rows (one version each
+    agent, a ``ValueError`` otherwise), the groups and each group's tasks in sorted order: the
+    order in which the bootstraps draw them."""
     ok = frame[frame["status"] == "ok"]
     _one_version_each(ok)
+    scores = ok["normalized_score"].to_numpy(dtype=np.float64)
     groups: dict[tuple[str, str, int], dict[str, np.ndarray]] = {}
-    for (agent, obs_type, n_demos, task), rows in ok.groupby(["agent", "obs_type", "n_demos", "task"]):
-        groups.setdefault((agent, obs_type, n_demos), {})[task] = rows["normalized_score"].to_numpy(np.float64)
+    # one pass over the sorted (agent, obs_type, n_demos, task) groups, row positions only
+    for (agent, obs_type, n_demos, task), positions in sorted(
+            ok.groupby(["agent", "obs_type", "n_demos", "task"]).indices.items()):
+        groups.setdefault((agent, obs_type, n_demos), {})[task] = scores[positions]
     return groups
 
 
@@ -145,8 +147,8 @@ def performance_profiles(frame: pd.DataFrame, taus: np.ndarray = PROFILE_TAUS, r
     """Per agent, observation type and demo count, the performance profile over its tasks at
     each ``τ``, with its 95% interval."""
     rows = []
-    for (agent, obs_type, n_demos), tasks in sorted(_groups(frame).items()):
-        point, low, high = score_distribution_ci([tasks[t] for t in sorted(tasks)], taus, reps=reps)
+    for (agent, obs_type, n_demos), tasks in _groups(frame).items():
+        point, low, high = score_distribution_ci(list(tasks.values()), taus, reps=reps)
         rows += [{"agent": agent, "obs_type": obs_type, "n_demos": n_demos, "tasks": len(tasks), "tau": float(t),
                   "fraction": p, "ci_low": lo, "ci_high": hi}
                  for t, p, lo, hi in zip(taus, point, low, high, strict=True)]
@@ -156,20 +158,23 @@ def performance_profiles(frame: pd.DataFrame, taus: np.ndarray = PROFILE_TAUS, r
 def improvement_table(frame: pd.DataFrame, agents: list[str] | None = None, reps: int = 2000) -> pd.DataFrame:
     """P(X > Y) with its 95% interval for each ordered pair of ``agents`` (default: all) that
     share an observation type and demo count, over the tasks both ran."""
-    groups = _groups(frame)
+    by_cell: dict[tuple[str, int], dict[str, dict[str, np.ndarray]]] = {}  # (obs_type, n_demos) -> agent -> tasks
+    for (agent, obs_type, n_demos), tasks in _groups(frame).items():
+        if agents is None or agent in agents:
+            by_cell.setdefault((obs_type, n_demos), {})[agent] = tasks
     rows = []
-    for (x, obs_type, n_demos), x_tasks in sorted(groups.items()):
-        for (y, y_obs, y_demos), y_tasks in sorted(groups.items()):
-            shared = sorted(set(x_tasks) & set(y_tasks))
-            if x == y or (y_obs, y_demos) != (obs_type, n_demos) or not shared or (
-                    agents is not None and not {x, y} <= set(agents)):
+    for (obs_type, n_demos), members in sorted(by_cell.items()):
+        for x, y in itertools.permutations(members, 2):
+            shared = sorted(set(members[x]) & set(members[y]))
+            if not shared:
                 continue
-            point, low, high = probability_of_improvement_ci([x_tasks[t] for t in shared], [y_tasks[t] for t in shared],
-                                                             reps=reps)
+            point, low, high = probability_of_improvement_ci([members[x][t] for t in shared],
+                                                             [members[y][t] for t in shared], reps=reps)
             rows.append({"agent": x, "other": y, "obs_type": obs_type, "n_demos": n_demos, "tasks": len(shared),
                          "probability": point, "ci_low": low, "ci_high": high})
-    return pd.DataFrame(rows, columns=["agent", "other", "obs_type", "n_demos", "tasks", "probability", "ci_low",
-                                       "ci_high"])
+    table = pd.DataFrame(rows, columns=["agent", "other", "obs_type", "n_demos", "tasks", "probability", "ci_low",
+                                        "ci_high"])
+    return table.sort_values(["agent", "obs_type", "n_demos", "other"], ignore_index=True)
 
 
 def _one_version_each(ok: pd.DataFrame) -> None:
@@ -198,16 +203,9 @@ def across_tasks(frame: pd.DataFrame, reps: int = 2000) -> pd.DataFrame:
     """IQM and 95% CI across tasks, per agent, observation type and demo count (each
     group's tasks in name order: the order in which the bootstrap draws them)."""
     columns = ["agent", "obs_type", "n_demos", "tasks", "runs", "iqm", "ci_low", "ci_high"]
-    ok = frame[frame["status"] == "ok"]
-    _one_version_each(ok)
-    scores = ok["normalized_score"].to_numpy(dtype=np.float64)
-    by_task: dict[tuple, list[np.ndarray]] = {}
-    # one pass over the sorted (agent, obs_type, n_demos, task) groups, row positions only
-    for (agent, obs_type, n_demos, _task), positions in sorted(
-            ok.groupby(["agent", "obs_type", "n_demos", "task"]).indices.items()):
-        by_task.setdefault((agent, obs_type, n_demos), []).append(scores[positions])
     rows = []
-    for (agent, obs_type, n_demos), tasks in by_task.items():
+    for (agent, obs_type, n_demos), by_task in _groups(frame).items():
+        tasks = list(by_task.values())
         point, low, high = stratified_bootstrap_ci(tasks, reps=reps)
         rows.append({"agent": agent, "obs_type": obs_type, "n_demos": n_demos, "tasks": len(tasks),
                      "runs": sum(len(t) for t in tasks), "iqm": point, "ci_low": low, "ci_high": high})
