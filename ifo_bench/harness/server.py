@@ -20,8 +20,9 @@ import sys
 import time
 import traceback
 from dataclasses import dataclass
+from multiprocessing.context import ForkContext, SpawnContext
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
@@ -195,15 +196,17 @@ def _die_with_parent() -> None:
         pass
 
 
-def _start_method() -> Literal["fork", "spawn"]:
-    """``fork`` where there is one (the new process starts at once with this one's modules;
-    the harness holds nothing yet that the agent must not see), except in a process that
+def _process_context() -> ForkContext | SpawnContext:
+    """How the agent's process starts: ``fork`` where there is one (it starts at once with this
+    one's modules; the harness holds nothing yet that the agent must not see), except in a process that
     runs Ray (a driver after ``ray.init``, a Ray worker): its native threads leave a forked
     child that crashes (seen: SIGSEGV while it imported the agent); ``spawn`` there and
     where there is no fork."""
     ray = sys.modules.get("ray")
     in_ray = ray is not None and callable(getattr(ray, "is_initialized", None)) and ray.is_initialized()
-    return "fork" if "fork" in multiprocessing.get_all_start_methods() and not in_ray else "spawn"
+    if "fork" in multiprocessing.get_all_start_methods() and not in_ray:
+        return multiprocessing.get_context("fork")
+    return multiprocessing.get_context("spawn")
 
 
 class AgentProcess:
@@ -222,8 +225,7 @@ class AgentProcess:
     """
 
     def __init__(self, agent_spec: str, *, seed: int = 0, sandboxed: bool = True, writable: tuple[str, ...] = ()):
-        fork = _start_method() == "fork"
-        context = multiprocessing.get_context("fork") if fork else multiprocessing.get_context("spawn")
+        context = _process_context()
         self.connection, child = context.Pipe(duplex=True)
         start = {"seed": int(seed), "sandboxed": bool(sandboxed), "writable": [str(w) for w in writable],
                  "sys_path": list(sys.path)}
