@@ -18,7 +18,7 @@ from ifo_bench.leaderboard_html import render_html
 from ifo_bench.protocol import PROTOCOLS
 from ifo_bench.record import board_curves_dir, diagnostics_record
 from ifo_bench.results import read_results
-from ifo_bench.text import demos_text, plural, score_cell
+from ifo_bench.text import demos_text, score_cell
 
 EFFICIENCY_THRESHOLD = 0.9  # the issue's "0.9 of expert"
 #: The methods of the paper's Figure 3, in its order (random and expert are its 0 and 1 lines).
@@ -84,7 +84,7 @@ def iqm_cell(aggregate: pd.Series | dict, n_tasks: int) -> str:
 def mean_std_cell(stats: pd.Series | dict) -> str:
     """``mean ± std`` over seeds; a single seed has no spread, so it says so instead."""
     cell = score_cell(stats["mean"], stats["std"], stats["seeds"])
-    return f"{cell} ({plural(1, 'seed')})" if stats["seeds"] == 1 else cell
+    return f"{cell} (1 seed)" if stats["seeds"] == 1 else cell
 
 
 def markdown_table(frame: pd.DataFrame, stats: pd.DataFrame | None = None, agg: pd.DataFrame | None = None) -> str:
@@ -306,15 +306,14 @@ def _save(fig, path: Path) -> Path:
 
 
 def plot_learning_curves(curves: pd.DataFrame, path: Path) -> Path:
-    """Training score against env steps, per low-dim task (mean over seeds, band: min to max),
-    for the quick protocol's demo count where there are such runs (one line per agent stays
-    readable; efficiency.csv has every demo count and the pixel runs)."""
+    """Training score against env steps, per task of ``curves`` (mean over seeds, band: min to
+    max), for the quick protocol's demo count where there are such runs (one line per agent
+    stays readable; efficiency.csv has every demo count and the pixel runs)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    curves = curves[curves["obs_type"] == "state"]  # pixel runs: other observations, twice the budget
     quick_counts = set(PROTOCOLS["quick"].demo_counts)
     if curves["n_demos"].isin(quick_counts).any():
         curves = curves[curves["n_demos"].isin(quick_counts)]
@@ -349,6 +348,7 @@ def write_outputs(frame: pd.DataFrame, directory: Path,
         eff_path = directory / "efficiency.csv"
         atomic_write_bytes(eff_path, efficiency(curves, EFFICIENCY_THRESHOLD).to_csv(index=False).encode())
         written.append(eff_path)
+        # low-dim runs only: pixel runs have other observations and twice the budget
         shown = curves[curves["agent"].isin(plotted_agents(frame, plot_agents)) & (curves["obs_type"] == "state")]
         if not shown.empty:
             written.append(plot_learning_curves(shown, directory / "learning_curves.png"))
