@@ -11,8 +11,6 @@ look and a careful measurement are the same command.
 
 from __future__ import annotations
 
-import os
-
 import pytest
 
 
@@ -31,10 +29,9 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 @pytest.fixture(scope="session", autouse=True)
 def one_core() -> None:
     """Every benchmark on one core, as in docs/speed.md (the baselines' and ours alike)."""
-    try:
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    except (AttributeError, OSError):
-        pass
+    from env_speed import pin_to_one_core  # benchmarks/ is on sys.path, as for the benchmark modules
+
+    pin_to_one_core()
 
 
 def rates(benchmarks: list) -> dict[str, tuple[float, float | None]]:

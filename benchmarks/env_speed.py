@@ -39,6 +39,16 @@ def run_steps(env: gym.Env, actions: np.ndarray) -> None:
             env.reset()
 
 
+def benchmark_stepping(benchmark, env: gym.Env, actions: np.ndarray, rounds: int, **options) -> None:
+    """Time :func:`run_steps` under pytest-benchmark, each round from a fresh episode of seed 0."""
+
+    def fresh_episode():
+        env.reset(seed=0)
+        return (env, actions), {}
+
+    benchmark.pedantic(run_steps, setup=fresh_episode, rounds=rounds, **options)
+
+
 def steps_per_second(env: gym.Env, steps: int, seed: int) -> float:
     actions = random_actions(env, steps, seed)
     env.reset(seed=seed)

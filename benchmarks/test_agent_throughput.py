@@ -15,7 +15,7 @@ import pytest
 
 import ifo_bench
 from agent_throughput import fresh_run, train
-from env_speed import random_actions, run_steps
+from env_speed import benchmark_stepping, random_actions
 
 AGENTS = ["gaifo", "gail", "bco", "tcn"]
 
@@ -31,13 +31,7 @@ def test_training_throughput(benchmark, request, name: str) -> None:
     benchmark.extra_info.update(baseline=name == "raw env", units=steps, unit="env steps")
     if name == "raw env":
         env = ifo_bench.make(env_id)
-        actions = random_actions(env, steps, seed=0)
-
-        def fresh_episode():
-            env.reset(seed=0)
-            return (env, actions), {}
-
-        benchmark.pedantic(run_steps, setup=fresh_episode, rounds=options("--agent-rounds"))
+        benchmark_stepping(benchmark, env, random_actions(env, steps, seed=0), options("--agent-rounds"))
         env.close()
     else:
         context = benchmark.pedantic(train, setup=lambda: (fresh_run(name, env_id, steps, 10), {}),

@@ -13,7 +13,7 @@ import gymnasium as gym
 import pytest
 
 import ifo_bench
-from env_speed import make_original, random_actions, run_steps
+from env_speed import benchmark_stepping, make_original, random_actions
 
 KINDS = ["original", "ifo-bench", "ifo-bench-pixels"]
 
@@ -27,13 +27,7 @@ def test_env_steps(benchmark, request, task: str, kind: str) -> None:
     else:
         env = gym.make(ifo_bench.get_env_id(task, "pixels" if kind == "ifo-bench-pixels" else "state"))
     steps = options("--pixel-steps") if kind == "ifo-bench-pixels" else options("--env-steps")
-    actions = random_actions(env, steps, seed=0)
-
-    def fresh_episode():
-        env.reset(seed=0)
-        return (env, actions), {}
-
     benchmark.group = f"env steps: {task}"
     benchmark.extra_info.update(baseline=kind == "original", units=steps, unit="env steps")
-    benchmark.pedantic(run_steps, setup=fresh_episode, rounds=options("--env-rounds"), warmup_rounds=1)
+    benchmark_stepping(benchmark, env, random_actions(env, steps, seed=0), options("--env-rounds"), warmup_rounds=1)
     env.close()
