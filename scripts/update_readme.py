@@ -45,11 +45,16 @@ def _finished_state_runs(n_demos: int | None = None):
     return ok if n_demos is None else ok[ok["n_demos"] == n_demos]
 
 
+def _counted_cell(mean: float, std: float, seeds: int) -> str:
+    """``mean ± std (n)`` over a cell's seeds; one seed has no spread to show: ``mean (1)``."""
+    from ifo_bench.text import score_cell
+
+    return f"{score_cell(mean, std, seeds)} ({seeds})"
+
+
 def _seeds_cell(scores) -> str:
-    """``mean ± std (n)`` of a cell's seeds; one seed has no spread to show: ``mean (1)``."""
-    return (
-        f"{scores.mean():.2f} ± {scores.std():.2f} ({len(scores)})" if len(scores) > 1 else f"{scores.mean():.2f} (1)"
-    )
+    """:func:`_counted_cell` of a cell's scores."""
+    return _counted_cell(scores.mean(), scores.std(), len(scores))
 
 
 def _per_seed(scores) -> str:
@@ -156,9 +161,7 @@ def targets_table() -> str:
         if (agent, task, n) not in cells.index:
             return None, "not run"
         r = cells.loc[(agent, task, n)]
-        return r["mean"], f"{r['mean']:.2f} ± {r['std']:.2f} ({int(r['count'])})" if r[
-            "count"
-        ] > 1 else f"{r['mean']:.2f} (1)"
+        return r["mean"], _counted_cell(r["mean"], r["std"], int(r["count"]))
 
     def verdict(ok_: bool | None) -> str:
         return "not run" if ok_ is None else ("met" if ok_ else "**missed**")
