@@ -20,7 +20,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from ifo_bench_agents.config import section, task_config
+from ifo_bench_agents.config import Configured, section, task_config
 from ifo_bench_agents.networks import RunningNorm, mlp
 from ifo_bench_agents.policy_optimization import train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
@@ -169,12 +169,13 @@ def train_adversarial(context, expert_inputs: np.ndarray, features, name: str, v
     return train_on_learned_reward(context, reward, name, variant, reward_phase="discriminator")
 
 
-class GAIfO:
+class GAIfO(Configured):
     """Generative Adversarial Imitation from Observation (Torabi, Warnell & Stone 2019),
     Algorithm 1: D(s, s') on state transitions only, TRPO on -log D(s, s')."""
 
     name = "gaifo"
     version = "2.0"  # 2.0: the tuned core (agents/configs/README.md); 1.0 rows are archived
+    sections = ("rl", "adversarial")
     variant: str | None = None  # the paper's setting
 
     def train(self, context: TrainContext) -> Policy:
@@ -182,12 +183,13 @@ class GAIfO:
         return train_adversarial(context, expert, transitions, self.name, self.variant)
 
 
-class GAIL:
+class GAIL(Configured):
     """Generative Adversarial Imitation Learning (Ho & Ermon 2016): D(s, a). It reads the
     demonstrator's actions (the paper's upper reference, not an IfO method)."""
 
     name = "gail"
     version = "2.0"
+    sections = ("rl", "adversarial")
     uses_expert_actions = True
     variant: str | None = None
 

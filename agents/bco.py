@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from ifo_bench_agents.config import section, task_config
+from ifo_bench_agents.config import Configured, section, task_config
 from ifo_bench_agents.networks import DeterministicPolicy
 from ifo_bench_agents.supervised import ClippedOutput, Regressor
 from ifo_bench_agents.timing import PhaseTimer
@@ -83,11 +83,12 @@ def infer_actions(inverse: Regressor, states: np.ndarray, next_states: np.ndarra
     return np.clip(inverse.predict(transition_inputs(states, next_states)), -1.0, 1.0)
 
 
-class BCO:
+class BCO(Configured):
     """BCO(0): one exploration phase, then behavioural cloning on inferred actions."""
 
     name = "bco"
     version = "1.0"
+    sections = ("bco",)
     post_demo = False
 
     def train(self, context: TrainContext) -> Policy:

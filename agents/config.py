@@ -64,6 +64,32 @@ def task_config(task: str, obs_type: str = "state") -> dict[str, Any]:
     return config
 
 
+def run_settings(env_id: str, sections: tuple[str, ...], variant: str | None = None) -> dict[str, dict[str, Any]]:
+    """The settings a run on ``env_id`` takes from its task's config: each of ``sections``
+    with the pixel options (on a pixel task), the options of ``[variants.<variant>]`` and any
+    tuning overrides over it, as :func:`section` builds them. ifo-bench records their hash
+    with each row, so that a change to one task's settings re-runs that task's rows only."""
+    from ifo_bench.envs.registration import obs_type_of, task_of
+
+    config = task_config(task_of(env_id), obs_type_of(env_id))
+    options = config.get("variants", {}).get(variant, {}) if variant is not None else {}
+    if variant is not None and variant not in config.get("variants", {}):
+        raise ValueError(f"no [variants.{variant}] in {task_of(env_id)}'s config")
+    return {name: {**config.get(name, {}), **options.get(name, {})} for name in sections}
+
+
+class Configured:
+    """An agent whose settings are its task's config ``sections`` (with ``variant``'s options):
+    it reports them to ifo-bench (:meth:`settings`)."""
+
+    sections: tuple[str, ...] = ()
+    variant: str | None = None
+
+    def settings(self, env_id: str) -> dict[str, dict[str, Any]]:
+        """What this agent's run on ``env_id`` is configured with (:func:`run_settings`)."""
+        return run_settings(env_id, self.sections, self.variant)
+
+
 def section(config: dict[str, Any], name: str, cls: type[T], variant: str | None = None, **overrides: Any) -> T:
     """Build the dataclass ``cls`` from ``config[name]``, with the options of
     ``[variants.<variant>]`` and then ``overrides`` over it; unknown or missing keys are errors."""

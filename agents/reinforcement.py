@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ifo_bench_agents.config import Configured
 from ifo_bench_agents.policy_optimization import train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
 
@@ -44,11 +45,12 @@ class EnvReward:
         pass
 
 
-class EnvRewardRL:
+class EnvRewardRL(Configured):
     """The task's ``[rl]`` config (the paper's TRPO) on the env's own reward."""
 
     name = "rl-env-reward"
     version = "2.0"
+    sections = ("rl",)
     variant: str | None = None
     uses_env_reward = True  # its rows are a reference line: ifo-bench submit refuses them
 

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from ifo_bench_agents.config import section, task_config
+from ifo_bench_agents.config import Configured, section, task_config
 from ifo_bench_agents.networks import Standardize, network_for
 from ifo_bench_agents.policy_optimization import train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
@@ -144,11 +144,12 @@ class TimeAlignedReward:
         return reward.numpy().reshape(batch.env_rewards.shape)
 
 
-class TCN:
+class TCN(Configured):
     """TCN embedding from the demos + RL (the shared core) on the time-aligned reward."""
 
     name = "tcn"
     version = "2.0"  # 2.0: the tuned core it trains with
+    sections = ("rl", "tcn")
 
     def train(self, context: TrainContext) -> Policy:
         cfg = section(task_config(context.task, context.obs_type), "tcn", TCNConfig)

@@ -125,8 +125,8 @@ def probability_of_improvement_ci(x_by_task: list[np.ndarray], y_by_task: list[n
 
 
 def _groups(frame: pd.DataFrame) -> dict[tuple[str, str, int], dict[str, np.ndarray]]:
-    """``(agent, obs_type, n_demos) -> {task: scores}`` of the finished rows (one version each
-    agent, a ``ValueError`` otherwise), the groups and each group's tasks in sorted order: the
+    """``(agent, obs_type, n_demos) -> {task: scores}`` of the finished rows (one version of
+    each agent per task, a ``ValueError`` otherwise), the groups and each group's tasks in sorted order: the
     order in which the bootstraps draw them."""
     ok = frame[frame["status"] == "ok"]
     _one_version_each(ok)
@@ -178,21 +178,26 @@ def improvement_table(frame: pd.DataFrame, agents: list[str] | None = None, reps
 
 
 def _one_version_each(ok: pd.DataFrame) -> None:
-    """Refuse a frame that holds two versions of one agent: a table never averages them."""
+    """Refuse a frame that holds two versions of one agent on one task: a table never
+    averages them (an agent's tasks may each hold another version: the board keeps one
+    computation per agent and task, :mod:`ifo_bench.identity`)."""
     if "agent_version" not in ok:
         return
-    versions = ok.groupby("agent")["agent_version"].nunique()
+    versions = ok.groupby(["agent", "obs_type", "task"])["agent_version"].nunique()
     mixed = versions[versions > 1]
     if not mixed.empty:
-        agent = mixed.index[0]
-        found = sorted(ok.loc[ok["agent"] == agent, "agent_version"].astype(str).unique())
-        raise ValueError(f"the rows hold versions {', '.join(found)} of {agent}; scores of different versions are "
-                         "never averaged: keep one version's rows (retire the others to leaderboard/archive/)")
+        agent, obs_type, task = mixed.index[0]
+        mine = (ok["agent"] == agent) & (ok["obs_type"] == obs_type) & (ok["task"] == task)
+        found = sorted(ok.loc[mine, "agent_version"].astype(str).unique())
+        raise ValueError(f"the rows hold versions {', '.join(found)} of {agent} on {task} ({obs_type}); scores of "
+                         "different "
+                         "versions are never averaged: keep one version's rows (retire the others to "
+                         "leaderboard/archive/)")
 
 
 def per_task(frame: pd.DataFrame) -> pd.DataFrame:
     """Mean and std of the normalized score over seeds, per agent, task and demo count
-    (a ``ValueError`` for rows of two versions of one agent)."""
+    (a ``ValueError`` for rows of two versions of one agent on one task)."""
     ok = frame[frame["status"] == "ok"]
     _one_version_each(ok)
     grouped = ok.groupby(["agent", "obs_type", "task", "n_demos"])["normalized_score"]

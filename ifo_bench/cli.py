@@ -231,7 +231,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     output = Path(args.output or f"results/{agent.name}-{protocol.name}.csv")
     from ifo_bench.evaluate import code_change, errors_dir
 
-    refusal = _record_refusal(output) or code_change(output, agent)
+    refusal = _record_refusal(output) or code_change(output, agent, {env_id for env_id, _, _ in runs})
     if refusal:
         console.print(f"[red]{escape(refusal)}[/red]")
         return 2
@@ -302,6 +302,39 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     counts = summary(results)
     console.print(", ".join(f"{n} {kind}" for kind, n in counts.items() if n) or "no rows")
     return 1 if counts["OUTSIDE"] or counts["DIFFERENT"] or counts["could not run"] else 0
+
+
+def cmd_replay_check(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifo_bench.replay import replay_check
+
+    leaderboard = None if args.dry_run else _leaderboard_file(args.leaderboard)
+    if leaderboard is None and not args.dry_run:
+        return 2
+    repo = Path(subprocess_output(["git", "rev-parse", "--show-toplevel"]) or ".")
+    env_ids = [ifo_bench.get_env_id(t, args.obs) for t in args.tasks]
+    console.print(f"replaying {args.agent} on {len(env_ids)} task(s) at {args.against} and with the code of {repo}")
+    try:
+        verdicts = replay_check(args.agent, env_ids, args.against, repo, leaderboard, timeout_s=args.timeout)
+    except RuntimeError as exc:
+        console.print(f"[red]{escape(str(exc))}[/red]")
+        return 2
+    table = Table(title=f"ifo-bench replay-check {args.agent} --against {args.against}")
+    for column in ("task", "before", "after", "same computation", "why"):
+        table.add_column(column)
+    for v in verdicts:
+        before = str(v.before.identity) if v.before else "-"
+        after = str(v.after.identity) if v.after else "-"
+        same = ("yes, linked" if v.linked else "yes") if v.same else "NO"
+        table.add_row(v.env_id, escape(before), escape(after), same, escape(v.why))
+    console.print(table)
+    if any(v.linked for v in verdicts) and leaderboard is not None:
+        from ifo_bench.identity import equivalences_path
+
+        console.print(f"wrote {sum(v.linked for v in verdicts)} link(s) to {equivalences_path(leaderboard)}: "
+                      "commit it with the rows it keeps")
+    return 0 if all(v.same for v in verdicts) else 1
 
 
 def subprocess_output(command: list[str]) -> str:
@@ -529,6 +562,20 @@ def build_parser() -> argparse.ArgumentParser:
     again.add_argument("--seed", type=int, default=0, help="the sample's seed (default 0)")
     again.add_argument("--timeout", type=float, metavar="SECONDS", help="give up on a row after this long")
     again.set_defaults(func=cmd_reproduce)
+
+    check = sub.add_parser("replay-check", help="show that a code change left a task's computation as it was "
+                                                "(a short replay at a commit and now, bit for bit)")
+    check.add_argument("agent", help="an agent name, module:Class, or path/to/agent.py")
+    _option(check, "--tasks", nargs="+", required=True, type=task_name, metavar="TASK", help="the tasks to replay")
+    check.add_argument("--obs", choices=["state", "pixels"], default="state",
+                       help="which variant of the tasks (default: state)")
+    check.add_argument("--against", required=True, metavar="COMMIT",
+                       help="the earlier commit (that of the record's rows: their git_commit)")
+    _option(check, "--leaderboard", dest="leaderboard", metavar="CSV",
+            help="the record whose equivalences.csv gets the links (default: the checkout's)")
+    check.add_argument("--dry-run", action="store_true", help="compare only; write no link")
+    check.add_argument("--timeout", type=float, metavar="SECONDS", help="give up on a replay after this long")
+    check.set_defaults(func=cmd_replay_check)
 
     board = sub.add_parser("leaderboard", help="print the leaderboard and write its tables and plots")
     _option(board, "--leaderboard", "--file", dest="leaderboard", metavar="CSV",

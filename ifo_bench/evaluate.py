@@ -18,7 +18,7 @@ import subprocess
 import tempfile
 import time
 import traceback
-from collections.abc import Callable, Set
+from collections.abc import Callable, Iterable, Set
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +34,7 @@ from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.fileio import atomic_write_bytes
 from ifo_bench.harness.core import BudgetExceeded, Harness, stripped
 from ifo_bench.harness.server import AgentFailed, AgentInfo, AgentProcess, declared_flags, describe_agent, reads_experts
+from ifo_bench.identity import Identity, settings_sha256
 from ifo_bench.protocol import get_protocol
 from ifo_bench.results import KEY, append_row, claim_is_live, claim_run, read_results
 from ifo_bench.rollout import policy_returns
@@ -46,6 +47,7 @@ from ifo_bench.snapshot import (
     code_sha256,
     read_header,
     remove_snapshots,
+    reports_settings,
     snapshot_path,
 )
 
@@ -96,7 +98,17 @@ def run_identity(agent: Agent | AgentInfo, protocol_name: str, env_id: str, n_de
     run's settings."""
     code = code or getattr(agent, "code_sha256", None) or code_sha256(agent)
     return RunIdentity(agent.name, str(agent.version), code, git_commit, protocol_name, env_id,
-                       int(n_demos), int(seed), get_protocol(protocol_name).budget(env_id))
+                       int(n_demos), int(seed), get_protocol(protocol_name).budget(env_id),
+                       settings_of(agent, env_id))
+
+
+def settings_of(agent: Agent | AgentInfo, env_id: str) -> str:
+    """The hash of the settings ``agent`` reports for ``env_id`` (``""``: none), as its rows record it."""
+    if isinstance(agent, AgentInfo):
+        return agent.settings_sha256.get(env_id, "")
+    if not reports_settings(agent):
+        return ""
+    return settings_sha256(getattr(agent, "settings")(env_id))  # noqa: B009 - optional, not in Agent's protocol
 
 
 def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed: int, *,
@@ -135,7 +147,8 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
         agent_process = AgentProcess(agent_spec, seed=seed, sandboxed=sandboxed and not reads_experts(agent_spec),
                                      writable=(folder,))
         info = agent_process.describe()
-        row.update(agent=info.name, agent_version=info.version, code_sha256=info.code_sha256, **info.flags())
+        row.update(agent=info.name, agent_version=info.version, code_sha256=info.code_sha256,
+                   settings_sha256=settings_of(info, env_id), **info.flags())
         logger = logging.getLogger(f"ifo_bench.run.{info.name}.{task_of(env_id)}.{seed}")
         snapshots = None
         if snapshot is not None:
@@ -228,19 +241,25 @@ def run_key(agent_name: str, agent_version: str, protocol: str, env_id: str, n_d
     return (agent_name, str(agent_version), protocol, env_id, int(n_demos), int(seed))
 
 
-def code_change(output: Path, agent: AgentInfo) -> str | None:
-    """Why ``output``'s rows of this agent and version cannot be resumed or added to by the
-    agent's code as it is now (``None``: they can): rows made by other code under the same
-    version, which a table would average with the new ones."""
+def code_change(output: Path, agent: AgentInfo, env_ids: Iterable[str] | None = None) -> str | None:
+    """Why ``output``'s rows of this agent and version on ``env_ids`` (default: every task)
+    cannot be resumed or added to by the agent's code and settings as they are now
+    (``None``: they can): rows of another computation (:mod:`ifo_bench.identity`) under the
+    same version, which a table would average with the new ones."""
     frame = read_results(output)
     mine = frame[(frame["agent"] == agent.name) & (frame["agent_version"] == str(agent.version))]
-    now = agent.code_sha256
-    other = set(mine["code_sha256"]) - {"", now}
-    if not other:
-        return None
-    return (f"{output} holds rows of {agent.name} {agent.version} made by other code (code_sha256 "
-            f"{sorted(other)[0][:12]}, now {now[:12]}): bump the agent's version when its code or "
-            "settings change, or write to another --output")
+    wanted = set(mine["env_id"]) if env_ids is None else set(env_ids)
+    for env_id in sorted(wanted):
+        now = Identity(str(agent.version), agent.code_sha256, settings_of(agent, env_id))
+        for row in mine[mine["env_id"] == env_id].to_dict("records"):
+            then = Identity.of(row)
+            if not then.unrecorded and then != now:
+                what = "code" if then.code != now.code else "settings"
+                return (f"{output} holds rows of {agent.name} {agent.version} on {env_id} made with other {what} "
+                        f"({then}; now {now}): a change to an agent's code or to a task's settings makes that "
+                        "task's rows another computation; write to another --output (and submit those rows with "
+                        "--archive-old) or bump the agent's version")
+    return None
 
 
 def pending_runs(output: Path, agent: AgentInfo, protocol_name: str, runs: list[tuple[str, int, int]], *,
@@ -319,7 +338,7 @@ def sweep(
         """The next runs of ``queue`` that this process claims (others are skipped)."""
         for env_id, n_demos, seed in queue:
             base = {**_base_row(agent.name, str(agent.version), protocol_name, env_id, n_demos, seed),
-                    **declared_flags(agent), "code_sha256": code}
+                    **declared_flags(agent), "code_sha256": code, "settings_sha256": settings_of(agent, env_id)}
             if claim_run(output, base):
                 # a partial curve left by an earlier, killed attempt is not this attempt's (a resumed
                 # run streams its points up to the snapshot again)
@@ -372,7 +391,8 @@ def sweep(
 
         def ray_failed(args, error: str, started: float) -> dict:
             row = _base_row(agent.name, str(agent.version), *args[1:5])
-            return {**row, **declared_flags(agent), "code_sha256": code, "status": "failed", "error": one_line(error),
+            return {**row, **declared_flags(agent), "code_sha256": code, "settings_sha256": settings_of(agent, args[2]),
+                    "status": "failed", "error": one_line(error),
                     "wall_time_s": round(time.monotonic() - started, 2)}
 
         _sweep_ray(list(claimed(runs)), address, record, ray_failed,
@@ -382,7 +402,8 @@ def sweep(
 
         def failed(args, error: str, started: float) -> dict:
             row = _base_row(agent.name, str(agent.version), *args[1:5])
-            return {**row, **declared_flags(agent), "code_sha256": code, "status": "failed", "error": error,
+            return {**row, **declared_flags(agent), "code_sha256": code, "settings_sha256": settings_of(agent, args[2]),
+                    "status": "failed", "error": error,
                     "wall_time_s": round(time.monotonic() - started, 2)}
 
         def on_point(args, point) -> None:

@@ -14,6 +14,7 @@ from ifo_bench.aggregate import across_tasks, improvement_table, per_task, perfo
 from ifo_bench.curves import efficiency, read_curves
 from ifo_bench.envs.registration import TASKS
 from ifo_bench.fileio import atomic_write_bytes
+from ifo_bench.identity import equivalences_path, identity_table, read_equivalences
 from ifo_bench.leaderboard_html import render_html
 from ifo_bench.protocol import PROTOCOLS
 from ifo_bench.record import board_curves_dir, diagnostics_record
@@ -367,7 +368,10 @@ def write_outputs(frame: pd.DataFrame, directory: Path,
     written += [improvement_plot] if improvement_plot is not None else []
     md_path = directory / "leaderboard.md"
     atomic_write_bytes(md_path, markdown_table(frame, stats, agg).encode())
-    written += [agg_path, per_task_path, md_path]
+    identities_path = directory / "identities.csv"  # which computation each agent's rows of each task are
+    equivalences = read_equivalences(equivalences_path(directory / "leaderboard.csv"))
+    atomic_write_bytes(identities_path, identity_table(frame, equivalences).to_csv(index=False).encode())
+    written += [agg_path, per_task_path, md_path, identities_path]
     written += plot(frame, directory, stats, agg, plot_agents)
     html_path = directory / "index.html"
     atomic_write_bytes(html_path, render_html(frame, stats, agg, directory).encode())

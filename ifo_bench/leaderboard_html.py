@@ -38,7 +38,8 @@ RUN_COLUMNS = (
     ("agent", "agent"), ("agent_version", "version"), ("task", "task"), ("n_demos", "demos"), ("seed", "seed"),
     ("normalized_score", "score"), ("mean_return", "mean return"), ("env_steps", "env steps"),
     ("wall_time_s", "wall time (s)"), ("protocol", "protocol"), ("uses_expert_actions", "expert actions"),
-    ("ifo_bench_version", "ifo-bench"), ("git_commit", "commit"), ("date", "date"), ("machine", "machine"),
+    ("ifo_bench_version", "ifo-bench"), ("git_commit", "commit"), ("code_sha256", "code"),
+    ("settings_sha256", "settings"), ("date", "date"), ("machine", "machine"),
 )
 NUMERIC = {"n_demos", "seed", "normalized_score", "mean_return", "env_steps", "wall_time_s"}
 
@@ -130,7 +131,7 @@ def _run_cell(column: str, value: Any) -> str:
         shown = {"normalized_score": _number(float(value), 3), "mean_return": _number(float(value), 1),
                  "wall_time_s": _number(float(value), 1)}.get(column, _esc(int(value)))
         return f'<td data-value="{_esc(repr(float(value)))}">{shown}</td>'
-    if column == "git_commit":
+    if column in ("git_commit", "code_sha256", "settings_sha256"):  # the run's computation (ifo_bench.identity)
         return f'<td data-value="{_esc(value)}" title="{_esc(value)}">{_esc(str(value)[:10])}</td>'
     return f"<td>{_esc('' if pd.isna(value) else value)}</td>"
 

@@ -12,6 +12,7 @@ import pandas as pd
 
 from ifo_bench.curves import curve_name, curves_dir
 from ifo_bench.fileio import atomic_write_bytes
+from ifo_bench.identity import Computations, check_one_computation, equivalences_path, read_equivalences
 from ifo_bench.results import KEY, ResultsError, exclusive, read_results, validate, write_results
 from ifo_bench.run_digest import digest_problem
 
@@ -102,10 +103,12 @@ def submit(results: Path, leaderboard: Path, *, finished_only: bool = False,
             reference line's that reads the task's reward, such as the env-reward
             diagnostic), checked the same way; their curves go with the leaderboard's, and
             ``ifo-bench leaderboard`` draws the pixel reference lines from them.
-        archive_old: a new version of an agent moves the record's rows of its other
-            versions to ``archive/`` (without it, such a submission is refused: a table
-            shows one version of each agent). The diagnostics record keeps versions side
-            by side (its table shows each apart), so neither applies there.
+        archive_old: rows of another computation of an agent on a task than the record's
+            (another version, or a change to its code or to that task's settings: see
+            :mod:`ifo_bench.identity`) move the record's rows of that agent on that task,
+            and no other, to ``archive/``; without it, such a submission is refused (the
+            board holds one computation per agent and task). The diagnostics record keeps
+            versions side by side (its table shows each apart), so neither applies there.
         on_archive: called with a line saying what was archived.
 
     Returns:
@@ -134,7 +137,7 @@ def submit(results: Path, leaderboard: Path, *, finished_only: bool = False,
         leaderboard = diagnostics_record(leaderboard)
     with exclusive(leaderboard):  # concurrent submits wait for each other; a killed one's temp file is removed
         return _merge(results, new, leaderboard, archive_old and not diagnostics, on_archive,
-                      one_version=not diagnostics)
+                      one_computation=not diagnostics)
 
 
 def check_evidence(frame: pd.DataFrame, results: Path) -> None:
@@ -148,45 +151,21 @@ def check_evidence(frame: pd.DataFrame, results: Path) -> None:
                                f"seed={row['seed']}): {problem}")
 
 
-def _one_version(new: pd.DataFrame, results: Path) -> None:
-    versions = new.groupby("agent")["agent_version"].unique()
-    for agent, found in versions.items():
-        if len(found) > 1:
-            raise ResultsError(f"{results} holds versions {', '.join(sorted(found))} of {agent}; a table shows one "
-                               "version of each agent: submit one version's rows (the file of a re-run version)")
-
-
 def _merge(results: Path, new: pd.DataFrame, leaderboard: Path, archive_old: bool,
-           on_archive: Callable[[str], None] | None, one_version: bool) -> tuple[int, int]:
+           on_archive: Callable[[str], None] | None, one_computation: bool) -> tuple[int, int]:
     """Merge validated rows into the record (under its lock): see :func:`submit`. The
-    diagnostics record (``one_version=False``) keeps its versions side by side: its table
-    shows each version apart."""
+    diagnostics record (``one_computation=False``) keeps its versions side by side: its
+    table shows each version apart."""
     board = read_record(leaderboard)
-    if one_version:
-        _one_version(new, results)
-    if one_version and not board.empty and not new.empty:
-        incoming = dict(zip(new["agent"], new["agent_version"].astype(str), strict=True))
-        older = board["agent"].map(incoming).notna().to_numpy() & (
-            board["agent_version"].astype(str) != board["agent"].map(incoming)).to_numpy()
-        if older.any():
-            stale = board[older].groupby(["agent", "agent_version"]).size()
-            listing = ", ".join(f"{a} {v} ({n} rows)" for (a, v), n in stale.items())
-            if not archive_old:
-                raise ResultsError(f"the record holds other versions of these agents: {listing}; a table shows one "
-                                   "version of each agent: submit again with --archive-old to move those rows to "
-                                   "leaderboard/archive/, or submit rows of the version on the record")
-            board = archive_rows(leaderboard, board, older)
+    if one_computation and not new.empty:
+        computations = Computations(read_equivalences(equivalences_path(leaderboard)))
+        retire = check_one_computation(new, board, computations, results, archive_old=archive_old)
+        if retire.any():
+            stale = board[retire].groupby(["agent", "agent_version", "env_id"]).size()
+            listing = ", ".join(f"{a} {v} on {e} ({n} rows)" for (a, v, e), n in stale.items())
+            board = archive_rows(leaderboard, board, retire.to_numpy())
             if on_archive is not None:
                 on_archive(f"moved {listing} to {Path(leaderboard).parent / 'archive'}")
-    if not board.empty and not new.empty:
-        hashes = board.astype({"agent_version": str}).groupby(["agent", "agent_version"])["code_sha256"].agg(
-            lambda codes: set(codes.astype(str)) - {""}).to_dict()
-        for i, row in new.iterrows():
-            known = hashes.get((row["agent"], str(row["agent_version"])), set())
-            if row["code_sha256"] and known and row["code_sha256"] not in known:
-                raise ResultsError(f"{results} row {i + 2}: {row['agent']} {row['agent_version']}'s code changed "
-                                   f"(code_sha256 {row['code_sha256'][:12]} against the record's "
-                                   f"{sorted(known)[0][:12]}) under the same version; bump the agent's version")
     known = board.set_index(KEY)["mean_return"].to_dict() if not board.empty else {}
     added, same = [], 0
     for i, row in new.iterrows():

@@ -67,7 +67,9 @@ def cpu_kind_of(machine: str) -> str:
     return inner.split(", ", 1)[1] if ", " in inner else ""
 
 
-def _checkout(repo: Path, commit: str, folder: Path) -> Path:
+def checkout_commit(repo: Path, commit: str, folder: Path) -> Path:
+    """A worktree of ``repo`` at ``commit`` in ``folder`` (made once), with the reference
+    agents importable under their package name; ``git worktree remove`` ends it."""
     tree = folder / f"checkout-{commit[:12]}"
     if not tree.exists():
         subprocess.run(["git", "-C", str(repo), "worktree", "add", "--detach", str(tree), commit], check=True,
@@ -94,7 +96,7 @@ def reproduce(
                     out.append(Reproduction(row, None, f"could not run: no clean commit recorded ({commit or 'none'})"))
                     continue
                 try:
-                    tree = _checkout(repo, commit, folder)
+                    tree = checkout_commit(repo, commit, folder)
                 except subprocess.CalledProcessError as exc:
                     out.append(
                         Reproduction(row, None, f"could not run: git worktree failed ({exc.stderr.strip()[:120]})")

@@ -23,16 +23,17 @@ COLUMNS = [
     "status", "error", "env_steps", "budget", "wall_time_s", "eval_episodes", "mean_return",
     "std_return", "normalized_score", "uses_expert_actions", "ifo_bench_version", "git_commit",
     "date", "machine", "uses_env_reward", "resumes", "train_wall_time_s", "code_sha256",
-    "sandbox", "run_digest",
+    "sandbox", "run_digest", "settings_sha256",
 ]
 #: Columns added after files were first written, with the value older files mean (a run from
 #: before snapshots was never resumed; its training time alone was not recorded).
 _LATER_COLUMNS = {"uses_env_reward": "False", "resumes": "0", "train_wall_time_s": "", "code_sha256": "",
-                  "sandbox": "", "run_digest": ""}
+                  "sandbox": "", "run_digest": "", "settings_sha256": ""}
 _BOOLEAN_COLUMNS = ("uses_expert_actions", "uses_env_reward")
 KEY = ["agent", "agent_version", "protocol", "env_id", "n_demos", "seed"]
 _TEXT = ["agent", "agent_version", "protocol", "env_id", "task", "obs_type", "status", "error",
-         "ifo_bench_version", "git_commit", "date", "machine", "code_sha256", "sandbox", "run_digest"]
+         "ifo_bench_version", "git_commit", "date", "machine", "code_sha256", "sandbox", "run_digest",
+         "settings_sha256"]
 
 
 class ResultsError(ValueError):
@@ -219,7 +220,8 @@ def append_row(path: Path, row: dict) -> None:
 
 #: Free-text cells of a row: a value may not start a spreadsheet formula, hold control
 #: characters (terminal escapes) or markup, or run past this many characters.
-FREE_TEXT = ("ifo_bench_version", "git_commit", "date", "machine", "error", "code_sha256", "sandbox", "run_digest")
+FREE_TEXT = ("ifo_bench_version", "git_commit", "date", "machine", "error", "code_sha256", "sandbox", "run_digest",
+             "settings_sha256")
 MAX_TEXT = 2000
 _FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
 _CONTROL_OR_MARKUP = re.compile(r"[\x00-\x1f\x7f<>]")

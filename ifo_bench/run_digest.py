@@ -35,6 +35,9 @@ _WITH_CURVE = "+curve"
 _INTEGER = ("n_demos", "seed", "env_steps", "budget", "eval_episodes", "resumes")
 _NUMBER = ("wall_time_s", "mean_return", "std_return", "normalized_score", "train_wall_time_s")
 _FLAG = ("uses_expert_actions", "uses_env_reward")
+#: Columns added after digests were first written: a row leaves them out of its digest where
+#: they are empty, so the digests of rows from before them stay as they were.
+_ADDED_LATER = ("settings_sha256",)
 
 
 def canonical(column: str, value: Any) -> str:
@@ -56,7 +59,8 @@ def run_digest(row: dict[str, Any], curve: bytes | None) -> str:
     digest's own) and its curve file's bytes (``None``: the run recorded no curve)."""
     from ifo_bench.results import COLUMNS
 
-    cells = [[c, canonical(c, row.get(c))] for c in COLUMNS if c != DIGEST_COLUMN]
+    cells = [[c, canonical(c, row.get(c))] for c in COLUMNS
+             if c != DIGEST_COLUMN and not (c in _ADDED_LATER and canonical(c, row.get(c)) == "")]
     curve_part = "none" if curve is None else hashlib.sha256(curve).hexdigest()
     text = json.dumps({"row": cells, "curve": curve_part}, separators=(",", ":"))
     return "sha256:" + hashlib.sha256(text.encode()).hexdigest() + (_WITH_CURVE if curve is not None else "")

@@ -22,6 +22,7 @@ reason and the previous one, or a fresh start, is used.
 
 from __future__ import annotations
 
+import glob
 import hashlib
 import importlib.util
 import io
@@ -58,6 +59,7 @@ class RunIdentity:
     n_demos: int
     seed: int
     budget: int
+    settings_sha256: str = ""
 
 
 def snapshot_path(results_path: Path, run_name: str) -> Path:
@@ -201,9 +203,12 @@ def newest_snapshot(path: Path, identity: RunIdentity) -> tuple[dict | None, Any
 
 
 def remove_snapshots(path: Path) -> None:
-    """Delete a run's snapshots (once its row is written)."""
+    """Delete a run's snapshots (once its row is written), and the temporary files of
+    snapshot writes that a kill interrupted (``<run>.snapshot.*.tmp``)."""
     for candidate in (Path(path), previous_path(Path(path))):
         candidate.unlink(missing_ok=True)
+        for leftover in candidate.parent.glob(f"{glob.escape(candidate.name)}.*.tmp"):
+            leftover.unlink(missing_ok=True)
     try:
         Path(path).parent.rmdir()  # the folder goes with its last snapshot
     except OSError:
@@ -211,18 +216,27 @@ def remove_snapshots(path: Path) -> None:
 
 
 # ---------------------------------------------------------------- the agent's code
+def reports_settings(agent: Any) -> bool:
+    """Whether an agent reports its settings per task (a ``settings(env_id)`` method): its
+    rows then record them apart (``settings_sha256``), and its code hash leaves them out."""
+    return callable(getattr(agent, "settings", None))
+
+
 def code_sha256(agent: Any) -> str:
-    """A hash of the code and settings that make an agent's runs: every ``.py``, ``.toml``
-    and ``.json`` file of the top-level package that defines its class (the reference
-    agents: all of ``agents/``, configs included), or its one file."""
+    """A hash of the code that makes an agent's runs: every ``.py`` file of the top-level
+    package that defines its class (the reference agents: all of ``agents/``), or its one
+    file; and the package's ``.toml`` and ``.json`` files, unless the agent reports its
+    settings (:func:`reports_settings`: the reference agents' ``configs/`` are their settings,
+    which each row records for its own task, so that one task's change leaves the others')."""
     cls = type(agent)
-    return code_sha256_of(cls.__module__, Path(cls.train.__code__.co_filename))
+    return code_sha256_of(cls.__module__, Path(cls.train.__code__.co_filename), with_data=not reports_settings(agent))
 
 
-def code_sha256_of(module: str, train_file: Path) -> str:
+def code_sha256_of(module: str, train_file: Path, *, with_data: bool = True) -> str:
     """:func:`code_sha256` of an agent class defined in ``module`` whose ``train`` is in
     ``train_file``, found without importing either (the harness's way: it never imports
-    an agent; ``importlib.util.find_spec`` locates a package without running it).
+    an agent; ``importlib.util.find_spec`` locates a package without running it);
+    ``with_data``: the package's ``.toml`` and ``.json`` files too.
 
     Raises:
         ValueError: ``module``'s package cannot be found, or ``train_file`` is no ``.py`` file.
@@ -241,8 +255,8 @@ def code_sha256_of(module: str, train_file: Path) -> str:
         if spec is None or not spec.submodule_search_locations:
             raise ValueError(f"cannot find the agent's package {top!r}")
         root = Path(next(iter(spec.submodule_search_locations))).resolve()
-        files = sorted(p for p in root.rglob("*") if p.suffix in (".py", ".toml", ".json")
-                       and "__pycache__" not in p.parts)
+        suffixes = (".py", ".toml", ".json") if with_data else (".py",)
+        files = sorted(p for p in root.rglob("*") if p.suffix in suffixes and "__pycache__" not in p.parts)
     digest = hashlib.sha256()
     for file in files:
         digest.update(str(file.relative_to(root)).encode() + b"\0" + file.read_bytes() + b"\0")

@@ -2,7 +2,9 @@
 shows one version per agent.
 
 An agent's current version is the one its code declares now (a registered agent, resolved
-by name); rows of any other version leave ``leaderboard/leaderboard.csv`` for
+by name); rows of any other version (but those of a task whose computation the current
+version's code is shown to leave as it was: a link to the current version in
+``leaderboard/equivalences.csv``, ``ifo-bench replay-check``) leave ``leaderboard/leaderboard.csv`` for
 ``leaderboard/archive/leaderboard.csv`` (appended; duplicates refused), and their learning
 curves move to ``leaderboard/archive/curves/``. Agents that do not resolve here (someone
 else's) are left alone. Both files are rewritten atomically, the archive first::
@@ -19,6 +21,7 @@ import sys
 from pathlib import Path
 
 from ifo_bench.agent import registered_agents, resolve_agent
+from ifo_bench.identity import Computations, Identity, equivalences_path, read_equivalences
 from ifo_bench.record import archive_rows, find_leaderboard, read_record
 
 
@@ -44,7 +47,18 @@ def main() -> int:
         why = {key: "made from a dirty tree" for key in board[retired].groupby(["agent", "agent_version"]).groups}
     else:
         versions = current_versions(board["agent"].unique())
-        retired = board.apply(lambda r: r["agent"] in versions and r["agent_version"] != versions[r["agent"]], axis=1)
+        links = read_equivalences(equivalences_path(board_path))
+        computations = Computations(links)
+
+        def kept_by_a_link(row) -> bool:
+            """Its task's computation is linked to the current version's (the row stands for it)."""
+            return any(computations.linked(row["agent"], row["env_id"], Identity.of(row), Identity(
+                e["to_version"], e["to_code_sha256"], e["to_settings_sha256"])) for e in links.to_dict("records")
+                if e["agent"] == row["agent"] and e["env_id"] == row["env_id"]
+                and e["to_version"] == versions[row["agent"]])
+
+        retired = board.apply(lambda r: r["agent"] in versions and r["agent_version"] != versions[r["agent"]]
+                              and not kept_by_a_link(r), axis=1)
         why = {(agent, version): f"current version {versions[agent]}" for agent, version in
                board[retired].groupby(["agent", "agent_version"]).groups}
     moving = board[retired]

@@ -113,39 +113,130 @@ def test_evaluate_refuses_a_folder_as_output(tmp_path, capsys):
     assert "is a folder; give a results CSV" in " ".join(capsys.readouterr().out.split())
 
 
-# ---------------------------------------------------------------- one version per agent
-def test_a_new_version_is_refused_until_the_old_is_archived(tmp_path, random_rows):
-    board = tmp_path / "leaderboard.csv"
-    submit(_file_of(random_rows.assign(agent_version="0.1"), tmp_path / "old.csv", "mine"), board)
-    newer = _file_of(random_rows.assign(agent_version="0.2"), tmp_path / "new.csv", "mine")
+# ---------------------------------------------------------------- one computation per agent and task
+OTHER_TASK = "IfO/InvertedPendulumSwingup-v0"
+
+
+def _on(rows: pd.DataFrame, env_id: str) -> pd.DataFrame:
+    """The rows as if run on ``env_id`` (their digests are sealed again by ``_file_of``)."""
+    from ifo_bench.envs.registration import task_of
+    from ifo_bench.protocol import get_protocol
+    from ifo_bench.scoring import normalized_score
+
+    return rows.assign(env_id=env_id, task=task_of(env_id), budget=get_protocol("quick").budget(env_id),
+                       normalized_score=[normalized_score(env_id, float(r)) for r in rows["mean_return"]])
+
+
+def _two_tasks(rows: pd.DataFrame) -> pd.DataFrame:
+    return pd.concat([rows, _on(rows, OTHER_TASK)], ignore_index=True)
+
+
+def test_a_new_version_is_refused_until_its_task_is_archived(tmp_path, random_rows):
     from ifo_bench.results import ResultsError
 
-    with pytest.raises(ResultsError, match=r"other versions of these agents: mine 0.1 \(3 rows\).*--archive-old"):
+    board = tmp_path / "leaderboard.csv"
+    submit(_file_of(_two_tasks(random_rows.assign(agent_version="0.1")), tmp_path / "old.csv", "mine"), board)
+    newer = _file_of(random_rows.assign(agent_version="0.2"), tmp_path / "new.csv", "mine")
+    with pytest.raises(ResultsError, match=rf"mine on {TASK} are another computation than the record's 3 rows "
+                                           r"\(other version: version 0.2.*--archive-old"):
         submit(newer, board)
     said = []
     assert submit(newer, board, archive_old=True, on_archive=said.append) == (3, 0)
     record, archive = read_results(board), read_results(tmp_path / "archive" / "leaderboard.csv")
-    assert set(record["agent_version"]) == {"0.2"} and set(archive["agent_version"]) == {"0.1"}
-    assert len(said) == 1 and "moved mine 0.1 (3 rows)" in said[0]
+    # the task re-run moved its own rows only: the other task keeps version 0.1's
+    assert set(record.loc[record["env_id"] == TASK, "agent_version"]) == {"0.2"}
+    assert set(record.loc[record["env_id"] == OTHER_TASK, "agent_version"]) == {"0.1"}
+    assert set(archive["agent_version"]) == {"0.1"} and set(archive["env_id"]) == {TASK}
+    assert len(said) == 1 and f"moved mine 0.1 on {TASK} (3 rows)" in said[0]
 
 
-def test_a_submission_of_two_versions_is_refused(tmp_path, random_rows):
+def test_a_submission_of_two_computations_of_a_task_is_refused(tmp_path, random_rows):
     from ifo_bench.results import ResultsError
 
     mixed = pd.concat([random_rows.assign(agent_version="0.1"), random_rows.assign(agent_version="0.2")])
-    with pytest.raises(ResultsError, match="holds versions 0.1, 0.2 of mine"):
+    with pytest.raises(ResultsError, match=f"holds rows of mine on {TASK} from two computations"):
         submit(_file_of(mixed, tmp_path / "mixed.csv", "mine"), tmp_path / "leaderboard.csv")
+    # two versions on two tasks are two tasks' computations: accepted
+    apart = pd.concat([random_rows.assign(agent_version="0.1"), _on(random_rows, OTHER_TASK).assign(
+        agent_version="0.2")])
+    assert submit(_file_of(apart, tmp_path / "apart.csv", "mine"), tmp_path / "leaderboard.csv") == (6, 0)
 
 
 def test_changed_code_under_the_same_version_is_refused(tmp_path, random_rows):
     from ifo_bench.results import ResultsError
 
     board = tmp_path / "leaderboard.csv"
-    first = random_rows.iloc[:2]
+    first = random_rows.iloc[:2].assign(code_sha256="e" * 64)
     submit(_file_of(first, tmp_path / "a.csv", "mine"), board)
     changed = random_rows.iloc[2:].assign(code_sha256="f" * 64)
-    with pytest.raises(ResultsError, match="code changed .* under the same version; bump the agent's version"):
+    with pytest.raises(ResultsError, match=r"another computation .* \(other code: .*code ffffffffffff.*"
+                                           r"the record's: .*code eeeeeeeeeeee.*replay-check mine"):
         submit(_file_of(changed, tmp_path / "b.csv", "mine"), board)
+
+
+def test_a_settings_change_re_runs_its_task_only(tmp_path, random_rows):
+    """Rows record their task's settings hash: new settings on one task make that task's
+    rows another computation, and leave the other task's rows standing."""
+    from ifo_bench.results import ResultsError
+
+    board = tmp_path / "leaderboard.csv"
+    code = "c" * 64
+    old = _two_tasks(random_rows.iloc[:2]).assign(code_sha256=code, settings_sha256="1" * 64)
+    submit(_file_of(old, tmp_path / "old.csv", "mine"), board)
+    other_unchanged = _on(random_rows.iloc[2:], OTHER_TASK).assign(code_sha256=code, settings_sha256="1" * 64)
+    retuned = random_rows.iloc[2:].assign(code_sha256=code, settings_sha256="2" * 64)
+    assert submit(_file_of(other_unchanged, tmp_path / "same.csv", "mine"), board) == (1, 0)
+    with pytest.raises(ResultsError, match=r"other settings: .*settings 222222222222"):
+        submit(_file_of(retuned, tmp_path / "new.csv", "mine"), board)
+    assert submit(_file_of(retuned, tmp_path / "new.csv", "mine"), board, archive_old=True) == (1, 0)
+    record = read_results(board)
+    assert set(record.loc[record["env_id"] == TASK, "settings_sha256"]) == {"2" * 64}
+    assert (record["env_id"] == OTHER_TASK).sum() == 3
+
+
+def test_an_equivalence_keeps_a_task_rows_under_new_code(tmp_path, random_rows):
+    """A code change that a replay showed to leave the task's computation as it was
+    (equivalences.csv) is the same computation: new rows of the task join the old ones."""
+    from ifo_bench.identity import add_equivalence, equivalences_path
+    from ifo_bench.results import ResultsError
+
+    board = tmp_path / "leaderboard.csv"
+    submit(_file_of(random_rows.iloc[:2].assign(code_sha256="a" * 64), tmp_path / "old.csv", "mine"), board)
+    new_code = random_rows.iloc[2:].assign(code_sha256="b" * 64)
+    on_other = _on(random_rows.iloc[:2], OTHER_TASK).assign(code_sha256="a" * 64)
+    submit(_file_of(on_other, tmp_path / "other.csv", "mine"), board)
+    link = {"agent": "mine", "env_id": TASK, "from_version": "1.0", "from_code_sha256": "a" * 64,
+            "from_settings_sha256": "", "to_version": "1.0", "to_code_sha256": "b" * 64, "to_settings_sha256": "",
+            "replay_return": "1.5", "replay_env_steps": "2000", "from_commit": "abc", "to_commit": "def",
+            "machine": "test", "date": "2026-12-17", "command": "ifo-bench replay-check mine"}
+    assert add_equivalence(equivalences_path(board), link) is True
+    assert add_equivalence(equivalences_path(board), link) is False  # the same link once
+    assert submit(_file_of(new_code, tmp_path / "new.csv", "mine"), board) == (1, 0)
+    # the link is of that task only: the other task's rows are still another computation for the new code
+    with pytest.raises(ResultsError, match="another computation"):
+        submit(_file_of(_on(random_rows.iloc[2:], OTHER_TASK).assign(code_sha256="b" * 64), tmp_path / "o.csv",
+                        "mine"), board)
+
+
+def test_rows_from_before_hashes_count_as_their_version(tmp_path, random_rows):
+    board = tmp_path / "leaderboard.csv"
+    submit(_file_of(random_rows.iloc[:2].assign(code_sha256="", settings_sha256=""), tmp_path / "a.csv", "mine"),
+           board)
+    assert submit(_file_of(random_rows.iloc[2:].assign(code_sha256="d" * 64), tmp_path / "b.csv", "mine"),
+                  board) == (1, 0)
+
+
+def test_the_board_says_which_computation_each_task_holds(tmp_path, random_rows):
+    from ifo_bench.identity import identity_table
+
+    board = _two_tasks(random_rows).assign(agent="mine", code_sha256="a" * 64)
+    board.loc[board["env_id"] == OTHER_TASK, "agent_version"] = "0.9"
+    table = identity_table(board, pd.DataFrame(columns=["agent", "env_id", "to_version", "to_code_sha256",
+                                                        "to_settings_sha256", "from_version", "from_code_sha256",
+                                                        "from_settings_sha256"]))
+    assert list(table["env_id"]) == sorted([TASK, OTHER_TASK])
+    assert set(table["rows"]) == {3} and set(table["code_sha256"]) == {"a" * 12}
+    assert dict(zip(table["env_id"], table["version"], strict=True))[OTHER_TASK] == "0.9"
 
 
 def test_tables_never_average_versions(random_rows):
@@ -153,8 +244,12 @@ def test_tables_never_average_versions(random_rows):
 
     mixed = pd.concat([random_rows.assign(agent_version="0.1"), random_rows.assign(agent_version="0.2")])
     for table in (per_task, across_tasks):
-        with pytest.raises(ValueError, match="versions 0.1, 0.2 of random; .* never averaged"):
+        with pytest.raises(ValueError, match="versions 0.1, 0.2 of random on .* never averaged"):
             table(mixed)
+    # one version per task: an agent's tasks may hold different versions
+    apart = pd.concat([random_rows.assign(agent_version="0.1"), _on(random_rows, OTHER_TASK).assign(
+        agent_version="0.2")])
+    assert set(per_task(apart)["seeds"]) == {3}
 
 
 AGENT = '''
@@ -184,7 +279,7 @@ def test_evaluate_shows_one_version_and_refuses_changed_code(tmp_path, capsys):
     path.write_text(AGENT.format(version="0.2", comment="edited without a new version"))
     assert main([*args, "--seeds", "1"]) == 2
     message = " ".join(capsys.readouterr().out.split())
-    assert "made by other code" in message and "bump the agent's version" in message
+    assert "made with other code" in message and "bump the agent's version" in message
     assert len(read_results(out)) == 3
 
 
@@ -203,7 +298,7 @@ def test_code_hashes_are_compared_per_version_when_the_record_holds_one_row(tmp_
     board = tmp_path / "leaderboard.csv"
     submit(_file_of(random_rows.iloc[:1].assign(code_sha256="a" * 64), tmp_path / "a.csv", "mine"), board)
     submit(_file_of(random_rows.iloc[1:2].assign(code_sha256="a" * 64), tmp_path / "b.csv", "mine"), board)
-    with pytest.raises(ResultsError, match="code changed"):
+    with pytest.raises(ResultsError, match="another computation .* \\(other code: "):
         submit(_file_of(random_rows.iloc[2:].assign(code_sha256="b" * 64), tmp_path / "c.csv", "mine"), board)
 
 

@@ -351,3 +351,20 @@ def test_a_resume_on_another_cpu_says_so(tmp_path, monkeypatch, caplog):
     with caplog.at_level(logging.WARNING, logger="test"):
         assert again.restore_snapshot() == {"x": 1}
     assert "resumed on another CPU (Another CPU (AVX512)" in caplog.text
+
+
+def test_removing_a_runs_snapshots_removes_a_killed_writes_temp_file_and_the_folder(tmp_path):
+    """A kill in the middle of a snapshot write leaves its temporary file; the row that
+    ends the run takes it with the snapshots (it was left behind, and the folder with it)."""
+    from ifo_bench.snapshot import remove_snapshots, snapshot_path
+
+    path = snapshot_path(tmp_path / "r.csv", "run")
+    path.parent.mkdir()
+    for name in (path.name, path.name + ".prev", path.name + ".k2j4.tmp", path.name + ".prev.x9.tmp"):
+        (path.parent / name).write_bytes(b"x")
+    other = path.parent / "another-run.snapshot"
+    other.write_bytes(b"x")
+    remove_snapshots(path)
+    assert sorted(p.name for p in path.parent.iterdir()) == ["another-run.snapshot"]  # another run's is kept
+    remove_snapshots(other)
+    assert not path.parent.exists()

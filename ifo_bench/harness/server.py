@@ -19,7 +19,7 @@ import os
 import sys
 import time
 import traceback
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing.context import ForkContext, SpawnContext
 from pathlib import Path
 from typing import Any
@@ -65,32 +65,49 @@ class AgentInfo:
     uses_expert_actions: bool
     uses_env_reward: bool
     code_sha256: str
+    #: env id -> the hash of the settings the agent reports for it (empty: it reports none)
+    settings_sha256: dict[str, str] = field(default_factory=dict)
 
     @staticmethod
     def message_of(agent: Any) -> dict[str, Any]:
-        """What the agent's process says of a resolved agent: its declarations and where its
-        code is (the harness hashes the code itself: the agent's process may not read all of it)."""
+        """What the agent's process says of a resolved agent: its declarations, where its
+        code is (the harness hashes the code itself: the agent's process may not read all of
+        it) and, if it reports them, its settings for each task it has settings for."""
+        from ifo_bench.envs.registration import ENV_IDS
+        from ifo_bench.snapshot import reports_settings
+
         cls = type(agent)
+        settings: dict[str, Any] = {}
+        if reports_settings(agent):
+            for env_id in ENV_IDS:
+                try:
+                    settings[env_id] = agent.settings(env_id)
+                except Exception:  # noqa: BLE001 - a task it has no settings for; a run there fails as it would
+                    continue
         return {"name": str(agent.name), "version": str(agent.version), **declared_flags(agent),
-                "module": cls.__module__, "train_file": cls.train.__code__.co_filename}
+                "module": cls.__module__, "train_file": cls.train.__code__.co_filename,
+                "reports_settings": reports_settings(agent), "settings": settings}
 
     @classmethod
     def from_message(cls, message: Any) -> AgentInfo:
         """The info of what the agent's process sent (:meth:`message_of`), checked."""
         from ifo_bench.agent import check_agent_name
+        from ifo_bench.identity import settings_sha256
         from ifo_bench.snapshot import code_sha256_of
 
         types = {"name": str, "version": str, "uses_expert_actions": bool, "uses_env_reward": bool, "module": str,
-                 "train_file": str}
+                 "train_file": str, "reports_settings": bool, "settings": dict}
         if not isinstance(message, dict) or not all(isinstance(message.get(k), t) for k, t in types.items()):
             raise AgentFailed("the agent's process described the agent in a malformed message")
         try:
             check_agent_name(message["name"], message["version"])
-            code = code_sha256_of(message["module"], Path(message["train_file"]))
+            code = code_sha256_of(message["module"], Path(message["train_file"]),
+                                  with_data=not message["reports_settings"])
+            settings = {str(env_id): settings_sha256(value) for env_id, value in message["settings"].items()}
         except (ValueError, OSError) as exc:
             raise AgentFailed(str(exc)) from None
         return cls(name=message["name"], version=message["version"], uses_expert_actions=message["uses_expert_actions"],
-                   uses_env_reward=message["uses_env_reward"], code_sha256=code)
+                   uses_env_reward=message["uses_env_reward"], code_sha256=code, settings_sha256=settings)
 
     def flags(self) -> dict[str, bool]:
         """What the agent declares it reads beyond state-only demos, as its rows record it."""

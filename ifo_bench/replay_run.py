@@ -1,0 +1,85 @@
+"""One short replay of an agent on a task, in whatever checkout's code is imported: what
+``ifo-bench replay-check`` (:mod:`ifo_bench.replay`) runs in each of two checkouts and
+compares. It is run as a file (``runpy``) with the checkout as the working directory, so it
+imports nothing of ifo-bench but what every commit since the process boundary has
+(``evaluate.run_one``, ``protocol``, ``snapshot.code_sha256``, ``agent.resolve_agent``).
+
+The replay: 2,048 env steps (the reference agents with short settings over their task's:
+1,000-step iterations on 2 envs, one value epoch, short BCO phases and TCN fit, so that every
+learned part is updated), then 2 evaluation episodes. It prints one JSON line: the run's
+mean return (``repr``: every bit), env steps and status, and the identity its protocol rows
+would record (code and settings hashes, from before the short settings are applied), and a
+hash of the agent package's data files (``.toml``, ``.json``).
+
+    python -c "import runpy, sys; sys.argv = ['', AGENT, ENV_ID]; runpy.run_path(THIS_FILE)"
+"""
+
+import dataclasses
+import hashlib
+import importlib.util
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+REPLAY_STEPS = 2048
+SHORT_SETTINGS: dict[str, dict[str, Any]] = {"rl": {"steps_per_iteration": 1000, "n_envs": 2, "value_epochs": 1},
+                  "bco": {"pre_demo_steps": 1000, "inverse_epochs": 2, "policy_epochs": 2, "inverse_refit_epochs": 1,
+                          "policy_refit_epochs": 1, "alpha": 0.5, "rounds": 2},
+                  "tcn": {"training_steps": 50}}
+
+
+def data_sha256(module: str) -> str:
+    """A hash of the ``.toml`` and ``.json`` files of the package that defines ``module``."""
+    spec = importlib.util.find_spec(module.partition(".")[0])
+    if spec is None or not spec.submodule_search_locations:
+        return ""
+    root = Path(next(iter(spec.submodule_search_locations))).resolve()
+    digest = hashlib.sha256()
+    for file in sorted(p for p in root.rglob("*") if p.suffix in (".toml", ".json") and "__pycache__" not in p.parts):
+        digest.update(str(file.relative_to(root)).encode() + b"\0" + file.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def main(agent_spec: str, env_id: str) -> dict:
+    import ifo_bench
+    from ifo_bench import protocol
+    from ifo_bench.agent import resolve_agent
+    from ifo_bench.evaluate import run_one
+    from ifo_bench.snapshot import code_sha256
+
+    agent = resolve_agent(agent_spec)
+    settings = ""
+    if callable(getattr(agent, "settings", None)):
+        from ifo_bench.identity import settings_sha256  # a checkout whose rows record settings has it
+
+        settings = settings_sha256(getattr(agent, "settings")(env_id))  # noqa: B009 - optional, not in Agent
+    module = type(agent).__module__
+    identity = {"name": str(agent.name), "version": str(agent.version), "code_sha256": code_sha256(agent),
+                "settings_sha256": settings, "data_sha256": data_sha256(module) if "." in module else ""}
+    for task in protocol.STEP_BUDGETS:
+        protocol.STEP_BUDGETS[task] = REPLAY_STEPS
+    quick = protocol.PROTOCOLS["quick"]
+    short: dict[str, Any] = {"eval_episodes": 2}
+    if any(f.name == "pixel_budget_factor" for f in dataclasses.fields(quick)):
+        short["pixel_budget_factor"] = 1
+    protocol.PROTOCOLS["quick"] = dataclasses.replace(quick, **short)
+    if module.startswith("ifo_bench_agents."):
+        from ifo_bench_agents import config
+
+        config._OVERRIDES = SHORT_SETTINGS
+    row = run_one(agent_spec, "quick", env_id, 10, 0)
+    return {**identity, "status": row["status"], "mean_return": repr(row["mean_return"]),
+            "env_steps": int(row["env_steps"]), "error": str(row.get("error", ""))[:300],
+            "git_commit": str(row.get("git_commit", "")), "ifo_bench": str(Path(ifo_bench.__file__).parent),
+            "ifo_bench_agents": agents_folder()}
+
+
+def agents_folder() -> str:
+    """Where the imported reference agents' package is ('' where it is not installed)."""
+    spec = importlib.util.find_spec("ifo_bench_agents")
+    return str(next(iter(spec.submodule_search_locations))) if spec and spec.submodule_search_locations else ""
+
+
+if __name__ == "__main__":
+    print(json.dumps(main(*sys.argv[1:3])), flush=True)
