@@ -49,7 +49,7 @@ RELEVANT_TESTS = {
     "ifo_bench/scoring.py": ["tests/test_experts_and_scores.py", "tests/test_leaderboard.py"],
     "ifo_bench/aggregate.py": ["tests/test_leaderboard.py"],
     "ifo_bench/evaluate.py": ["tests/test_evaluate.py", "tests/test_hostile.py"],
-    "agents/": ["tests/test_agents.py"],
+    "agents/": ["tests/test_method_definitions.py", "tests/test_agents.py"],
 }
 
 MUTANTS = [
@@ -211,6 +211,49 @@ MUTANTS = [
         "policy_loss = policy.fit(demo_s, inferred, epochs",
         "policy_loss = policy.fit(demo_next, inferred, epochs",
         "BCO clones on s' instead of s",
+    ),
+    # --- what each method's learned parts are fed (tests/test_method_definitions.py)
+    Mutant(
+        'agents/adversarial.py',
+        'transition_features(d.observations[:-1], d.observations[1:]) for d in context.demos',
+        'transition_features(d.observations[1:], d.observations[:-1]) for d in context.demos',
+        "GAIfO: the demos' transitions reversed in time (built unlike the imitator's)",
+    ),
+    Mutant(
+        'agents/adversarial.py',
+        'return transition_features(batch.flat("obs"), batch.flat("next_obs"))',
+        'return transition_features(batch.flat("obs"), batch.flat("obs"))',
+        "GAIfO: the imitator's transition is (s, s)",
+    ),
+    Mutant(
+        'agents/adversarial.py',
+        'np.clip(batch.flat("actions"), -1.0, 1.0)',
+        'batch.flat("actions")',
+        "GAIL: the imitator's actions unclipped (the expert's are)",
+    ),
+    Mutant(
+        'agents/bco.py',
+        'inverse_loss = inverse.fit(x, actions,',
+        'inverse_loss = inverse.fit(x, np.roll(actions, 1, axis=0),',
+        "BCO: the inverse model learns each transition's previous action",
+    ),
+    Mutant(
+        'agents/bco.py',
+        '        experience.states.append(obs)\n',
+        '        experience.states.append(next_obs)\n',
+        "BCO: the agent's transitions recorded as (s', s')",
+    ),
+    Mutant(
+        'agents/tcn.py',
+        't_next = np.minimum(batch.flat("timesteps") + 1, len(self.targets) - 1)',
+        't_next = np.minimum(batch.flat("timesteps"), len(self.targets) - 1)',
+        "TCN: the reward's time alignment off by one",
+    ),
+    Mutant(
+        'agents/tcn.py',
+        'reached = self.embedding(torch.as_tensor(batch.flat("next_obs")))',
+        'reached = self.embedding(torch.as_tensor(batch.flat("obs")))',
+        'TCN: the reward embeds the state before the step',
     ),
 ]
 
