@@ -159,9 +159,14 @@ def test_an_agents_provenance_is_one_click_away(browser, board):
     rows = [r for r in details.find_elements(By.CSS_SELECTOR, "table.runs tbody tr") if r.is_displayed()]
     expected = frame.query("status == 'ok' and agent == 'gaifo' and obs_type == 'state' and n_demos == 10")
     assert len(rows) == len(expected)
-    commits = {r.find_elements(By.TAG_NAME, "td")[12].get_attribute("data-value") for r in rows}
-    assert commits == set(expected["git_commit"])
-    assert all(r.find_elements(By.TAG_NAME, "td")[14].text for r in rows), "each run names its machine"
+    from ifo_bench.leaderboard_html import RUN_COLUMNS
+
+    column = {name: i for i, (name, _) in enumerate(RUN_COLUMNS)}
+    cells = [r.find_elements(By.TAG_NAME, "td") for r in rows]
+    assert {c[column["git_commit"]].get_attribute("data-value") for c in cells} == set(expected["git_commit"])
+    assert ({c[column["code_sha256"]].get_attribute("data-value") for c in cells}
+            == set(expected["code_sha256"].astype(str))), "each run names its computation"
+    assert all(c[column["machine"]].text for c in cells), "each run names its machine"
 
 
 def test_screenshot_of_the_page(browser, tmp_path):
