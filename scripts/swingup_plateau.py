@@ -1,0 +1,142 @@
+"""Why GAIfO stalls near 0.7 on the swing-up (issue 29, Deliver 2): what tells the imitator's
+transitions from the expert's, feature by feature, and what D keys on.
+
+Trains GAIfO (the shipped settings, or ``--set`` options over them) on a tuning seed for the
+quick protocol's budget, in this process, keeping its discriminator; then rolls out the final
+deterministic policy for 10 episodes and compares its transitions (s, s') with the 10 demos'
+on each observation feature (x, vx, cos theta, sin theta, theta_dot, and each one's change
+s' - s): how well that feature alone separates the two (AUC, 0.5 = not at all), the
+feature's mean in each, and D's input-gradient per feature (times the feature's std: how
+much D's logit moves for a typical change of it). Prints a Markdown table and writes the
+numbers to ``scripts/tuning_runs/swingup-plateau-<label>-seed<S>.json``::
+
+    python scripts/swingup_plateau.py --seed 103                     # about 2 minutes on a free core
+    python scripts/swingup_plateau.py --seed 103 --label d5 --set adversarial.updates_per_iteration=5
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+import ifo_bench
+from ifo_bench.agent import TrainContext
+from ifo_bench.demos import load_demos
+from ifo_bench.protocol import PROTOCOLS
+from ifo_bench.scoring import normalized_score
+from ifo_bench_agents import adversarial
+from ifo_bench_agents.config import overridden
+
+ENV_ID = "IfO/InvertedPendulumSwingup-v0"
+FEATURES = ["x", "vx", "cos_theta", "sin_theta", "theta_dot"]
+OUT = Path(__file__).resolve().parent / "tuning_runs"
+
+
+def auc(expert: np.ndarray, imitator: np.ndarray) -> float:
+    """P(imitator value > expert value) + half the ties: 0.5 where the feature alone cannot tell."""
+    both = np.concatenate([expert, imitator])
+    ranks = np.empty(len(both))
+    ranks[np.argsort(both, kind="mergesort")] = np.arange(1, len(both) + 1)
+    for value in np.unique(both):  # average ranks of ties
+        tied = both == value
+        if tied.sum() > 1:
+            ranks[tied] = ranks[tied].mean()
+    r_imitator = ranks[len(expert):].sum()
+    return float((r_imitator - len(imitator) * (len(imitator) + 1) / 2) / (len(expert) * len(imitator)))
+
+
+def rollouts(policy, episodes: int, seed: int) -> tuple[np.ndarray, list[float]]:
+    """The policy's transitions (s, s') over ``episodes`` seeded episodes, and their returns."""
+    env = gym.make(ENV_ID)
+    pairs, returns = [], []
+    for i in range(episodes):
+        obs, _ = env.reset(seed=seed * 1000 + i)
+        done, total = False, 0.0
+        while not done:
+            next_obs, reward, terminated, truncated, _ = env.step(policy(obs))
+            pairs.append(np.concatenate([obs, next_obs]))
+            total += float(reward)
+            obs, done = next_obs, terminated or truncated
+        returns.append(total)
+    return np.asarray(pairs, np.float32), returns
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seed", type=int, required=True, choices=[100, 101, 102, 103, 104])
+    parser.add_argument("--label", default="2.0", help="the setting's name in the output file (default: 2.0)")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    args = parser.parse_args()
+    options: dict[str, dict] = {}
+    for item in args.set:
+        name, value = item.split("=", 1)
+        sect, key = name.split(".", 1)
+        options.setdefault(sect, {})[key] = json.loads(value)
+    kept: list = []
+    original_init = adversarial.AdversarialReward.__init__
+
+    def keep(self, *a, **k):
+        original_init(self, *a, **k)
+        kept.append(self)
+
+    adversarial.AdversarialReward.__init__ = keep  # type: ignore[method-assign]
+    budget = PROTOCOLS["quick"].budget(ENV_ID)
+    context = TrainContext(env_id=ENV_ID, demos=load_demos(ENV_ID, n_demos=10), seed=args.seed, budget=budget,
+                           logger=logging.getLogger("plateau"))
+    torch.manual_seed(args.seed)
+    with overridden(options):
+        policy = adversarial.GAIfO().train(context)
+    (reward,) = kept
+    imitator, returns = rollouts(policy, 10, args.seed)
+    expert = np.concatenate([np.hstack([d.observations[:-1], d.observations[1:]]) for d in context.demos])
+    expert = expert.astype(np.float32)
+    n = len(FEATURES)
+    names = [*FEATURES, *(f"d_{f}" for f in FEATURES)]
+
+    def view(pairs: np.ndarray) -> np.ndarray:
+        return np.hstack([pairs[:, :n], pairs[:, n:] - pairs[:, :n]])
+
+    e, i = view(expert), view(imitator)
+    model = reward.model
+    inputs = torch.as_tensor(imitator).requires_grad_(True)
+    model.logits(inputs).sum().backward()
+    grad = inputs.grad.numpy()
+    # the gradient in (s, s') coordinates, per feature of s and of s' (the pair's 10 inputs)
+    spread = np.concatenate([expert, imitator]).std(0)
+    saliency = np.abs(grad).mean(0) * spread
+    with torch.no_grad():
+        d_expert = float(torch.sigmoid(model.logits(torch.as_tensor(expert))).mean())
+        d_imitator = float(torch.sigmoid(model.logits(torch.as_tensor(imitator))).mean())
+    rows = [{"feature": name, "auc": auc(e[:, k], i[:, k]), "expert_mean": float(e[:, k].mean()),
+             "imitator_mean": float(i[:, k].mean()), "expert_std": float(e[:, k].std()),
+             "imitator_std": float(i[:, k].std())} for k, name in enumerate(names)]
+    for k, name in enumerate(FEATURES):
+        rows[k]["d_saliency_s"] = float(saliency[k])
+        rows[k]["d_saliency_s_next"] = float(saliency[n + k])
+    upright = {"expert": float((expert[:, 2] > 0.95).mean()), "imitator": float((imitator[:, 2] > 0.95).mean())}
+    score = normalized_score(ENV_ID, float(np.mean(returns)))
+    result = {"seed": args.seed, "label": args.label, "options": options, "score": score, "returns": returns,
+              "d_expert": d_expert, "d_imitator": d_imitator, "upright_fraction": upright, "features": rows,
+              "ifo_bench": ifo_bench.__version__}
+    OUT.mkdir(exist_ok=True)
+    path = OUT / f"swingup-plateau-{args.label}-seed{args.seed}.json"
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"seed {args.seed} ({args.label}): score {score:.2f}; D on expert {d_expert:.2f}, on imitator "
+          f"{d_imitator:.2f}; upright (cos > 0.95) expert {upright['expert']:.2f}, imitator {upright['imitator']:.2f}")
+    print("| feature | AUC | expert mean ± std | imitator mean ± std | D saliency (s / s') |")
+    print("|---|---:|---|---|---|")
+    for r in sorted(rows, key=lambda r: -abs(r["auc"] - 0.5)):
+        sal = f"{r['d_saliency_s']:.2f} / {r['d_saliency_s_next']:.2f}" if "d_saliency_s" in r else ""
+        print(f"| {r['feature']} | {r['auc']:.2f} | {r['expert_mean']:+.3f} ± {r['expert_std']:.3f} | "
+              f"{r['imitator_mean']:+.3f} ± {r['imitator_std']:.3f} | {sal} |")
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
