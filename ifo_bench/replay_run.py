@@ -71,14 +71,17 @@ def main(agent_spec: str, env_id: str) -> dict:
     row = run_one(agent_spec, "quick", env_id, 10, 0)
     return {**identity, "status": row["status"], "mean_return": repr(row["mean_return"]),
             "env_steps": int(row["env_steps"]), "error": str(row.get("error", ""))[:300],
-            "git_commit": str(row.get("git_commit", "")), "ifo_bench": str(Path(ifo_bench.__file__).parent),
+            "git_commit": str(row.get("git_commit", "")),
+            "ifo_bench": str(Path(ifo_bench.__file__).resolve().parent),
             "ifo_bench_agents": agents_folder()}
 
 
 def agents_folder() -> str:
     """Where the imported reference agents' package is ('' where it is not installed)."""
     spec = importlib.util.find_spec("ifo_bench_agents")
-    return str(next(iter(spec.submodule_search_locations))) if spec and spec.submodule_search_locations else ""
+    if spec is None or not spec.submodule_search_locations:
+        return ""
+    return str(Path(next(iter(spec.submodule_search_locations))).resolve())
 
 
 if __name__ == "__main__":
