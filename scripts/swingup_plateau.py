@@ -116,7 +116,7 @@ def main() -> None:
     rows = [{"feature": name, "auc": auc(e[:, k], i[:, k]), "expert_mean": float(e[:, k].mean()),
              "imitator_mean": float(i[:, k].mean()), "expert_std": float(e[:, k].std()),
              "imitator_std": float(i[:, k].std())} for k, name in enumerate(names)]
-    for k, name in enumerate(FEATURES):
+    for k in range(n):
         rows[k]["d_saliency_s"] = float(saliency[k])
         rows[k]["d_saliency_s_next"] = float(saliency[n + k])
     upright = {"expert": float((expert[:, 2] > 0.95).mean()), "imitator": float((imitator[:, 2] > 0.95).mean())}
