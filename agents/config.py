@@ -67,15 +67,13 @@ def task_config(task: str, obs_type: str = "state") -> dict[str, Any]:
 def run_settings(env_id: str, sections: tuple[str, ...], variant: str | None = None) -> dict[str, dict[str, Any]]:
     """The settings a run on ``env_id`` takes from its task's config: each of ``sections``
     with the pixel options (on a pixel task), the options of ``[variants.<variant>]`` and any
-    tuning overrides over it, as :func:`section` builds them. ifo-bench records their hash
-    with each row, so that a change to one task's settings re-runs that task's rows only."""
+    tuning overrides over it, as :func:`section` builds them (:func:`section_values`).
+    ifo-bench records their hash with each row, so that a change to one task's settings
+    re-runs that task's rows only."""
     from ifo_bench.envs.registration import obs_type_of, task_of
 
     config = task_config(task_of(env_id), obs_type_of(env_id))
-    options = config.get("variants", {}).get(variant, {}) if variant is not None else {}
-    if variant is not None and variant not in config.get("variants", {}):
-        raise ValueError(f"no [variants.{variant}] in {task_of(env_id)}'s config")
-    return {name: {**config.get(name, {}), **options.get(name, {})} for name in sections}
+    return {name: section_values(config, name, variant) for name in sections}
 
 
 class Configured:
@@ -90,16 +88,22 @@ class Configured:
         return run_settings(env_id, self.sections, self.variant)
 
 
-def section(config: dict[str, Any], name: str, cls: type[T], variant: str | None = None, **overrides: Any) -> T:
-    """Build the dataclass ``cls`` from ``config[name]``, with the options of
-    ``[variants.<variant>]`` and then ``overrides`` over it; unknown or missing keys are errors."""
+def section_values(config: dict[str, Any], name: str, variant: str | None = None) -> dict[str, Any]:
+    """``config[name]`` with the options of ``[variants.<variant>]`` over it: what
+    :func:`section` builds its dataclass from and :func:`run_settings` reports."""
     options = {}
     if variant is not None:
         variants = config.get("variants", {})
         if variant not in variants:
             raise ValueError(f"no [variants.{variant}] in this task's config; variants: {sorted(variants)}")
         options = variants[variant].get(name, {})
-    values = {**config.get(name, {}), **options, **overrides}
+    return {**config.get(name, {}), **options}
+
+
+def section(config: dict[str, Any], name: str, cls: type[T], variant: str | None = None, **overrides: Any) -> T:
+    """Build the dataclass ``cls`` from ``config[name]``, with the options of
+    ``[variants.<variant>]`` and then ``overrides`` over it; unknown or missing keys are errors."""
+    values = {**section_values(config, name, variant), **overrides}
     fields = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]  # cls: a dataclass (section_of's)
     unknown = sorted(set(values) - fields)
     if unknown:

@@ -182,7 +182,9 @@ def check_one_computation(new: pd.DataFrame, board: pd.DataFrame, computations: 
         if len(kinds) > 1:
             raise ResultsError(f"{results} holds rows of {agent} on {env_id} from two computations ({kinds[0]}; "
                                f"{kinds[1]}): a task's rows are one computation; submit one computation's rows")
-        mine = (board["agent"] == agent) & (board["env_id"] == env_id) if not board.empty else retire
+        if board.empty:
+            continue
+        mine = (board["agent"] == agent) & (board["env_id"] == env_id)
         if not mine.any():
             continue
         theirs = identities(board[mine])[(agent, env_id)]

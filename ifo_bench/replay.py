@@ -27,6 +27,7 @@ from pathlib import Path
 
 from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.identity import Identity, add_equivalence, equivalences_path
+from ifo_bench.snapshot import package_files_sha256
 
 _RUNNER = Path(__file__).with_name("replay_run.py")
 _LAUNCH = ("import runpy, sys; runner = sys.argv[3]; sys.argv = [runner, sys.argv[1], sys.argv[2]]; "
@@ -85,7 +86,8 @@ def run_replay(tree: Path, agent: str, env_id: str, timeout_s: float | None = No
     for package in ("ifo_bench", "ifo_bench_agents"):
         if out.get(package) and not Path(out[package]).resolve().is_relative_to(tree):
             raise RuntimeError(f"the replay of {tree} ran another checkout's {package} ({out[package]})")
-    return Replay(out["name"], Identity(out["version"], out["code_sha256"], out["settings_sha256"]), out["data_sha256"],
+    data = package_files_sha256(Path(out["package_root"]), (".toml", ".json")) if out["package_root"] else ""
+    return Replay(out["name"], Identity(out["version"], out["code_sha256"], out["settings_sha256"]), data,
                   out["status"], out["mean_return"], int(out["env_steps"]), out["error"], out["git_commit"])
 
 

@@ -8,14 +8,13 @@ The replay: 2,048 env steps (the reference agents with short settings over their
 1,000-step iterations on 2 envs, one value epoch, short BCO phases and TCN fit, so that every
 learned part is updated), then 2 evaluation episodes. It prints one JSON line: the run's
 mean return (``repr``: every bit), env steps and status, and the identity its protocol rows
-would record (code and settings hashes, from before the short settings are applied), and a
-hash of the agent package's data files (``.toml``, ``.json``).
+would record (code and settings hashes, from before the short settings are applied), and the
+folder of the agent's package (whose data files, ``.toml`` and ``.json``, the caller hashes).
 
     python -c "import runpy, sys; sys.argv = ['', AGENT, ENV_ID]; runpy.run_path(THIS_FILE)"
 """
 
 import dataclasses
-import hashlib
 import importlib.util
 import json
 import sys
@@ -29,16 +28,12 @@ SHORT_SETTINGS: dict[str, dict[str, Any]] = {"rl": {"steps_per_iteration": 1000,
                   "tcn": {"training_steps": 50}}
 
 
-def data_sha256(module: str) -> str:
-    """A hash of the ``.toml`` and ``.json`` files of the package that defines ``module``."""
-    spec = importlib.util.find_spec(module.partition(".")[0])
+def package_root(module: str) -> str:
+    """The folder of the package that defines ``module`` ('' for a module of its own)."""
+    spec = importlib.util.find_spec(module.partition(".")[0]) if "." in module else None
     if spec is None or not spec.submodule_search_locations:
         return ""
-    root = Path(next(iter(spec.submodule_search_locations))).resolve()
-    digest = hashlib.sha256()
-    for file in sorted(p for p in root.rglob("*") if p.suffix in (".toml", ".json") and "__pycache__" not in p.parts):
-        digest.update(str(file.relative_to(root)).encode() + b"\0" + file.read_bytes() + b"\0")
-    return digest.hexdigest()
+    return str(Path(next(iter(spec.submodule_search_locations))).resolve())
 
 
 def main(agent_spec: str, env_id: str) -> dict:
@@ -56,7 +51,7 @@ def main(agent_spec: str, env_id: str) -> dict:
         settings = settings_sha256(getattr(agent, "settings")(env_id))  # noqa: B009 - optional, not in Agent
     module = type(agent).__module__
     identity = {"name": str(agent.name), "version": str(agent.version), "code_sha256": code_sha256(agent),
-                "settings_sha256": settings, "data_sha256": data_sha256(module) if "." in module else ""}
+                "settings_sha256": settings, "package_root": package_root(module)}
     for task in protocol.STEP_BUDGETS:
         protocol.STEP_BUDGETS[task] = REPLAY_STEPS
     quick = protocol.PROTOCOLS["quick"]

@@ -255,8 +255,19 @@ def code_sha256_of(module: str, train_file: Path, *, with_data: bool = True) -> 
         if spec is None or not spec.submodule_search_locations:
             raise ValueError(f"cannot find the agent's package {top!r}")
         root = Path(next(iter(spec.submodule_search_locations))).resolve()
-        suffixes = (".py", ".toml", ".json") if with_data else (".py",)
-        files = sorted(p for p in root.rglob("*") if p.suffix in suffixes and "__pycache__" not in p.parts)
+        return package_files_sha256(root, (".py", ".toml", ".json") if with_data else (".py",))
+    return _files_sha256(root, files)
+
+
+def package_files_sha256(root: Path, suffixes: tuple[str, ...]) -> str:
+    """A hash of a package folder's files that end in ``suffixes`` (their paths within it
+    and their bytes; ``__pycache__`` left out)."""
+    root = Path(root)
+    return _files_sha256(root, sorted(p for p in root.rglob("*") if p.suffix in suffixes
+                                      and "__pycache__" not in p.parts))
+
+
+def _files_sha256(root: Path, files: list[Path]) -> str:
     digest = hashlib.sha256()
     for file in files:
         digest.update(str(file.relative_to(root)).encode() + b"\0" + file.read_bytes() + b"\0")

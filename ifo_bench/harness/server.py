@@ -77,8 +77,9 @@ class AgentInfo:
         from ifo_bench.snapshot import reports_settings
 
         cls = type(agent)
+        reports = reports_settings(agent)
         settings: dict[str, Any] = {}
-        if reports_settings(agent):
+        if reports:
             for env_id in ENV_IDS:
                 try:
                     settings[env_id] = agent.settings(env_id)
@@ -86,7 +87,7 @@ class AgentInfo:
                     continue
         return {"name": str(agent.name), "version": str(agent.version), **declared_flags(agent),
                 "module": cls.__module__, "train_file": cls.train.__code__.co_filename,
-                "reports_settings": reports_settings(agent), "settings": settings}
+                "reports_settings": reports, "settings": settings}
 
     @classmethod
     def from_message(cls, message: Any) -> AgentInfo:
