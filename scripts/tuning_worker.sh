@@ -17,7 +17,7 @@ claim() {  # claim ID: succeeds if the line is free or its worker is gone
     if [[ -d "$dir" ]]; then
       owner=$(cat "$dir/pid" 2>/dev/null || echo "")
       # a live worker of this queue still owns it (a pid reused by another program does not count)
-      if [[ -n "$owner" ]] && tr '\0' ' ' < "/proc/$owner/cmdline" 2>/dev/null | grep -q "tuning_worker.sh"; then
+      if [[ -n "$owner" ]] && tr '\0' ' ' 2>/dev/null < "/proc/$owner/cmdline" | grep -q "tuning_worker.sh"; then
         exit 1
       fi
     fi
