@@ -47,6 +47,31 @@ class DiscriminatorConfig:
     normalize_inputs: bool = False
     gradient_penalty: float = 0.0  # weight of a zero-centred gradient penalty on expert inputs (R1)
     entropy_coef: float = 0.0  # bonus on the entropy of D's output (GAIL's implementation uses 1e-3)
+    # The share of expert transitions D never trains on, in blocks of HOLDOUT_BLOCK consecutive
+    # ones; D's score of them gives the imitation gap that rl.returned_policy = "best_ranked" ranks by
+    holdout_fraction: float = 0.0
+
+    def __post_init__(self):
+        if not 0 <= self.holdout_fraction <= 0.5:
+            raise ValueError(f"holdout_fraction must be in [0, 0.5], not {self.holdout_fraction}")
+
+
+HOLDOUT_BLOCK = 50  # transitions: held-out blocks, not single transitions, so neighbours of a held-out one
+# (nearly the same state) are not in D's training data
+
+
+def split_holdout(expert: np.ndarray, fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """``expert``'s rows split into (trained on, held out): every ``round(1 / fraction)``-th
+    block of :data:`HOLDOUT_BLOCK` rows is held out (none for ``fraction = 0``), the same
+    blocks on every seed."""
+    if fraction == 0:
+        return expert, expert[:0]
+    period = max(2, round(1 / fraction))
+    held = (np.arange(len(expert)) // HOLDOUT_BLOCK) % period == period - 1
+    if not held.any():
+        raise ValueError(f"holdout_fraction {fraction}: {len(expert)} expert transitions are too few to hold out "
+                         f"a block of {HOLDOUT_BLOCK} in every {period}")
+    return expert[~held], expert[held]
 
 
 class Discriminator(nn.Module):
@@ -96,7 +121,8 @@ class AdversarialReward:
     def __init__(self, expert_inputs: np.ndarray, features, config: DiscriminatorConfig, seed: int):
         self.features = features  # Batch -> [T * n, *in_shape] array
         self.config = config
-        self.expert = as_network_input(expert_inputs)
+        trained_on, held_out = split_holdout(expert_inputs, config.holdout_fraction)
+        self.expert, self.held_out = as_network_input(trained_on), as_network_input(held_out)
         self.model = Discriminator(tuple(self.expert.shape[1:]), config)
         self.optimizer = torch.optim.Adam(self.model.net.parameters(), lr=config.learning_rate)
         self.generator = torch.Generator().manual_seed(seed + 2)
@@ -105,7 +131,8 @@ class AdversarialReward:
     def update(self, batch: Batch) -> dict[str, float]:
         """Update D on the fresh batch every ``update_every`` iterations; logs D's mean
         score of that batch (and of as many expert samples) before any update on it
-        (``d_imitator_before`` near 1: D already tells the imitator apart)."""
+        (``d_imitator_before`` near 1: D already tells the imitator apart), and with held-out
+        expert data the ``imitation_gap``: the batch's mean score minus the held-out data's."""
         imitator = as_network_input(self.features(batch))
         expert = self.expert[torch.randint(len(self.expert), (len(imitator),), generator=self.generator)]
         # of frames, a strided tenth of the batch: the mean is as telling, at a tenth of the CNN's cost
@@ -113,6 +140,9 @@ class AdversarialReward:
         with torch.no_grad():
             logs = {"d_imitator_before": float(torch.sigmoid(self.model.logits(imitator[probe])).mean()),
                     "d_expert_before": float(torch.sigmoid(self.model.logits(expert[probe])).mean())}
+            if len(self.held_out):
+                held_out = float(torch.sigmoid(self.model.logits(self.held_out[probe])).mean())
+                logs["imitation_gap"] = logs["d_imitator_before"] - held_out
         self.iterations += 1
         if (self.iterations - 1) % self.config.update_every:
             return logs

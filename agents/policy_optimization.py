@@ -21,6 +21,7 @@ import torch
 from torch.distributions import Normal, kl_divergence
 
 from ifo_bench_agents.config import section, task_config
+from ifo_bench_agents.iterates import RETURNED_POLICIES, IterateChoice
 from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean, RunningNorm, ValueFunction
 from ifo_bench_agents.sampling import Batch, Sampler
 from ifo_bench_agents.timing import PhaseTimer
@@ -67,6 +68,11 @@ class RLConfig:
     ppo_epochs: int = 10
     ppo_clip: float = 0.2
     ppo_max_grad_norm: float = 0.5  # gradient-norm clip of each PPO minibatch step
+    # Late-training stability (issue 29; off by default, the paper's setting):
+    max_kl_final: float | None = None  # TRPO's max_kl decays linearly to this over the budget
+    returned_policy: str = "final"  # "final", "tail_average" or "best_ranked" (agents/iterates.py)
+    tail_fraction: float = 0.25  # the share of the budget whose last iterates are averaged or ranked
+    rank_window: int = 10  # best_ranked: iterations whose imitation gaps are averaged
 
     def __post_init__(self):
         if self.algorithm not in ("trpo", "ppo"):
@@ -75,6 +81,14 @@ class RLConfig:
             raise ValueError(f"fisher_product must be 'autograd' or 'analytic', not {self.fisher_product!r}")
         if not 0 < self.fisher_subsample <= 1:
             raise ValueError(f"fisher_subsample must be in (0, 1], not {self.fisher_subsample}")
+        if self.returned_policy not in RETURNED_POLICIES:
+            raise ValueError(f"returned_policy must be one of {RETURNED_POLICIES}, not {self.returned_policy!r}")
+        if not 0 < self.tail_fraction <= 1 or self.rank_window < 1:
+            raise ValueError(f"tail_fraction must be in (0, 1] and rank_window >= 1, not {self.tail_fraction} and "
+                             f"{self.rank_window}")
+        if self.max_kl_final is not None and (self.algorithm != "trpo" or not 0 < self.max_kl_final):
+            raise ValueError(f"max_kl_final ({self.max_kl_final}) is TRPO's and must be > 0 "
+                             f"(algorithm {self.algorithm!r})")
         if self.steps_per_iteration % self.n_envs:
             raise ValueError(f"steps_per_iteration ({self.steps_per_iteration}) must be a multiple of n_envs "
                              f"({self.n_envs})")
@@ -235,7 +249,9 @@ class PolicyOptimizer:
         if self.config.algorithm == "ppo":
             self.policy_optimizer.load_state_dict(state["policy_optimizer"])
 
-    def update(self, batch: Batch, rewards: np.ndarray, generator: torch.Generator) -> dict[str, float]:
+    def update(self, batch: Batch, rewards: np.ndarray, generator: torch.Generator,
+               max_kl: float | None = None) -> dict[str, float]:
+        """One policy step (TRPO's within ``max_kl``, the config's unless given) and the value fit."""
         cfg = self.config
         # frames scaled once here, not again in each of the step's and the value fit's passes
         obs, next_obs = scaled(torch.as_tensor(batch.flat("obs"))), torch.as_tensor(batch.flat("next_obs"))
@@ -250,7 +266,7 @@ class PolicyOptimizer:
         adv = torch.as_tensor(advantages.reshape(-1))
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
         if cfg.algorithm == "trpo":
-            logs = self._trpo_step(obs, actions, adv, generator)
+            logs = self._trpo_step(obs, actions, adv, generator, cfg.max_kl if max_kl is None else max_kl)
         else:
             logs = self._ppo_epochs(obs, actions, adv, generator)
         logs["value_loss"] = self._fit_value(obs, returns, generator)
@@ -262,7 +278,7 @@ class PolicyOptimizer:
         ratio = torch.exp(dist.log_prob(actions).sum(-1) - old_log_probs)
         return (ratio * adv).mean() + self.config.entropy_coef * dist.entropy().sum(-1).mean()
 
-    def _trpo_step(self, obs, actions, adv, generator) -> dict[str, float]:
+    def _trpo_step(self, obs, actions, adv, generator, max_kl: float) -> dict[str, float]:
         cfg = self.config
         params = list(self.policy.parameters())
         # One forward pass of the batch serves the policy that collected it (the old
@@ -283,7 +299,7 @@ class PolicyOptimizer:
             kl = kl_divergence(reference, self.policy.distribution(obs[subset])).sum(-1).mean()
             fisher_vector = kl_hessian_product(kl, params, cfg.cg_damping)
         direction = conjugate_gradient(fisher_vector, gradient, cfg.cg_iters)
-        step = direction * torch.sqrt(2 * cfg.max_kl / (direction @ fisher_vector(direction) + 1e-12))
+        step = direction * torch.sqrt(2 * max_kl / (direction @ fisher_vector(direction) + 1e-12))
         start = _flat(p.data for p in params)
         with torch.no_grad():
             for fraction in 0.5 ** np.arange(cfg.line_search_steps):
@@ -291,7 +307,7 @@ class PolicyOptimizer:
                 candidate = self.policy.distribution(obs)  # one pass for both the gain and the KL
                 improvement = float(self._surrogate(candidate, actions, adv, old_log_probs) - surrogate)
                 divergence = float(kl_divergence(old, candidate).sum(-1).mean())
-                if divergence <= 1.5 * cfg.max_kl and improvement > 0:
+                if divergence <= 1.5 * max_kl and improvement > 0:
                     return {"kl": divergence, "surrogate_gain": improvement, "step_fraction": float(fraction)}
             _set_flat(params, start)  # no acceptable step: keep the old policy
         return {"kl": 0.0, "surrogate_gain": 0.0, "step_fraction": 0.0}
@@ -363,11 +379,15 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
     scaler = ReturnScaler(config.n_envs, config.gamma, config.reward_clip) if config.normalize_rewards else None
     steps_per_env = config.steps_per_iteration // config.n_envs
     iteration = 0
+    iterates = IterateChoice(config.returned_policy, config.tail_fraction, config.rank_window, context.budget)
 
     def snapshot() -> dict:
-        return {"optimizer": optimizer.state_dict(), "sampler": sampler.state_dict(), "reward_model":
-                reward_model.state_dict(), "generator": generator.get_state(), "iteration": iteration,
-                "scaler": scaler.state_dict() if scaler is not None else None, "timer": dict(timer.seconds)}
+        state = {"optimizer": optimizer.state_dict(), "sampler": sampler.state_dict(), "reward_model":
+                 reward_model.state_dict(), "generator": generator.get_state(), "iteration": iteration,
+                 "scaler": scaler.state_dict() if scaler is not None else None, "timer": dict(timer.seconds)}
+        if config.returned_policy != "final":
+            state["iterates"] = iterates.state_dict()
+        return state
 
     resumed = context.restore_snapshot()  # an interrupted run goes on from its newest snapshot
     if resumed is not None:
@@ -379,22 +399,33 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
         if scaler is not None:
             scaler.load_state_dict(resumed["scaler"])
         timer.seconds.update(resumed["timer"])
+        if config.returned_policy != "final":
+            iterates.load_state_dict(resumed["iterates"])
     while context.steps_left >= config.steps_per_iteration:
         batch = sampler.collect(optimizer.policy, steps_per_env)
         with timer(reward_phase):
             reward_logs = reward_model.update(batch)
             rewards = reward_model.rewards(batch)
         learned_reward = float(rewards.mean())
+        iterates.observe_collector(optimizer.policy, context.steps_used, reward_logs)
         if scaler is not None:
             rewards = scaler(rewards, batch.episode_ends)
+        kl_logs, max_kl = {}, None
+        if config.max_kl_final is not None:  # linear in the budget spent before the batch was collected
+            progress = (context.steps_used - config.steps_per_iteration) / context.budget
+            max_kl = config.max_kl + (config.max_kl_final - config.max_kl) * progress
+            kl_logs = {"max_kl": max_kl}
         with timer("update"):  # "policy" is the sampler's forward passes
-            policy_logs = optimizer.update(batch, rewards, generator)
+            policy_logs = optimizer.update(batch, rewards, generator, max_kl)
+        iterates.observe_update(optimizer.policy, context.steps_used)
         iteration += 1
-        metrics = {**reward_logs, **policy_logs, "learned_reward": learned_reward}
+        metrics = {**reward_logs, **policy_logs, **kl_logs, "learned_reward": learned_reward}
         context.record_progress(**metrics, **timer.summary())
         context.checkpoint(snapshot)  # at most every few minutes (the harness decides)
         if iteration % 10 == 0:
             context.logger.info("iteration %d, %d steps: %s", iteration, context.steps_used,
                                 {k: round(v, 3) for k, v in metrics.items()})
     context.logger.info("%s done after %d env steps; time split %s", name, context.steps_used, timer.summary())
+    context.logger.info("%s returns %s", name, iterates.describe())
+    iterates.returned(optimizer.policy)
     return optimizer.deterministic_policy()
