@@ -115,8 +115,17 @@ class GaussianPolicy(nn.Module):
             head.weight.mul_(0.01)
             head.bias.zero_()
 
+    @property
+    def action_dim(self) -> int:
+        return self.log_std.shape[0]
+
     def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
         return self.mean_net(self.obs_norm(obs))
+
+    def sample(self, obs: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        """Actions drawn from the policy at ``obs`` (what the sampler explores with)."""
+        mean = self.mean_action(obs)
+        return mean + self.log_std.exp() * torch.randn(mean.shape, generator=generator)
 
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
         return torch.distributions.Normal(self.mean_action(obs), self.log_std.exp(), validate_args=False)

@@ -9,13 +9,23 @@ episode (TCN's time-aligned reward needs that).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import torch
 
 from ifo_bench.harness.proxy import step_envs
-from ifo_bench_agents.networks import GaussianPolicy
 from ifo_bench_agents.timing import PhaseTimer
+
+
+class StochasticPolicy(Protocol):
+    """What the sampler runs: e.g. :class:`~ifo_bench_agents.networks.GaussianPolicy`."""
+
+    @property
+    def action_dim(self) -> int: ...
+
+    def sample(self, obs: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        """Actions for a batch of observations, drawn with ``generator``."""
 
 
 @dataclass
@@ -65,9 +75,9 @@ class Sampler:
         self.obs = np.stack([env.reset(seed=seed * 1000 + i)[0] for i, env in enumerate(envs)])
         self.t = np.zeros(len(envs), dtype=np.int64)
 
-    def collect(self, policy: GaussianPolicy, steps_per_env: int) -> Batch:
+    def collect(self, policy: StochasticPolicy, steps_per_env: int) -> Batch:
         n = len(self.envs)
-        obs_shape, obs_dtype, act_dim = self.obs.shape[1:], self.obs.dtype, policy.log_std.shape[0]
+        obs_shape, obs_dtype, act_dim = self.obs.shape[1:], self.obs.dtype, policy.action_dim
         out = {
             "obs": np.empty((steps_per_env, n, *obs_shape), obs_dtype),  # frames stay uint8
             "actions": np.empty((steps_per_env, n, act_dim), np.float32),
@@ -79,8 +89,7 @@ class Sampler:
         }
         for step in range(steps_per_env):
             with self.timer("policy"), torch.no_grad():  # log-probs are computed later, in one batch
-                mean = policy.mean_action(torch.as_tensor(self.obs))
-                actions = (mean + policy.log_std.exp() * torch.randn(mean.shape, generator=self.generator)).numpy()
+                actions = policy.sample(torch.as_tensor(self.obs), self.generator).numpy()
             out["obs"][step], out["actions"][step] = self.obs, actions
             out["timesteps"][step] = self.t
             with self.timer("simulation"):  # one message to the harness for all envs

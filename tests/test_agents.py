@@ -34,7 +34,7 @@ from ifo_bench_agents.tcn import TCNConfig, TimeAlignedReward, fit_embedding, sa
 from ifo_bench_agents.timing import PhaseTimer
 from shipped import SHIPPED_TASKS
 
-REFERENCE_AGENTS = ["gaifo", "gail", "bco", "bco-alpha", "tcn", "gaifo-ppo", "gail-ppo", "gaifo-norm"]
+REFERENCE_AGENTS = ["gaifo", "gail", "bco", "bco-alpha", "tcn", "gaifo-ppo", "gail-ppo", "gaifo-norm", "dacfo"]
 ENV_ID = "IfO/InvertedDoublePendulum-v0"
 TASK = "InvertedDoublePendulum"
 OBS_DIM = 9  # the double pendulum's (test_envs checks the spaces)
@@ -379,13 +379,18 @@ def test_reference_agents_are_registered():
     assert not getattr(resolve_agent("gaifo"), "uses_expert_actions", False)
 
 
+#: BCO(alpha)'s rounds must fit: 5,000 steps of exploration, then rounds of 1,000 (it refuses a budget without);
+#: DACfO's warm-up of 10,000 steps would take the whole budget, and its updates at full size a minute
+TINY_BUDGET_OPTIONS = {"bco-alpha": {"bco": {"pre_demo_steps": 5_000}},
+                       "dacfo": {"sac": {"learning_starts": 8_000, "hidden": [32, 32], "gradient_steps": 1}}}
+
+
 @needs_demos
 @pytest.mark.parametrize("name", REFERENCE_AGENTS)
 def test_each_agent_trains_within_a_tiny_budget(name):
     agent = resolve_agent(name)
     context = context_for(ENV_ID, budget=10_000, expert_actions=getattr(agent, "uses_expert_actions", False))
-    # BCO(alpha)'s rounds must fit: 5,000 steps of exploration, then rounds of 1,000 (it refuses a budget without)
-    with overridden({"bco": {"pre_demo_steps": 5_000}} if name == "bco-alpha" else {}):
+    with overridden(TINY_BUDGET_OPTIONS.get(name, {})):
         policy = agent.train(context)
     if name == "bco-alpha":
         assert len(context.progress) > 1, "it ran post-demonstration rounds"

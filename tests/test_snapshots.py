@@ -233,6 +233,12 @@ BCO_SHORT = {"pre_demo_steps": 2000, "inverse_epochs": 3, "policy_epochs": 3, "i
              "policy_refit_epochs": 1}
 
 
+#: DACfO's settings shrunk likewise: a short warm-up, small networks, a snapshot every 250 steps.
+DACFO_SHORT = {"sac": {"learning_starts": 500, "record_every": 250, "hidden": [32, 32], "gradient_steps": 2,
+                       "batch_size": 64},
+               "dac": {"hidden": [32, 32], "batch_size": 64}}
+
+
 @pytest.mark.parametrize("agent, env_id, budget, kills", [
     ("gaifo", "IfO/InvertedDoublePendulum-v0", 15_000, 2),
     ("gaifo", "IfO/Hopper-v0", 6_144, 2),
@@ -240,12 +246,13 @@ BCO_SHORT = {"pre_demo_steps": 2000, "inverse_epochs": 3, "policy_epochs": 3, "i
     ("tcn", "IfO/InvertedDoublePendulum-v0", 10_000, 1),  # each segment fits the embedding again
     ("ifo_bench_agents.reinforcement:EnvRewardRL", "IfO/InvertedPendulumSwingup-v0", 15_000, 2),
     ("bco-alpha", "IfO/InvertedDoublePendulum-v0", 4_400, 2),  # with BCO_SHORT: exploration, then 6 rounds
+    ("dacfo", "IfO/InvertedDoublePendulum-v0", 3_000, 2),  # with DACFO_SHORT: its replay buffer in each snapshot
     # from pixels: the budget is twice the task's (10,000 steps, two iterations of the paper's CNNs)
     pytest.param("gaifo", "IfO/InvertedPendulumSwingup-pixels-v0", 5_000, 1, marks=pytest.mark.slow),
 ])
 def test_a_run_killed_at_random_points_resumes_to_the_same_score(tmp_path, monkeypatch, agent, env_id, budget, kills):
     monkeypatch.setitem(protocol_module.STEP_BUDGETS, task_of(env_id), budget)
-    monkeypatch.setattr(config_module, "_OVERRIDES", {"bco": BCO_SHORT})  # the forked sweeps inherit it
+    monkeypatch.setattr(config_module, "_OVERRIDES", {"bco": BCO_SHORT, **DACFO_SHORT})  # the forked sweeps inherit it
     straight = tmp_path / "straight.csv"
     process = _sweep_in_child(agent, env_id, straight)
     process.join(timeout=300)

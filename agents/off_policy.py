@@ -1,0 +1,399 @@
+"""DACfO: off-policy adversarial imitation from observation, beyond the paper.
+
+Discriminator-Actor-Critic (Kostrikov et al. 2019) with a state-only discriminator, the
+"DACfO" baseline of the OPOLO paper (Zhu et al. 2020): soft actor-critic (Haarnoja et al.
+2018) learns from a replay buffer, on the reward ``-logit D(s, s')`` of a discriminator
+trained on replay transitions against the demos' (D near 1 for the imitator's, as GAIfO's:
+``-logit D = log D_expert - log(1 - D_expert)``, DAC's reward), with a zero-centred
+gradient penalty on the expert inputs. Terminations lead to an absorbing state (DAC's fix for
+the survival or early-exit bias of a learned reward): each state carries an absorbing flag,
+a terminal step goes to the absorbing state, which loops on itself, and D learns what that
+is worth from the demos, whose episodes do not terminate. The env's reward is never read.
+
+Settings: each task's ``[sac]`` and ``[dac]`` sections (``configs/<Task>.toml``), with their
+sources in ``configs/README.md``.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from ifo_bench_agents.adversarial import Discriminator, DiscriminatorConfig, discriminator_loss, transition_features
+from ifo_bench_agents.config import Configured, section, task_config
+from ifo_bench_agents.networks import DeterministicPolicy, mlp
+from ifo_bench_agents.sampling import Batch, Sampler
+from ifo_bench_agents.timing import PhaseTimer
+
+if TYPE_CHECKING:
+    from ifo_bench.agent import TrainContext
+    from ifo_bench.rollout import Policy
+
+LOG_STD_RANGE = (-20.0, 2.0)  # SAC's clamp of the actor's log std
+
+
+@dataclass(frozen=True)
+class SACConfig:
+    """Hyperparameters of the soft actor-critic (each task's values: ``configs/<Task>.toml``)."""
+
+    hidden: Sequence[int]
+    activation: str
+    learning_rate: float  # actor, critics and temperature alike
+    linear_lr_decay: bool  # to 0 over the budget, as the RL Zoo's "lin_" schedules
+    buffer_size: int
+    batch_size: int
+    gamma: float
+    tau: float  # Polyak step of the target critics
+    train_freq: int  # env steps between rounds of updates
+    gradient_steps: int  # updates per round
+    learning_starts: int  # uniform random actions before the first update
+    absorbing_states: bool = True
+    record_every: int = 5000  # env steps per learning-curve point
+
+    def __post_init__(self):
+        if self.learning_starts < self.batch_size:
+            raise ValueError(f"learning_starts ({self.learning_starts}) must be at least batch_size "
+                             f"({self.batch_size}): the first update samples a batch from the buffer")
+
+
+class Actor(nn.Module):
+    """A tanh-squashed Gaussian over actions in [-1, 1], its std a function of the state."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int], activation: str):
+        super().__init__()
+        self.net = mlp(obs_dim, 2 * act_dim, hidden, activation)
+        self.act_dim = act_dim
+
+    @property
+    def action_dim(self) -> int:
+        return self.act_dim
+
+    def _mean_log_std(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mean, log_std = self.net(obs).chunk(2, dim=-1)
+        return mean, log_std.clamp(*LOG_STD_RANGE)
+
+    def sample_with_log_prob(self, obs: torch.Tensor, noise: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Reparameterized actions for ``noise ~ N(0, 1)`` and their log-probabilities
+        (the tanh's change of variables, in its numerically stable form)."""
+        mean, log_std = self._mean_log_std(obs)
+        pre_tanh = mean + log_std.exp() * noise
+        log_prob = torch.distributions.Normal(mean, log_std.exp(), validate_args=False).log_prob(pre_tanh).sum(-1)
+        log_prob = log_prob - (2 * (np.log(2.0) - pre_tanh - F.softplus(-2 * pre_tanh))).sum(-1)
+        return torch.tanh(pre_tanh), log_prob
+
+    def sample(self, obs: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        mean, log_std = self._mean_log_std(obs)
+        return torch.tanh(mean + log_std.exp() * torch.randn(mean.shape, generator=generator))
+
+    def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self._mean_log_std(obs)[0])
+
+
+class UniformActions:
+    """The warm-up's policy: uniform actions in [-1, 1]."""
+
+    def __init__(self, act_dim: int):
+        self.action_dim = act_dim
+
+    def sample(self, obs: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        return torch.rand((len(obs), self.action_dim), generator=generator) * 2 - 1
+
+
+class ActingPolicy:
+    """The actor as the sampler runs it: on the env's observations, flagged if need be."""
+
+    def __init__(self, actor: Actor, absorbing: bool):
+        self.actor, self.absorbing, self.action_dim = actor, absorbing, actor.act_dim
+
+    def sample(self, obs: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        return self.actor.sample(with_flag(obs, 0.0) if self.absorbing else obs, generator)
+
+
+class FlaggedObs(nn.Module):
+    """Appends the absorbing flag to each observation: 0 for the env's states, 1 for the
+    absorbing state (which is all zeros besides)."""
+
+    def __init__(self, module: nn.Module, absorbing: bool):
+        super().__init__()
+        self.module, self.absorbing = module, absorbing
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.module(with_flag(obs, 0.0) if self.absorbing else obs)
+
+
+class ActorMean(nn.Module):
+    def __init__(self, actor: Actor):
+        super().__init__()
+        self.actor = actor
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.actor.mean_action(obs)
+
+
+def with_flag(obs, flag: float):
+    """``obs`` (a numpy array or tensor, ``[..., d]``) with an absorbing flag column."""
+    if isinstance(obs, torch.Tensor):
+        return torch.cat([obs, torch.full((*obs.shape[:-1], 1), flag, dtype=obs.dtype)], dim=-1)
+    return np.concatenate([obs, np.full((*obs.shape[:-1], 1), flag, dtype=obs.dtype)], axis=-1)
+
+
+class ReplayBuffer:
+    """A ring buffer of transitions ``(s, a, s', done)``; ``done`` marks a termination
+    without absorbing states (with them every target bootstraps)."""
+
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int):
+        self.obs = np.zeros((capacity, obs_dim), np.float32)
+        self.actions = np.zeros((capacity, act_dim), np.float32)
+        self.next_obs = np.zeros((capacity, obs_dim), np.float32)
+        self.done = np.zeros(capacity, np.float32)
+        self.capacity, self.size, self.next = capacity, 0, 0
+
+    def add(self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, done: np.ndarray) -> None:
+        for row in range(len(obs)):
+            self.obs[self.next], self.actions[self.next] = obs[row], actions[row]
+            self.next_obs[self.next], self.done[self.next] = next_obs[row], done[row]
+            self.next = (self.next + 1) % self.capacity
+            self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, n: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
+        idx = torch.randint(self.size, (n,), generator=generator).numpy()
+        return {"obs": torch.as_tensor(self.obs[idx]), "actions": torch.as_tensor(self.actions[idx]),
+                "next_obs": torch.as_tensor(self.next_obs[idx]), "done": torch.as_tensor(self.done[idx])}
+
+    def state_dict(self) -> dict:
+        """The filled part only (a snapshot of a young run stays small)."""
+        filled = slice(0, self.size)
+        return {"obs": self.obs[filled].copy(), "actions": self.actions[filled].copy(),
+                "next_obs": self.next_obs[filled].copy(), "done": self.done[filled].copy(), "next": self.next}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.size, self.next = len(state["obs"]), state["next"]
+        for name in ("obs", "actions", "next_obs", "done"):
+            getattr(self, name)[: self.size] = state[name]
+
+
+def replay_transitions(batch: Batch, absorbing: bool) -> tuple[np.ndarray, ...]:
+    """A collected batch as replay rows ``(s, a, s', done)``. With absorbing states each
+    state gets its flag, a terminal step leads to the absorbing state, and the absorbing
+    state's self-loop (action 0) follows it; an episode cut by the time limit bootstraps."""
+    obs, actions, next_obs = batch.flat("obs"), batch.flat("actions"), batch.flat("next_obs")
+    terminated = batch.flat("terminated")
+    actions = np.clip(actions, -1.0, 1.0)
+    if not absorbing:
+        return obs, actions, next_obs, terminated.astype(np.float32)
+    obs, next_obs = with_flag(obs, 0.0), with_flag(next_obs, 0.0)
+    absorbing_state = np.zeros(obs.shape[1], np.float32)
+    absorbing_state[-1] = 1.0
+    rows = []
+    for t in range(len(obs)):
+        if terminated[t]:
+            loop = (absorbing_state, np.zeros_like(actions[t]), absorbing_state)
+            rows += [(obs[t], actions[t], absorbing_state), loop]
+        else:
+            rows.append((obs[t], actions[t], next_obs[t]))
+    o, a, n = (np.stack(column) for column in zip(*rows, strict=True))
+    return o, a, n, np.zeros(len(o), np.float32)
+
+
+class SoftActorCritic:
+    """SAC with twin critics, target critics and an automatically tuned temperature
+    (target entropy ``-act_dim``)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, config: SACConfig):
+        self.config = config
+        self.actor = Actor(obs_dim, act_dim, config.hidden, config.activation)
+        self.critics = nn.ModuleList(mlp(obs_dim + act_dim, 1, config.hidden, config.activation) for _ in range(2))
+        self.targets = copy.deepcopy(self.critics).requires_grad_(False)
+        self.log_alpha = torch.zeros(1, requires_grad=True)
+        self.target_entropy = -float(act_dim)
+        lr = config.learning_rate
+        self.optimizers = {"actor": torch.optim.Adam(self.actor.parameters(), lr=lr),
+                           "critics": torch.optim.Adam(self.critics.parameters(), lr=lr),
+                           "alpha": torch.optim.Adam([self.log_alpha], lr=lr)}
+
+    @staticmethod
+    def _q(critics: nn.ModuleList, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        inputs = torch.cat([obs, actions], dim=-1)
+        return torch.min(critics[0](inputs), critics[1](inputs)).squeeze(-1)
+
+    def set_learning_rate(self, lr: float) -> None:
+        for optimizer in self.optimizers.values():
+            for group in optimizer.param_groups:
+                group["lr"] = lr
+
+    def update(self, sample: dict[str, torch.Tensor], rewards: torch.Tensor,
+               generator: torch.Generator) -> dict[str, float]:
+        cfg, alpha = self.config, float(self.log_alpha.detach().exp())
+        obs, actions, next_obs, done = sample["obs"], sample["actions"], sample["next_obs"], sample["done"]
+        with torch.no_grad():
+            next_actions, next_log_prob = self.actor.sample_with_log_prob(
+                next_obs, torch.randn((len(obs), self.actor.act_dim), generator=generator))
+            next_q = self._q(self.targets, next_obs, next_actions) - alpha * next_log_prob
+            target = rewards + cfg.gamma * (1.0 - done) * next_q
+        inputs = torch.cat([obs, actions], dim=-1)
+        critic_loss = torch.stack([F.mse_loss(critic(inputs).squeeze(-1), target) for critic in self.critics]).sum()
+        self._step("critics", critic_loss)
+
+        new_actions, log_prob = self.actor.sample_with_log_prob(
+            obs, torch.randn((len(obs), self.actor.act_dim), generator=generator))
+        self.critics.requires_grad_(False)
+        actor_loss = (alpha * log_prob - self._q(self.critics, obs, new_actions)).mean()
+        self.critics.requires_grad_(True)
+        self._step("actor", actor_loss)
+        alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+        self._step("alpha", alpha_loss)
+        with torch.no_grad():
+            for target_param, param in zip(self.targets.parameters(), self.critics.parameters(), strict=True):
+                target_param.lerp_(param, cfg.tau)
+        return {"critic_loss": float(critic_loss.detach()), "actor_loss": float(actor_loss.detach()), "alpha": alpha,
+                "entropy": float(-log_prob.detach().mean()), "q": float(target.mean())}
+
+    def _step(self, name: str, loss: torch.Tensor) -> None:
+        self.optimizers[name].zero_grad()
+        loss.backward()
+        self.optimizers[name].step()
+
+    def state_dict(self) -> dict:
+        return {"actor": self.actor.state_dict(), "critics": self.critics.state_dict(),
+                "targets": self.targets.state_dict(), "log_alpha": self.log_alpha.detach().clone(),
+                "optimizers": {name: opt.state_dict() for name, opt in self.optimizers.items()}}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critics.load_state_dict(state["critics"])
+        self.targets.load_state_dict(state["targets"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        for name, opt in self.optimizers.items():
+            opt.load_state_dict(state["optimizers"][name])
+
+
+class TransitionDiscriminator:
+    """D(s, s') on flagged states, trained on replay transitions against the demos'."""
+
+    def __init__(self, expert: np.ndarray, config: DiscriminatorConfig, seed: int):
+        self.config, self.expert = config, torch.as_tensor(expert)
+        self.model = Discriminator(expert.shape[1], config)
+        self.optimizer = torch.optim.Adam(self.model.net.parameters(), lr=config.learning_rate)
+        self.generator = torch.Generator().manual_seed(seed + 2)
+
+    def update(self, replay: ReplayBuffer) -> dict[str, float]:
+        logs: dict[str, float] = {}
+        for _ in range(self.config.updates_per_iteration):
+            sample = replay.sample(self.config.batch_size, self.generator)
+            imitator = torch.cat([sample["obs"], sample["next_obs"]], dim=-1)
+            expert = self.expert[torch.randint(len(self.expert), (self.config.batch_size,), generator=self.generator)]
+            loss, logs = discriminator_loss(self.model, expert, imitator, self.config)
+            self.optimizer.zero_grad()
+            loss.backward()
+            self.optimizer.step()
+        return logs
+
+    @torch.no_grad()
+    def rewards(self, sample: dict[str, torch.Tensor]) -> torch.Tensor:
+        return -self.model.logits(torch.cat([sample["obs"], sample["next_obs"]], dim=-1))
+
+    def state_dict(self) -> dict:
+        return {"model": self.model.state_dict(), "optimizer": self.optimizer.state_dict(),
+                "generator": self.generator.get_state()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.model.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"])
+
+
+def expert_transitions(context, absorbing: bool) -> np.ndarray:
+    """The demos' ``(s, s')`` pairs, flagged as non-absorbing (the demos never terminate)."""
+    pairs = []
+    for demo in context.demos:
+        obs = demo.observations.astype(np.float32)
+        if absorbing:
+            obs = with_flag(obs, 0.0)
+        pairs.append(transition_features(obs[:-1], obs[1:]))
+    return np.concatenate(pairs)
+
+
+def train_dacfo(context, name: str) -> DeterministicPolicy:
+    """Collect ``train_freq`` steps, then ``gradient_steps`` updates of D and SAC, until the
+    budget is spent; return the actor's mean action."""
+    config = task_config(context.task, context.obs_type)
+    cfg = section(config, "sac", SACConfig)
+    d_config = section(config, "dac", DiscriminatorConfig)
+    if context.obs_type == "pixels":
+        raise ValueError(f"{name} runs on the low-dim tasks only (its pixel variant is not built yet)")
+    if context.steps_left < cfg.learning_starts + cfg.train_freq:
+        raise ValueError(f"{name} needs at least {cfg.learning_starts + cfg.train_freq:,} env steps (learning_starts "
+                         f"+ train_freq), but only {context.steps_left:,} of the budget are left")
+    torch.set_num_threads(1)
+    torch.manual_seed(context.seed)
+    timer = PhaseTimer()
+    env = context.make_env()
+    obs_dim = env.observation_space.shape[0] + int(cfg.absorbing_states)
+    act_dim = env.action_space.shape[0]
+    agent = SoftActorCritic(obs_dim, act_dim, cfg)
+    discriminator = TransitionDiscriminator(expert_transitions(context, cfg.absorbing_states), d_config, context.seed)
+    replay = ReplayBuffer(cfg.buffer_size, obs_dim, act_dim)
+    sampler = Sampler([env], context.seed, timer)
+    generator = torch.Generator().manual_seed(context.seed + 1)
+    explorer, acting = UniformActions(act_dim), ActingPolicy(agent.actor, cfg.absorbing_states)
+    logs: dict[str, list[float]] = {}
+    last_record = 0
+
+    def snapshot() -> dict:
+        return {"agent": agent.state_dict(), "discriminator": discriminator.state_dict(), "replay":
+                replay.state_dict(), "sampler": sampler.state_dict(), "generator": generator.get_state(),
+                "last_record": last_record, "timer": dict(timer.seconds)}
+
+    resumed = context.restore_snapshot()
+    if resumed is not None:
+        agent.load_state_dict(resumed["agent"])
+        discriminator.load_state_dict(resumed["discriminator"])
+        replay.load_state_dict(resumed["replay"])
+        sampler.load_state_dict(resumed["sampler"])
+        generator.set_state(resumed["generator"])
+        last_record = resumed["last_record"]
+        timer.seconds.update(resumed["timer"])
+    while context.steps_left >= cfg.train_freq:
+        warming_up = context.steps_used < cfg.learning_starts
+        batch = sampler.collect(explorer if warming_up else acting, cfg.train_freq)
+        replay.add(*replay_transitions(batch, cfg.absorbing_states))
+        if context.steps_used < cfg.learning_starts:
+            continue
+        if cfg.linear_lr_decay:
+            agent.set_learning_rate(cfg.learning_rate * context.steps_left / context.budget)
+        for _ in range(cfg.gradient_steps):
+            with timer("discriminator"):
+                d_logs = discriminator.update(replay)
+            with timer("update"):
+                sample = replay.sample(cfg.batch_size, generator)
+                rewards = discriminator.rewards(sample)
+                sac_logs = agent.update(sample, rewards, generator)
+            for key, value in {**d_logs, **sac_logs, "learned_reward": float(rewards.mean())}.items():
+                logs.setdefault(key, []).append(value)
+        if context.steps_used - last_record >= cfg.record_every:
+            context.record_progress(**{key: float(np.mean(values)) for key, values in logs.items()},
+                                    **timer.summary())
+            logs, last_record = {}, context.steps_used
+            context.checkpoint(snapshot)
+    context.logger.info("%s done after %d env steps; time split %s", name, context.steps_used, timer.summary())
+    return DeterministicPolicy(FlaggedObs(ActorMean(agent.actor), cfg.absorbing_states))
+
+
+class DACfO(Configured):
+    """Discriminator-Actor-Critic from observation: SAC on ``-logit D(s, s')`` with absorbing
+    states (Kostrikov et al. 2019; the state-only form is OPOLO's DACfO baseline, Zhu et al. 2020)."""
+
+    name = "dacfo"
+    version = "1.0"
+    sections = ("sac", "dac")
+
+    def train(self, context: TrainContext) -> Policy:
+        return train_dacfo(context, self.name)

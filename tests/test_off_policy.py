@@ -1,0 +1,164 @@
+"""DACfO, the off-policy agent: its absorbing states, replay buffer, SAC's parts, its
+discriminator, and short runs (shapes, budget, reproducibility, clear refusals)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from ifo_bench.agent import resolve_agent
+from ifo_bench.demos import load_demos
+from ifo_bench_agents.adversarial import DiscriminatorConfig
+from ifo_bench_agents.config import overridden
+from ifo_bench_agents.off_policy import (
+    Actor,
+    ReplayBuffer,
+    SACConfig,
+    SoftActorCritic,
+    TransitionDiscriminator,
+    expert_transitions,
+    replay_transitions,
+    with_flag,
+)
+from ifo_bench_agents.sampling import Batch
+from test_agents import ENV_ID, OBS_DIM, context_for, needs_demos
+
+AGENT = "ifo_bench_agents.off_policy:DACfO"
+#: DACfO shrunk to a test's budget: small networks, a short warm-up, a curve point every 500 steps
+SHORT = {"sac": {"hidden": [32, 32], "learning_starts": 500, "record_every": 500, "batch_size": 64,
+                 "gradient_steps": 2},
+         "dac": {"hidden": [32, 32], "batch_size": 64}}
+
+
+def _config(**changes) -> SACConfig:
+    values = dict(hidden=[32, 32], activation="relu", learning_rate=1e-3, linear_lr_decay=False, buffer_size=1000,
+                  batch_size=32, gamma=0.9, tau=0.05, train_freq=4, gradient_steps=4, learning_starts=100)
+    return SACConfig(**{**values, **changes})
+
+
+def _batch(terminated_at: int | None, steps: int = 4, obs_dim: int = 2) -> Batch:
+    obs = np.arange(steps * obs_dim, dtype=np.float32).reshape(steps, 1, obs_dim) + 1
+    terminated = np.zeros((steps, 1), bool)
+    truncated = np.zeros((steps, 1), bool)
+    if terminated_at is not None:
+        terminated[terminated_at] = True
+    truncated[-1] = True  # the batch's cut: not an episode end
+    return Batch(obs=obs, actions=np.full((steps, 1, 1), 2.0, np.float32), next_obs=obs + 100,
+                 env_rewards=np.zeros((steps, 1), np.float32), terminated=terminated, truncated=truncated,
+                 timesteps=np.zeros((steps, 1), np.int64), cut=np.array([True]))
+
+
+def test_a_termination_leads_to_the_absorbing_state_which_loops_on_itself():
+    obs, actions, next_obs, done = replay_transitions(_batch(terminated_at=1), absorbing=True)
+    absorbing = np.array([0, 0, 1], np.float32)
+    assert len(obs) == 5 and not done.any()  # 4 steps + the absorbing self-loop; every target bootstraps
+    assert np.array_equal(next_obs[1], absorbing) and np.array_equal(obs[2], absorbing)
+    assert np.array_equal(next_obs[2], absorbing) and np.array_equal(actions[2], [0.0])
+    assert np.array_equal(obs[0], [1, 2, 0]) and np.array_equal(next_obs[0], [101, 102, 0])
+    assert np.array_equal(obs[3], [5, 6, 0]) and actions.max() == 1.0  # actions clipped to the space
+    # the batch's cut (truncated) is no end: the last step keeps its true next state
+    assert np.array_equal(next_obs[-1], [107, 108, 0])
+
+
+def test_without_absorbing_states_a_termination_stops_the_bootstrap():
+    obs, _, next_obs, done = replay_transitions(_batch(terminated_at=1), absorbing=False)
+    assert obs.shape == (4, 2) and done.tolist() == [0, 1, 0, 0]
+    assert np.array_equal(next_obs[1], [103, 104])
+
+
+def test_the_replay_buffer_wraps_around_and_round_trips():
+    buffer = ReplayBuffer(capacity=5, obs_dim=2, act_dim=1)
+    rows = np.arange(7, dtype=np.float32)
+    buffer.add(np.stack([rows, rows], 1), rows[:, None], np.stack([rows, rows], 1) + 1, np.zeros(7))
+    assert buffer.size == 5 and sorted(buffer.obs[:, 0]) == [2, 3, 4, 5, 6]
+    copy = ReplayBuffer(capacity=5, obs_dim=2, act_dim=1)
+    copy.load_state_dict(buffer.state_dict())
+    a, b = (x.sample(16, torch.Generator().manual_seed(1)) for x in (buffer, copy))
+    assert all(torch.equal(a[k], b[k]) for k in a) and copy.next == buffer.next
+
+
+def test_the_actors_log_probability_is_the_squashed_gaussians():
+    torch.manual_seed(0)
+    actor = Actor(3, 2, [16], "relu")
+    obs, noise = torch.randn(50, 3), torch.randn(50, 2)
+    actions, log_prob = actor.sample_with_log_prob(obs, noise)
+    mean, log_std = (x.detach().double() for x in actor._mean_log_std(obs))
+    pre_tanh = mean + log_std.exp() * noise.double()  # in float64, where 1 - tanh^2 keeps its digits
+    direct = torch.distributions.Normal(mean, log_std.exp()).log_prob(pre_tanh).sum(-1) - \
+        torch.log(1 - torch.tanh(pre_tanh) ** 2).sum(-1)
+    assert torch.allclose(log_prob.detach().double(), direct, atol=1e-4) and actions.abs().max() < 1
+
+
+def test_sac_learns_the_soft_value_of_a_constant_reward():
+    """Reward 1 forever, gamma 0.5: the soft Q is (1 + gamma * alpha * entropy) / (1 - gamma)
+    (the entropy bonus comes with the next state)."""
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    agent = SoftActorCritic(3, 1, _config(gamma=0.5, tau=0.1))
+    buffer = ReplayBuffer(200, 3, 1)
+    states = np.random.default_rng(0).normal(size=(200, 3)).astype(np.float32)
+    buffer.add(states, np.zeros((200, 1), np.float32), states, np.zeros(200))
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(400):
+        logs = agent.update(buffer.sample(32, generator), torch.ones(32), generator)
+    soft_value = (1 + 0.5 * logs["alpha"] * logs["entropy"]) / (1 - 0.5)
+    assert logs["q"] == pytest.approx(soft_value, rel=0.1) and logs["critic_loss"] < 1.0
+
+
+def test_the_discriminator_tells_the_demos_from_other_transitions_and_rewards_expert_like_ones():
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    expert = rng.normal(1.0, 0.1, size=(500, 4)).astype(np.float32)
+    config = DiscriminatorConfig(hidden=[32, 32], activation="tanh", learning_rate=1e-3, updates_per_iteration=200,
+                                 batch_size=64, gradient_penalty=10.0)
+    discriminator = TransitionDiscriminator(expert, config, seed=0)
+    replay = ReplayBuffer(500, 2, 1)
+    imitator = rng.normal(-1.0, 0.1, size=(500, 4)).astype(np.float32)
+    replay.add(imitator[:, :2], np.zeros((500, 1), np.float32), imitator[:, 2:], np.zeros(500))
+    first = discriminator.update(replay)
+    assert first["d_imitator"] > first["d_expert"]
+    samples = [{"obs": torch.as_tensor(x[:50, :2]), "next_obs": torch.as_tensor(x[:50, 2:])}
+               for x in (expert, imitator)]
+    rewards = [float(discriminator.rewards(sample).mean()) for sample in samples]
+    assert rewards[0] > 0 > rewards[1]  # -logit D: expert-like transitions earn, the imitator's cost
+
+
+@needs_demos
+def test_the_demos_transitions_are_flagged_as_never_absorbing():
+    context = context_for(ENV_ID, budget=1000, n_demos=2)
+    pairs = expert_transitions(context, absorbing=True)
+    demos = load_demos(ENV_ID, n_demos=2)
+    assert pairs.shape == (sum(len(d.observations) - 1 for d in demos), 2 * (OBS_DIM + 1))
+    assert not pairs[:, OBS_DIM].any() and not pairs[:, -1].any()
+    assert np.array_equal(pairs[0, :OBS_DIM], demos[0].observations[0].astype(np.float32))
+
+
+@needs_demos
+def test_a_short_run_spends_its_budget_records_its_curve_and_is_reproducible():
+    def run(seed):
+        context = context_for(ENV_ID, budget=1504, seed=seed)
+        with overridden(SHORT):
+            policy = resolve_agent(AGENT).train(context)
+        return context, policy
+
+    context, policy = run(3)
+    # 8 steps a round; the first update after the warm-up's 500 steps, a curve point every 500 after it
+    assert context.steps_used == 1504 and [p["env_steps"] for p in context.progress] == [504, 1008]
+    assert {"d_loss", "critic_loss", "alpha", "learned_reward"} <= set(context.progress[-1])
+    obs = load_demos(ENV_ID, n_demos=1)[0].observations[:20]
+    actions = np.stack([policy(o) for o in obs])
+    assert actions.shape == (20, 1) and np.abs(actions).max() <= 1.0
+    assert np.array_equal(actions, np.stack([run(3)[1](o) for o in obs]))
+    assert not np.array_equal(actions, np.stack([run(4)[1](o) for o in obs]))
+
+
+@needs_demos
+def test_a_budget_without_room_to_learn_is_refused_with_the_numbers():
+    with overridden(SHORT), pytest.raises(ValueError, match=r"needs at least 508 env steps .* only 400"):
+        resolve_agent(AGENT).train(context_for(ENV_ID, budget=400))
+
+
+def test_the_flag_column_is_appended_to_arrays_and_tensors():
+    assert with_flag(np.zeros((2, 3), np.float32), 1.0)[:, -1].tolist() == [1.0, 1.0]
+    assert with_flag(torch.zeros(3), 0.0).shape == (4,)
