@@ -44,7 +44,8 @@ def main(argv: list[str] | None = None) -> None:
     with overridden(parse_options(args.set)):
         agent.train(context)
     seconds = time.perf_counter() - start
-    table = Table(title=f"{args.agent} on {env_id}, seed {args.seed}: {context.steps_used:,} env steps in {seconds:.0f} s")
+    title = f"{args.agent} on {env_id}, seed {args.seed}: {context.steps_used:,} env steps in {seconds:.0f} s"
+    table = Table(title=title)
     table.add_column("env_steps", justify="right")
     for column in args.columns:
         table.add_column(column, justify="right")
