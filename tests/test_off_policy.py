@@ -9,7 +9,8 @@ import torch
 
 from ifo_bench.agent import resolve_agent
 from ifo_bench.demos import load_demos
-from ifo_bench_agents.adversarial import DiscriminatorConfig
+from ifo_bench_agents import off_policy
+from ifo_bench_agents.adversarial import DiscriminatorConfig, discriminator_loss
 from ifo_bench_agents.config import overridden
 from ifo_bench_agents.off_policy import (
     Actor,
@@ -162,3 +163,37 @@ def test_a_budget_without_room_to_learn_is_refused_with_the_numbers():
 def test_the_flag_column_is_appended_to_arrays_and_tensors():
     assert with_flag(np.zeros((2, 3), np.float32), 1.0)[:, -1].tolist() == [1.0, 1.0]
     assert with_flag(torch.zeros(3), 0.0).shape == (4,)
+
+
+@needs_demos
+def test_d_sees_the_imitators_transitions_as_it_sees_the_demos(monkeypatch):
+    """The method's definition: D(s, s') on flagged state pairs, the replay's built exactly
+    as the demos' (a demo replayed as the imitator's batch gives D the same rows)."""
+    demo = load_demos(ENV_ID, n_demos=1)[0]
+    obs = demo.observations.astype(np.float32)
+    steps = len(obs) - 1
+    batch = Batch(obs=obs[:-1, None], actions=np.zeros((steps, 1, 1), np.float32), next_obs=obs[1:, None],
+                  env_rewards=np.zeros((steps, 1), np.float32), terminated=np.zeros((steps, 1), bool),
+                  truncated=np.zeros((steps, 1), bool), timesteps=np.zeros((steps, 1), np.int64))
+    replay = ReplayBuffer(steps, OBS_DIM + 1, 1)
+    replay.add(*replay_transitions(batch, absorbing=True))
+    as_imitator = np.hstack([replay.obs, replay.next_obs])
+    as_expert = expert_transitions(context_for(ENV_ID, budget=1000, n_demos=1), absorbing=True)
+    assert np.array_equal(as_imitator, as_expert)
+    # ... and D trains and rewards on exactly those rows
+    fed = []
+
+    def spy(model, expert, imitator, config):
+        fed.append(imitator)
+        return discriminator_loss(model, expert, imitator, config)
+
+    monkeypatch.setattr(off_policy, "discriminator_loss", spy)
+    config = DiscriminatorConfig(hidden=[8], activation="tanh", learning_rate=1e-3, updates_per_iteration=2,
+                                 batch_size=16)
+    discriminator = TransitionDiscriminator(as_expert, config, seed=0)
+    discriminator.update(replay)
+    rows = {tuple(row) for row in as_imitator}
+    assert len(fed) == 2 and all(tuple(row) in rows for batch_ in fed for row in batch_.numpy())
+    sample = replay.sample(16, torch.Generator().manual_seed(0))
+    expected = -discriminator.model.logits(torch.cat([sample["obs"], sample["next_obs"]], dim=-1)).detach()
+    assert torch.equal(discriminator.rewards(sample), expected)
