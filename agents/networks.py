@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Protocol
 
 import numpy as np
 import torch
@@ -160,10 +161,16 @@ class DeterministicPolicy:
         return np.clip(action.numpy(), -1.0, 1.0).astype(np.float32)
 
 
-class PolicyMean(nn.Module):
-    """The mean action of a :class:`GaussianPolicy` (its deterministic version)."""
+class MeanActing(Protocol):
+    """A policy module with a mean action: :class:`GaussianPolicy`, DACfO's squashed actor."""
 
-    def __init__(self, policy: GaussianPolicy):
+    def mean_action(self, obs: torch.Tensor) -> torch.Tensor: ...
+
+
+class PolicyMean(nn.Module):
+    """The mean action of a policy module (its deterministic version)."""
+
+    def __init__(self, policy: MeanActing):
         super().__init__()
         self.policy = policy
 

@@ -28,7 +28,7 @@ from torch.nn import functional as F
 
 from ifo_bench_agents.adversarial import Discriminator, DiscriminatorConfig, discriminator_loss, transition_features
 from ifo_bench_agents.config import Configured, section, task_config
-from ifo_bench_agents.networks import DeterministicPolicy, mlp
+from ifo_bench_agents.networks import DeterministicPolicy, PolicyMean, mlp
 from ifo_bench_agents.sampling import Batch, Sampler
 from ifo_bench_agents.timing import PhaseTimer
 
@@ -126,15 +126,6 @@ class FlaggedObs(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.module(with_flag(obs, 0.0) if self.absorbing else obs)
-
-
-class ActorMean(nn.Module):
-    def __init__(self, actor: Actor):
-        super().__init__()
-        self.actor = actor
-
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.actor.mean_action(obs)
 
 
 def with_flag(obs, flag: float):
@@ -384,7 +375,7 @@ def train_dacfo(context, name: str) -> DeterministicPolicy:
             logs, last_record = {}, context.steps_used
             context.checkpoint(snapshot)
     context.logger.info("%s done after %d env steps; time split %s", name, context.steps_used, timer.summary())
-    return DeterministicPolicy(FlaggedObs(ActorMean(agent.actor), cfg.absorbing_states))
+    return DeterministicPolicy(FlaggedObs(PolicyMean(agent.actor), cfg.absorbing_states))
 
 
 class DACfO(Configured):
