@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The Figure 4 campaign across sessions. A session's results/ does not survive it, so the campaign's state
-# (rows, curves, snapshots of the runs in progress, the workers' logs) is saved into scripts/campaign_runs/
+# (rows, curves, snapshots of the runs in progress, the workers' logs: results/pixels-* and the re-runs'
+# results/rerun-*, the low-dim rows the queue re-runs for a settings change) is saved into scripts/campaign_runs/
 # and committed on the branch campaign-state, not on main: main carries no campaign state (it was ~10 MB of
 # snapshots per save); the finished rows reach main by ifo-bench submit, as any agent's do.
 #
@@ -14,7 +15,7 @@
 #        scripts/figure4_queue.txt in it: finished runs are skipped, and runs killed at the last session's end
 #        resume from their snapshots (they must run at the commit that wrote them: a snapshot of other code is
 #        refused and the run starts again).
-# save:  copies results/pixels-*.csv (less the claims of runs in progress), their curves and snapshots and the
+# save:  copies results/{pixels,rerun}-*.csv (less the claims of runs in progress), their curves and snapshots and the
 #        workers' logs into scripts/campaign_runs/, and commits that folder alone on the branch campaign-state.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,7 +30,7 @@ from ifo_bench.curves import curve_name
 from ifo_bench.results import read_results
 from ifo_bench.snapshot import remove_snapshots, snapshot_path
 
-for csv in glob.glob("results/pixels-*.csv"):
+for csv in glob.glob("results/pixels-*.csv") + glob.glob("results/rerun-*.csv"):
     for row in read_results(csv).query("status == 'ok'").to_dict("records"):
         remove_snapshots(snapshot_path(csv, curve_name(row).removesuffix(".csv")))
 EOF
@@ -70,11 +71,11 @@ case "${1:-}" in
     rm -rf "$saved"
     mkdir -p "$saved"
     shopt -s nullglob
-    for path in results/pixels-*.curves; do cp -r "$path" "$saved"/; done
-    for path in results/pixels-*.snapshots/*.snapshot; do  # the newest of each run (the one before it stays here)
+    for path in results/{pixels,rerun}-*.curves; do cp -r "$path" "$saved"/; done
+    for path in results/{pixels,rerun}-*.snapshots/*.snapshot; do  # the newest of each run (the one before it stays here)
       mkdir -p "$saved/$(basename "$(dirname "$path")")" && cp "$path" "$saved/$(basename "$(dirname "$path")")"/
     done
-    for csv in results/pixels-*.csv; do
+    for csv in results/{pixels,rerun}-*.csv; do
       python - "$csv" "$saved/$(basename "$csv")" <<'EOF'
 import sys
 
