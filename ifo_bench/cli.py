@@ -231,7 +231,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     output = Path(args.output or f"results/{agent.name}-{protocol.name}.csv")
     from ifo_bench.evaluate import code_change, errors_dir
 
-    refusal = _record_refusal(output) or code_change(output, agent, {env_id for env_id, _, _ in runs})
+    refusal = _record_refusal(output) or code_change(output, agent, {env_id for env_id, _, _ in runs},
+                                                     _record_computations())
     if refusal:
         console.print(f"[red]{escape(refusal)}[/red]")
         return 2
@@ -345,6 +346,16 @@ def subprocess_output(command: list[str]) -> str:
         return subprocess.run(command, capture_output=True, text=True, timeout=10, check=True).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return ""
+
+
+def _record_computations():
+    """The identities that the checkout's record links as one computation (its
+    equivalences, from ``ifo-bench replay-check``); none outside a checkout."""
+    from ifo_bench.identity import Computations, equivalences_path, read_equivalences
+    from ifo_bench.record import find_leaderboard
+
+    board = find_leaderboard()
+    return Computations(read_equivalences(equivalences_path(board)) if board else None)
 
 
 def _record_refusal(output) -> str | None:

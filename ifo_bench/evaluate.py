@@ -34,7 +34,7 @@ from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.fileio import atomic_write_bytes
 from ifo_bench.harness.core import BudgetExceeded, Harness, stripped
 from ifo_bench.harness.server import AgentFailed, AgentInfo, AgentProcess, declared_flags, describe_agent, reads_experts
-from ifo_bench.identity import Identity, settings_sha256
+from ifo_bench.identity import Computations, Identity, settings_sha256
 from ifo_bench.protocol import get_protocol
 from ifo_bench.results import KEY, append_row, claim_is_live, claim_run, read_results
 from ifo_bench.rollout import policy_returns
@@ -241,11 +241,15 @@ def run_key(agent_name: str, agent_version: str, protocol: str, env_id: str, n_d
     return (agent_name, str(agent_version), protocol, env_id, int(n_demos), int(seed))
 
 
-def code_change(output: Path, agent: AgentInfo, env_ids: Iterable[str] | None = None) -> str | None:
+def code_change(output: Path, agent: AgentInfo, env_ids: Iterable[str] | None = None,
+                computations: Computations | None = None) -> str | None:
     """Why ``output``'s rows of this agent and version on ``env_ids`` (default: every task)
     cannot be resumed or added to by the agent's code and settings as they are now
     (``None``: they can): rows of another computation (:mod:`ifo_bench.identity`) under the
-    same version, which a table would average with the new ones."""
+    same version, which a table would average with the new ones. ``computations``: the
+    record's equivalences (``ifo-bench replay-check``); rows they link to the identity of
+    now are the same computation, and new runs may join them."""
+    computations = computations if computations is not None else Computations()
     frame = read_results(output)
     mine = frame[(frame["agent"] == agent.name) & (frame["agent_version"] == str(agent.version))]
     wanted = set(mine["env_id"]) if env_ids is None else set(env_ids)
@@ -253,12 +257,14 @@ def code_change(output: Path, agent: AgentInfo, env_ids: Iterable[str] | None = 
         now = Identity(str(agent.version), agent.code_sha256, settings_of(agent, env_id))
         for row in mine[mine["env_id"] == env_id].to_dict("records"):
             then = Identity.of(row)
-            if not then.unrecorded and then != now:
+            if not then.unrecorded and not computations.same(agent.name, env_id, then, now):
                 what = "code" if then.code != now.code else "settings"
                 return (f"{output} holds rows of {agent.name} {agent.version} on {env_id} made with other {what} "
                         f"({then}; now {now}): a change to an agent's code or to a task's settings makes that "
                         "task's rows another computation; write to another --output (and submit those rows with "
-                        "--archive-old) or bump the agent's version")
+                        "--archive-old) or bump the agent's version; or, if the change left the computation as "
+                        f"it was, show it with ifo-bench replay-check {agent.name} --tasks {task_of(env_id)} "
+                        f"--obs {obs_type_of(env_id)} --against COMMIT (the rows' commit) and commit its link")
     return None
 
 

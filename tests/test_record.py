@@ -283,6 +283,36 @@ def test_evaluate_shows_one_version_and_refuses_changed_code(tmp_path, capsys):
     assert len(read_results(out)) == 3
 
 
+def test_evaluate_adds_to_rows_that_the_records_equivalence_links_to_the_code_of_now(tmp_path, capsys,
+                                                                                      monkeypatch):
+    """A code change that ifo-bench replay-check showed to leave the task's computation as it
+    was (a link in the checkout's equivalences.csv) lets new runs join the old rows."""
+    from ifo_bench.identity import EQUIVALENCE_COLUMNS, equivalences_path
+    from ifo_bench.snapshot import code_sha256_of
+
+    path, out = tmp_path / "mine.py", tmp_path / "r.csv"
+    args = ["evaluate", str(path), "--tasks", "InvertedDoublePendulum", "--output", str(out)]
+    path.write_text(AGENT.format(version="0.1", comment="first"))
+    assert main([*args, "--seeds", "0"]) == 0
+    before = read_results(out).iloc[0]
+    path.write_text(AGENT.format(version="0.1", comment="a comment changed"))
+    checkout = tmp_path / "checkout"  # a checkout whose record links the two hashes for this task alone
+    (checkout / "leaderboard").mkdir(parents=True)
+    (checkout / "pyproject.toml").write_text("")
+    (checkout / "leaderboard" / "leaderboard.csv").write_text("")
+    link = dict.fromkeys(EQUIVALENCE_COLUMNS, "")
+    link.update(agent="mine", env_id=before["env_id"], from_version="0.1", from_code_sha256=before["code_sha256"],
+                to_version="0.1", to_code_sha256=code_sha256_of("mine", path))
+    pd.DataFrame([link]).to_csv(equivalences_path(checkout / "leaderboard" / "leaderboard.csv"), index=False)
+    monkeypatch.chdir(tmp_path)
+    assert main([*args, "--seeds", "1"]) == 2  # outside that checkout: refused, with the way out
+    assert "ifo-bench replay-check mine --tasks InvertedDoublePendulum" in " ".join(capsys.readouterr().out.split())
+    monkeypatch.chdir(checkout)
+    assert main([*args, "--seeds", "1"]) == 0
+    rows = read_results(out)
+    assert sorted(rows["seed"]) == [0, 1] and rows["code_sha256"].nunique() == 2
+
+
 def test_the_diagnostics_record_keeps_versions_side_by_side(tmp_path, random_rows):
     """Its table shows each version apart, so a new version of a diagnostic is added, not refused."""
     board = tmp_path / "leaderboard.csv"
