@@ -13,6 +13,8 @@
 ``tune``   not a leaderboard protocol either: the four low-dim tasks at 10 demos with the
            tuning seeds 100-104, which no other protocol uses; hyperparameters are chosen
            on these runs (``scripts/tune.py``), never on protocol seeds
+``tune-pixels`` the same on the four pixel tasks, with the pixel budgets
+           (``scripts/tune.py --obs pixels``)
 =========  ==========================================================================
 
 Both evaluate the returned policy on ``eval_episodes`` episodes per run, calling it on each
@@ -102,6 +104,8 @@ PROTOCOLS = {
     "long": replace(QUICK, name="long", env_ids=(get_env_id("Hopper"), get_env_id("Walker2D")), budget_factor=3,
                     on_leaderboard=False),
     "tune": replace(QUICK, name="tune", seeds=TUNING_SEEDS, on_leaderboard=False),
+    # the tuning seeds on the pixel tasks, with the pixel budgets (pixel settings are chosen here)
+    "tune-pixels": replace(QUICK, name="tune-pixels", env_ids=PIXELS, seeds=TUNING_SEEDS, on_leaderboard=False),
     # the pixel tasks as quick has the low-dim ones: 10 demos, seeds 0-2, the pixel budgets
     "pixels": replace(QUICK, name="pixels", env_ids=PIXELS),
 }

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The Figure 4 campaign across sessions. A session's results/ does not survive it, so the campaign's state
 # (rows, curves, snapshots of the runs in progress, the workers' logs: results/pixels-* and the re-runs'
-# results/rerun-*, the low-dim rows the queue re-runs for a settings change) is saved into scripts/campaign_runs/
+# results/rerun-*, the low-dim rows the queue re-runs for a settings change; and the snapshots of tuning runs in
+# progress, scripts/tuning_runs/*.snapshots, whose rows and curves are committed on main) is saved into scripts/campaign_runs/
 # and committed on the branch campaign-state, not on main: main carries no campaign state (it was ~10 MB of
 # snapshots per save); the finished rows reach main by ifo-bench submit, as any agent's do.
 #
@@ -30,7 +31,7 @@ from ifo_bench.curves import curve_name
 from ifo_bench.results import read_results
 from ifo_bench.snapshot import remove_snapshots, snapshot_path
 
-for csv in glob.glob("results/pixels-*.csv") + glob.glob("results/rerun-*.csv"):
+for csv in glob.glob("results/pixels-*.csv") + glob.glob("results/rerun-*.csv") + glob.glob("scripts/tuning_runs/*.csv"):
     for row in read_results(csv).query("status == 'ok'").to_dict("records"):
         remove_snapshots(snapshot_path(csv, curve_name(row).removesuffix(".csv")))
 EOF
@@ -44,7 +45,13 @@ case "${1:-}" in
       git archive "$branch" "$saved" | tar -x
     fi
     if [ -d "$saved" ]; then
-      for item in "$saved"/*; do [ "$(basename "$item")" = logs ] || cp -rn "$item" results/; done  # not the logs
+      for item in "$saved"/*; do
+        case "$(basename "$item")" in
+          logs) ;;
+          tuning) mkdir -p scripts/tuning_runs && cp -rn "$item"/. scripts/tuning_runs/ ;;
+          *) cp -rn "$item" results/ ;;
+        esac
+      done
     fi
     prune_finished  # a saved snapshot of a run that has finished since must not come back
     tree=$(dirname "$root")/campaign-$commit
@@ -74,6 +81,9 @@ case "${1:-}" in
     for path in results/{pixels,rerun}-*.curves; do cp -r "$path" "$saved"/; done
     for path in results/{pixels,rerun}-*.snapshots/*.snapshot; do  # the newest of each run (the one before it stays here)
       mkdir -p "$saved/$(basename "$(dirname "$path")")" && cp "$path" "$saved/$(basename "$(dirname "$path")")"/
+    done
+    for path in scripts/tuning_runs/*.snapshots/*.snapshot; do  # tuning runs in progress (tune.py)
+      mkdir -p "$saved/tuning/$(basename "$(dirname "$path")")" && cp "$path" "$saved/tuning/$(basename "$(dirname "$path")")"/
     done
     for csv in results/{pixels,rerun}-*.csv; do
       python - "$csv" "$saved/$(basename "$csv")" <<'EOF'

@@ -8,8 +8,13 @@ leaderboard protocol uses) and on their learning curves, never on protocol seeds
 
 Each label is one setting: its rows go to ``scripts/tuning_runs/<label>.csv`` (curves in
 ``<label>.curves/``) and its options to ``<label>.json``; a run already in the file is skipped,
-so a queue of these commands resumes where it stopped. ``--set SECTION.KEY=VALUE`` takes a TOML
-value (``true``, ``0.03``, ``[64, 64]``, ``"ppo"``).
+and a killed run resumes from its newest snapshot (``<label>.snapshots/``, not committed; the
+Figure 4 campaign's save carries them across sessions), so a queue of these commands goes on
+where it stopped. ``--set SECTION.KEY=VALUE`` takes a TOML value (``true``, ``0.03``,
+``[64, 64]``, ``"ppo"``). ``--obs pixels``: the pixel task (the ``tune-pixels`` protocol)::
+
+    python scripts/tune.py ifo_bench_agents.reinforcement:EnvRewardRL --task Walker2D --obs pixels --seed 100 \\
+        --label pixels-walker-line-ent0 --set rl.entropy_coef=0.0
 """
 
 from __future__ import annotations
@@ -21,11 +26,10 @@ import sys
 import tomllib
 from pathlib import Path
 
-from ifo_bench.curves import write_curve
 from ifo_bench.envs.registration import get_env_id
-from ifo_bench.evaluate import run_one
+from ifo_bench.evaluate import sweep
 from ifo_bench.protocol import TUNING_SEEDS, get_protocol
-from ifo_bench.results import append_row, read_results
+from ifo_bench.results import read_results
 from ifo_bench_agents.config import overridden
 
 TUNING_DIR = Path(__file__).parent / "tuning_runs"
@@ -49,7 +53,9 @@ def parse_options(settings: list[str]) -> dict[str, dict]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("agent", help="a registered agent name or module:Class")
-    parser.add_argument("--task", required=True, help="a low-dim task, e.g. Hopper")
+    parser.add_argument("--task", required=True, help="a task, e.g. Hopper")
+    parser.add_argument("--obs", choices=("state", "pixels"), default="state",
+                        help="its low-dim (default) or pixel variant")
     parser.add_argument("--seed", type=int, required=True, choices=TUNING_SEEDS, help="a tuning seed")
     parser.add_argument("--label", required=True, help="the setting's name: its file in scripts/tuning_runs/")
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -64,20 +70,19 @@ def main(argv: list[str] | None = None) -> int:
     TUNING_DIR.mkdir(exist_ok=True)
     settings.write_text(json.dumps(options, indent=1, sort_keys=True) + "\n")
 
-    task_env = get_env_id(args.task)
+    task_env = get_env_id(args.task, args.obs)
     done = read_results(output)
     if ((done["env_id"] == task_env) & (done["seed"] == args.seed) & (done["status"] == "ok")).any():
-        print(f"{args.label}: {args.task} seed {args.seed} already in {output}")
+        print(f"{args.label}: {args.task} ({args.obs}) seed {args.seed} already in {output}")
         return 0
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s", stream=sys.stdout)
-    (run,) = get_protocol("tune").runs([task_env], seeds=[args.seed])  # refuses what the protocol lacks
-    with overridden(options):
-        row = run_one(args.agent, "tune", *run)
-    progress = row.pop("_progress")
-    write_curve(output, row, progress)
-    append_row(output, row)
-    print(f"{args.label}: {args.task} seed {args.seed}: {row['status']} score {row.get('normalized_score')} "
-          f"({row['wall_time_s']:.0f} s) {row['error']}")
+    protocol = "tune" if args.obs == "state" else "tune-pixels"
+    runs = get_protocol(protocol).runs([task_env], seeds=[args.seed])  # refuses what the protocol lacks
+    with overridden(options):  # the run's processes are forked within: they see the options
+        rows = sweep(args.agent, protocol, runs, output)
+    (row,) = rows[(rows["env_id"] == task_env) & (rows["seed"] == args.seed)].tail(1).to_dict("records")
+    print(f"{args.label}: {args.task} ({args.obs}) seed {args.seed}: {row['status']} score "
+          f"{row.get('normalized_score')} ({row['wall_time_s']:.0f} s) {row['error']}")
     return 0 if row["status"] == "ok" else 1
 
 
