@@ -4,11 +4,13 @@ The same short replay (:mod:`ifo_bench.replay_run`: 2,048 env steps in which eve
 part is updated, then 2 evaluation episodes) runs with the code of an earlier commit (a git
 worktree, removed afterwards) and with the checkout's code, one process each, on this
 machine. Where the two mean returns are equal bit for bit, with the same env steps, and the
-task's settings are the same (their hashes where both commits record them, else the agent
-package's data files byte for byte), the change is taken to leave that task's computation as
-it was: a line in the record's ``equivalences.csv`` links the two identities for that agent
-and task (:mod:`ifo_bench.identity`), and the task's rows stand for the new code. Any
-difference, or a failed replay, links nothing: that task's rows are re-run.
+task's settings are the same (their hashes where both commits record them; where the earlier
+commit records none, the hash that the checkout's code reads from the earlier commit's config
+files, for the reference agents, else the agent package's data files byte for byte), the
+change is taken to leave that task's computation as it was: a line in the record's
+``equivalences.csv`` links the two identities for that agent and task
+(:mod:`ifo_bench.identity`), and the task's rows stand for the new code. Any difference, or
+a failed replay, links nothing: that task's rows are re-run.
 
 Floats are exact only on one CPU kind, which is why both sides run here, now: the evidence
 is the comparison, not either number.
@@ -30,7 +32,7 @@ from ifo_bench.identity import Identity, add_equivalence, equivalences_path
 from ifo_bench.snapshot import package_files_sha256
 
 _RUNNER = Path(__file__).with_name("replay_run.py")
-_LAUNCH = ("import runpy, sys; runner = sys.argv[3]; sys.argv = [runner, sys.argv[1], sys.argv[2]]; "
+_LAUNCH = ("import runpy, sys; runner = sys.argv[3]; sys.argv = [runner, sys.argv[1], sys.argv[2], *sys.argv[4:]]; "
            "runpy.run_path(runner, run_name='__main__')")
 
 
@@ -47,6 +49,7 @@ class Replay:
     env_steps: int
     error: str
     git_commit: str
+    settings_of_earlier_files: str = ""  # this code's settings hash of the task from an earlier commit's files
 
 
 @dataclass(frozen=True)
@@ -61,8 +64,11 @@ class Verdict:
     linked: bool = False  # a new line was written to equivalences.csv
 
 
-def run_replay(tree: Path, agent: str, env_id: str, timeout_s: float | None = None) -> Replay:
-    """The short replay of ``agent`` on ``env_id`` with the code of the checkout at ``tree``.
+def run_replay(tree: Path, agent: str, env_id: str, timeout_s: float | None = None,
+               earlier_configs: Path | None = None) -> Replay:
+    """The short replay of ``agent`` on ``env_id`` with the code of the checkout at ``tree``;
+    ``earlier_configs``: an earlier commit's config folder whose settings for the task this
+    code reports too (:attr:`Replay.settings_of_earlier_files`).
 
     Raises:
         RuntimeError: the replay process printed no result (its last line says why).
@@ -73,8 +79,9 @@ def run_replay(tree: Path, agent: str, env_id: str, timeout_s: float | None = No
         (Path(links) / "ifo_bench_agents").symlink_to(tree / "agents")
         env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tree), links])}
         try:
-            done = subprocess.run([sys.executable, "-c", _LAUNCH, agent, env_id, str(_RUNNER)], cwd=tree, env=env,
-                                  capture_output=True, text=True, timeout=timeout_s)
+            extra = [str(earlier_configs)] if earlier_configs is not None else []
+            done = subprocess.run([sys.executable, "-c", _LAUNCH, agent, env_id, str(_RUNNER), *extra], cwd=tree,
+                                  env=env, capture_output=True, text=True, timeout=timeout_s)
         except subprocess.TimeoutExpired:
             raise RuntimeError(f"the replay in {tree} ran over {timeout_s:.0f} s") from None
     lines = done.stdout.strip().splitlines()
@@ -88,7 +95,8 @@ def run_replay(tree: Path, agent: str, env_id: str, timeout_s: float | None = No
             raise RuntimeError(f"the replay of {tree} ran another checkout's {package} ({out[package]})")
     data = package_files_sha256(Path(out["package_root"]), (".toml", ".json")) if out["package_root"] else ""
     return Replay(out["name"], Identity(out["version"], out["code_sha256"], out["settings_sha256"]), data,
-                  out["status"], out["mean_return"], int(out["env_steps"]), out["error"], out["git_commit"])
+                  out["status"], out["mean_return"], int(out["env_steps"]), out["error"], out["git_commit"],
+                  out.get("settings_of_earlier_files", ""))
 
 
 def compare(before: Replay, after: Replay) -> tuple[bool, str]:
@@ -102,6 +110,10 @@ def compare(before: Replay, after: Replay) -> tuple[bool, str]:
     if before.identity.settings and after.identity.settings:
         if before.identity.settings != after.identity.settings:
             return False, "the task's settings changed (its settings hash differs): its rows are re-run"
+    elif after.identity.settings and after.settings_of_earlier_files:
+        if after.settings_of_earlier_files != after.identity.settings:
+            return False, ("the task's settings changed (the earlier commit's config files give another settings "
+                           "hash): its rows are re-run")
     elif before.data_sha256 != after.data_sha256:
         return False, ("the agent's data files (.toml, .json) changed and the earlier commit records no settings "
                        "hash to tell whether this task's settings did: its rows are re-run")
@@ -126,7 +138,7 @@ def replay_check(agent: str, env_ids: list[str], against: str, repo: Path, leade
             for env_id in env_ids:
                 try:
                     before = run_replay(tree, agent, env_id, timeout_s)
-                    after = run_replay(repo, agent, env_id, timeout_s)
+                    after = run_replay(repo, agent, env_id, timeout_s, earlier_configs=tree / "agents" / "configs")
                 except RuntimeError as exc:
                     verdicts.append(Verdict(env_id, None, None, False, str(exc)))
                     continue

@@ -10,8 +10,11 @@ learned part is updated), then 2 evaluation episodes. It prints one JSON line: t
 mean return (``repr``: every bit), env steps and status, and the identity its protocol rows
 would record (code and settings hashes, from before the short settings are applied), and the
 folder of the agent's package (whose data files, ``.toml`` and ``.json``, the caller hashes).
+Given an earlier commit's config folder (``EARLIER_CONFIGS``), the reference agents also say
+which settings hash this code reads from those files for the task: how a commit whose rows
+record no settings hash is compared.
 
-    python -c "import runpy, sys; sys.argv = ['', AGENT, ENV_ID]; runpy.run_path(THIS_FILE)"
+    python -c "import runpy, sys; sys.argv = ['', AGENT, ENV_ID, EARLIER_CONFIGS]; runpy.run_path(THIS_FILE)"
 """
 
 import dataclasses
@@ -36,7 +39,23 @@ def package_root(module: str) -> str:
     return str(Path(next(iter(spec.submodule_search_locations))).resolve())
 
 
-def main(agent_spec: str, env_id: str) -> dict:
+def settings_from(config_dir: str, agent: Any, env_id: str) -> str:
+    """The settings hash that ``agent`` (a reference agent) reports for ``env_id`` when its
+    config files are those in ``config_dir`` ('' where this code cannot read them)."""
+    from ifo_bench.identity import settings_sha256
+    from ifo_bench_agents import config
+
+    kept = config.CONFIG_DIR
+    config.CONFIG_DIR = Path(config_dir)
+    try:
+        return settings_sha256(agent.settings(env_id))
+    except (OSError, ValueError, TypeError, KeyError):
+        return ""
+    finally:
+        config.CONFIG_DIR = kept
+
+
+def main(agent_spec: str, env_id: str, earlier_configs: str = "") -> dict:
     import ifo_bench
     from ifo_bench import protocol
     from ifo_bench.agent import resolve_agent
@@ -52,6 +71,8 @@ def main(agent_spec: str, env_id: str) -> dict:
     module = type(agent).__module__
     identity = {"name": str(agent.name), "version": str(agent.version), "code_sha256": code_sha256(agent),
                 "settings_sha256": settings, "package_root": package_root(module)}
+    if earlier_configs and settings and module.startswith("ifo_bench_agents."):
+        identity["settings_of_earlier_files"] = settings_from(earlier_configs, agent, env_id)
     for task in protocol.STEP_BUDGETS:
         protocol.STEP_BUDGETS[task] = REPLAY_STEPS
     quick = protocol.PROTOCOLS["quick"]
@@ -80,4 +101,4 @@ def agents_folder() -> str:
 
 
 if __name__ == "__main__":
-    print(json.dumps(main(*sys.argv[1:3])), flush=True)
+    print(json.dumps(main(*sys.argv[1:4])), flush=True)

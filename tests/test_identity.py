@@ -77,9 +77,9 @@ def test_a_row_records_the_settings_its_agent_reports(tmp_path):
     assert row["code_sha256"] and row["status"] == "ok"
 
 
-def _replay(mean="1.25", steps=2048, settings="s", data="d", status="ok", code="c"):
+def _replay(mean="1.25", steps=2048, settings="s", data="d", status="ok", code="c", earlier=""):
     return Replay("mine", Identity("1.0", code, settings), data, status, mean, steps, "" if status == "ok" else "boom",
-                  "abc")
+                  "abc", earlier)
 
 
 def test_the_replay_comparison_links_only_a_bit_identical_run_of_the_same_settings():
@@ -93,6 +93,10 @@ def test_the_replay_comparison_links_only_a_bit_identical_run_of_the_same_settin
     assert compare(_replay(settings=""), _replay(settings="t"))[0]
     same, why = compare(_replay(settings="", data="d"), _replay(settings="t", data="e"))
     assert not same and "data files" in why
+    # ... unless this code reads the task's settings from the earlier commit's files: then they decide
+    assert compare(_replay(settings="", data="d"), _replay(settings="t", data="e", earlier="t"))[0]
+    same, why = compare(_replay(settings="", data="d"), _replay(settings="t", data="d", earlier="u"))
+    assert not same and "earlier commit's config files" in why
     same, why = compare(_replay(status="failed"), _replay())
     assert not same and "boom" in why
 
