@@ -28,7 +28,7 @@ from torch.nn import functional as F
 
 from ifo_bench_agents.adversarial import Discriminator, DiscriminatorConfig, discriminator_loss, transition_features
 from ifo_bench_agents.config import Configured, section, task_config
-from ifo_bench_agents.networks import DeterministicPolicy, PolicyMean, mlp
+from ifo_bench_agents.networks import ACTIVATIONS, DeterministicPolicy, PolicyMean, mlp
 from ifo_bench_agents.sampling import Batch, Sampler
 from ifo_bench_agents.timing import PhaseTimer
 
@@ -37,6 +37,7 @@ if TYPE_CHECKING:
     from ifo_bench.rollout import Policy
 
 LOG_STD_RANGE = (-20.0, 2.0)  # SAC's clamp of the actor's log std
+HALF_LOG_2PI = 0.5 * float(np.log(2 * np.pi))
 
 
 @dataclass(frozen=True)
@@ -84,7 +85,8 @@ class Actor(nn.Module):
         (the tanh's change of variables, in its numerically stable form)."""
         mean, log_std = self._mean_log_std(obs)
         pre_tanh = mean + log_std.exp() * noise
-        log_prob = torch.distributions.Normal(mean, log_std.exp(), validate_args=False).log_prob(pre_tanh).sum(-1)
+        # the Gaussian's density at mean + std * noise, in closed form: (pre_tanh - mean) / std is the noise
+        log_prob = -(0.5 * noise.pow(2) + log_std + HALF_LOG_2PI).sum(-1)
         log_prob = log_prob - (2 * (np.log(2.0) - pre_tanh - F.softplus(-2 * pre_tanh))).sum(-1)
         return torch.tanh(pre_tanh), log_prob
 
@@ -106,26 +108,56 @@ class UniformActions:
         return torch.rand((len(obs), self.action_dim), generator=generator) * 2 - 1
 
 
-class ActingPolicy:
-    """The actor as the sampler runs it: on the env's observations, flagged if need be."""
+class EnvActor(nn.Module):
+    """The actor on the env's observations, as the sampler runs it and the returned policy
+    acts: with absorbing states each observation gets the flag 0 (1 marks the absorbing
+    state, which is all zeros besides)."""
 
     def __init__(self, actor: Actor, absorbing: bool):
-        self.actor, self.absorbing, self.action_dim = actor, absorbing, actor.act_dim
+        super().__init__()
+        self.actor, self.absorbing = actor, absorbing
+
+    @property
+    def action_dim(self) -> int:
+        return self.actor.act_dim
+
+    def _flagged(self, obs: torch.Tensor) -> torch.Tensor:
+        return with_flag(obs, 0.0) if self.absorbing else obs
 
     def sample(self, obs: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
-        return self.actor.sample(with_flag(obs, 0.0) if self.absorbing else obs, generator)
+        return self.actor.sample(self._flagged(obs), generator)
+
+    def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.actor.mean_action(self._flagged(obs))
 
 
-class FlaggedObs(nn.Module):
-    """Appends the absorbing flag to each observation: 0 for the env's states, 1 for the
-    absorbing state (which is all zeros besides)."""
+class CriticPair(nn.Module):
+    """SAC's twin Q-networks as one module: each layer's two weight matrices are stacked and
+    applied by one batched matrix product, half the operations of two networks. Each member
+    starts as :func:`~ifo_bench_agents.networks.mlp` would (``nn.Linear``'s initialization)."""
 
-    def __init__(self, module: nn.Module, absorbing: bool):
+    def __init__(self, in_dim: int, hidden: Sequence[int], activation: str, members: int = 2):
         super().__init__()
-        self.module, self.absorbing = module, absorbing
+        nets = [[layer for layer in mlp(in_dim, 1, hidden, activation) if isinstance(layer, nn.Linear)]
+                for _ in range(members)]
+        self.weights = nn.ParameterList(nn.Parameter(torch.stack([net[k].weight.detach().T for net in nets]))
+                                        for k in range(len(nets[0])))
+        self.biases = nn.ParameterList(nn.Parameter(torch.stack([net[k].bias.detach()[None] for net in nets]))
+                                       for k in range(len(nets[0])))
+        self.activation = ACTIVATIONS[activation]()
 
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.module(with_flag(obs, 0.0) if self.absorbing else obs)
+    def forward(self, inputs: torch.Tensor, detached: bool = False) -> torch.Tensor:
+        """Each member's Q of ``inputs`` (``[n, in_dim]`` -> ``[members, n]``). ``detached``:
+        gradients reach the inputs only (the actor's loss), not the critics' parameters."""
+        hidden = inputs.expand(len(self.weights[0]), *inputs.shape)
+        last = len(self.weights) - 1
+        for k, (weight, bias) in enumerate(zip(self.weights, self.biases, strict=True)):
+            if detached:
+                weight, bias = weight.detach(), bias.detach()
+            hidden = torch.baddbmm(bias, hidden, weight)
+            if k < last:
+                hidden = self.activation(hidden)
+        return hidden.squeeze(-1)
 
 
 def with_flag(obs, flag: float):
@@ -139,6 +171,8 @@ class ReplayBuffer:
     """A ring buffer of transitions ``(s, a, s', done)``; ``done`` marks a termination
     without absorbing states (with them every target bootstraps)."""
 
+    columns = ("obs", "actions", "next_obs", "done")
+
     def __init__(self, capacity: int, obs_dim: int, act_dim: int):
         self.obs = np.zeros((capacity, obs_dim), np.float32)
         self.actions = np.zeros((capacity, act_dim), np.float32)
@@ -147,11 +181,13 @@ class ReplayBuffer:
         self.capacity, self.size, self.next = capacity, 0, 0
 
     def add(self, obs: np.ndarray, actions: np.ndarray, next_obs: np.ndarray, done: np.ndarray) -> None:
-        for row in range(len(obs)):
-            self.obs[self.next], self.actions[self.next] = obs[row], actions[row]
-            self.next_obs[self.next], self.done[self.next] = next_obs[row], done[row]
-            self.next = (self.next + 1) % self.capacity
-            self.size = min(self.size + 1, self.capacity)
+        rows = (self.next + np.arange(len(obs))) % self.capacity
+        if len(obs) > self.capacity:  # only the newest rows fit
+            rows, obs, actions, next_obs, done = (x[-self.capacity:] for x in (rows, obs, actions, next_obs, done))
+        for name, values in zip(self.columns, (obs, actions, next_obs, done), strict=True):
+            getattr(self, name)[rows] = values
+        self.next = int(rows[-1] + 1) % self.capacity if len(rows) else self.next
+        self.size = min(self.size + len(rows), self.capacity)
 
     def sample(self, n: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
         idx = torch.randint(self.size, (n,), generator=generator).numpy()
@@ -166,7 +202,7 @@ class ReplayBuffer:
 
     def load_state_dict(self, state: dict) -> None:
         self.size, self.next = len(state["obs"]), state["next"]
-        for name in ("obs", "actions", "next_obs", "done"):
+        for name in self.columns:
             getattr(self, name)[: self.size] = state[name]
 
 
@@ -182,15 +218,14 @@ def replay_transitions(batch: Batch, absorbing: bool) -> tuple[np.ndarray, ...]:
     obs, next_obs = with_flag(obs, 0.0), with_flag(next_obs, 0.0)
     absorbing_state = np.zeros(obs.shape[1], np.float32)
     absorbing_state[-1] = 1.0
-    rows = []
-    for t in range(len(obs)):
-        if terminated[t]:
-            loop = (absorbing_state, np.zeros_like(actions[t]), absorbing_state)
-            rows += [(obs[t], actions[t], absorbing_state), loop]
-        else:
-            rows.append((obs[t], actions[t], next_obs[t]))
-    o, a, n = (np.stack(column) for column in zip(*rows, strict=True))
-    return o, a, n, np.zeros(len(o), np.float32)
+    terminal = np.flatnonzero(terminated)
+    next_obs[terminal] = absorbing_state
+    # each terminal step is followed by the absorbing state's self-loop (action 0)
+    at = terminal + 1
+    obs = np.insert(obs, at, absorbing_state, axis=0)
+    actions = np.insert(actions, at, 0.0, axis=0)
+    next_obs = np.insert(next_obs, at, absorbing_state, axis=0)
+    return obs, actions, next_obs, np.zeros(len(obs), np.float32)
 
 
 class SoftActorCritic:
@@ -200,19 +235,20 @@ class SoftActorCritic:
     def __init__(self, obs_dim: int, act_dim: int, config: SACConfig):
         self.config = config
         self.actor = Actor(obs_dim, act_dim, config.hidden, config.activation)
-        self.critics = nn.ModuleList(mlp(obs_dim + act_dim, 1, config.hidden, config.activation) for _ in range(2))
+        self.critics = CriticPair(obs_dim + act_dim, config.hidden, config.activation)
         self.targets = copy.deepcopy(self.critics).requires_grad_(False)
         self.log_alpha = torch.zeros(1, requires_grad=True)
         self.target_entropy = -float(act_dim)
         lr = config.learning_rate
-        self.optimizers = {"actor": torch.optim.Adam(self.actor.parameters(), lr=lr),
-                           "critics": torch.optim.Adam(self.critics.parameters(), lr=lr),
+        # fused: one kernel per step for all of a network's parameters (the update is many small operations)
+        self.optimizers = {"actor": torch.optim.Adam(self.actor.parameters(), lr=lr, fused=True),
+                           "critics": torch.optim.Adam(self.critics.parameters(), lr=lr, fused=True),
                            "alpha": torch.optim.Adam([self.log_alpha], lr=lr)}
 
     @staticmethod
-    def _q(critics: nn.ModuleList, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        inputs = torch.cat([obs, actions], dim=-1)
-        return torch.min(critics[0](inputs), critics[1](inputs)).squeeze(-1)
+    def _q(critics: CriticPair, obs: torch.Tensor, actions: torch.Tensor, detached: bool = False) -> torch.Tensor:
+        """The smaller of the two Q estimates (clipped double Q)."""
+        return critics(torch.cat([obs, actions], dim=-1), detached).min(0).values
 
     def set_learning_rate(self, lr: float) -> None:
         for optimizer in self.optimizers.values():
@@ -228,15 +264,13 @@ class SoftActorCritic:
                 next_obs, torch.randn((len(obs), self.actor.act_dim), generator=generator))
             next_q = self._q(self.targets, next_obs, next_actions) - alpha * next_log_prob
             target = rewards + cfg.gamma * (1.0 - done) * next_q
-        inputs = torch.cat([obs, actions], dim=-1)
-        critic_loss = torch.stack([F.mse_loss(critic(inputs).squeeze(-1), target) for critic in self.critics]).sum()
+        q = self.critics(torch.cat([obs, actions], dim=-1))
+        critic_loss = (q - target).pow(2).mean(1).sum()  # each critic's mean squared error, summed
         self._step("critics", critic_loss)
 
         new_actions, log_prob = self.actor.sample_with_log_prob(
             obs, torch.randn((len(obs), self.actor.act_dim), generator=generator))
-        self.critics.requires_grad_(False)
-        actor_loss = (alpha * log_prob - self._q(self.critics, obs, new_actions)).mean()
-        self.critics.requires_grad_(True)
+        actor_loss = (alpha * log_prob - self._q(self.critics, obs, new_actions, detached=True)).mean()
         self._step("actor", actor_loss)
         alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
         self._step("alpha", alpha_loss)
@@ -313,8 +347,9 @@ def expert_transitions(context, absorbing: bool) -> np.ndarray:
 
 
 def train_dacfo(context, name: str) -> DeterministicPolicy:
-    """Collect ``train_freq`` steps, then ``gradient_steps`` updates of D and SAC, until the
-    budget is spent; return the actor's mean action."""
+    """Rounds until the budget is spent: collect ``train_freq`` steps; every ``update_every``
+    rounds (``[dac]``) ``updates_per_iteration`` steps of D; then ``gradient_steps`` SAC
+    updates on D's reward. Return the actor's mean action."""
     config = task_config(context.task, context.obs_type)
     cfg = section(config, "sac", SACConfig)
     d_config = section(config, "dac", DiscriminatorConfig)
@@ -334,14 +369,16 @@ def train_dacfo(context, name: str) -> DeterministicPolicy:
     replay = ReplayBuffer(cfg.buffer_size, obs_dim, act_dim)
     sampler = Sampler([env], context.seed, timer)
     generator = torch.Generator().manual_seed(context.seed + 1)
-    explorer, acting = UniformActions(act_dim), ActingPolicy(agent.actor, cfg.absorbing_states)
+    explorer, acting = UniformActions(act_dim), EnvActor(agent.actor, cfg.absorbing_states)
     logs: dict[str, list[float]] = {}
-    last_record = 0
+    d_logs: dict[str, float] = {}  # D's last update's (each curve point has them, though D trains less often)
+    last_record, learning_rounds = 0, 0
 
     def snapshot() -> dict:
         return {"agent": agent.state_dict(), "discriminator": discriminator.state_dict(), "replay":
                 replay.state_dict(), "sampler": sampler.state_dict(), "generator": generator.get_state(),
-                "last_record": last_record, "timer": dict(timer.seconds)}
+                "last_record": last_record, "learning_rounds": learning_rounds, "d_logs": d_logs,
+                "timer": dict(timer.seconds)}
 
     resumed = context.restore_snapshot()
     if resumed is not None:
@@ -350,7 +387,7 @@ def train_dacfo(context, name: str) -> DeterministicPolicy:
         replay.load_state_dict(resumed["replay"])
         sampler.load_state_dict(resumed["sampler"])
         generator.set_state(resumed["generator"])
-        last_record = resumed["last_record"]
+        last_record, learning_rounds, d_logs = resumed["last_record"], resumed["learning_rounds"], resumed["d_logs"]
         timer.seconds.update(resumed["timer"])
     while context.steps_left >= cfg.train_freq:
         warming_up = context.steps_used < cfg.learning_starts
@@ -360,22 +397,24 @@ def train_dacfo(context, name: str) -> DeterministicPolicy:
             continue
         if cfg.linear_lr_decay:
             agent.set_learning_rate(cfg.learning_rate * context.steps_left / context.budget)
-        for _ in range(cfg.gradient_steps):
+        if learning_rounds % d_config.update_every == 0:
             with timer("discriminator"):
                 d_logs = discriminator.update(replay)
+        learning_rounds += 1
+        for _ in range(cfg.gradient_steps):
             with timer("update"):
                 sample = replay.sample(cfg.batch_size, generator)
                 rewards = discriminator.rewards(sample)
-                sac_logs = agent.update(sample, rewards, generator)
-            for key, value in {**d_logs, **sac_logs, "learned_reward": float(rewards.mean())}.items():
-                logs.setdefault(key, []).append(value)
+                for key, value in {**agent.update(sample, rewards, generator),
+                                   "learned_reward": float(rewards.mean())}.items():
+                    logs.setdefault(key, []).append(value)
         if context.steps_used - last_record >= cfg.record_every:
-            context.record_progress(**{key: float(np.mean(values)) for key, values in logs.items()},
+            context.record_progress(**d_logs, **{key: float(np.mean(values)) for key, values in logs.items()},
                                     **timer.summary())
             logs, last_record = {}, context.steps_used
             context.checkpoint(snapshot)
     context.logger.info("%s done after %d env steps; time split %s", name, context.steps_used, timer.summary())
-    return DeterministicPolicy(FlaggedObs(PolicyMean(agent.actor), cfg.absorbing_states))
+    return DeterministicPolicy(PolicyMean(acting))
 
 
 class DACfO(Configured):

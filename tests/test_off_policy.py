@@ -12,8 +12,10 @@ from ifo_bench.demos import load_demos
 from ifo_bench_agents import off_policy
 from ifo_bench_agents.adversarial import DiscriminatorConfig, discriminator_loss
 from ifo_bench_agents.config import overridden
+from ifo_bench_agents.networks import mlp
 from ifo_bench_agents.off_policy import (
     Actor,
+    CriticPair,
     ReplayBuffer,
     SACConfig,
     SoftActorCritic,
@@ -62,6 +64,17 @@ def test_a_termination_leads_to_the_absorbing_state_which_loops_on_itself():
     assert np.array_equal(next_obs[-1], [107, 108, 0])
 
 
+def test_each_termination_gets_its_own_absorbing_self_loop_in_order():
+    batch = _batch(terminated_at=0, steps=5)
+    batch.terminated[3] = True
+    obs, actions, next_obs, _ = replay_transitions(batch, absorbing=True)
+    flags = obs[:, -1].tolist()
+    assert flags == [0, 1, 0, 0, 0, 1, 0]  # step 0, its loop, steps 1-3, step 3's loop, step 4
+    assert np.array_equal(obs[2], [3, 4, 0]) and np.array_equal(obs[4], [7, 8, 0])
+    assert next_obs[0, -1] == 1 and next_obs[4, -1] == 1 and next_obs[2, -1] == 0
+    assert actions[[1, 5]].tolist() == [[0.0], [0.0]]
+
+
 def test_without_absorbing_states_a_termination_stops_the_bootstrap():
     obs, _, next_obs, done = replay_transitions(_batch(terminated_at=1), absorbing=False)
     assert obs.shape == (4, 2) and done.tolist() == [0, 1, 0, 0]
@@ -77,6 +90,23 @@ def test_the_replay_buffer_wraps_around_and_round_trips():
     copy.load_state_dict(buffer.state_dict())
     a, b = (x.sample(16, torch.Generator().manual_seed(1)) for x in (buffer, copy))
     assert all(torch.equal(a[k], b[k]) for k in a) and copy.next == buffer.next
+
+
+def test_the_critic_pair_is_two_mlps_evaluated_at_once():
+    torch.manual_seed(0)
+    pair = CriticPair(5, [16, 8], "relu")
+    torch.manual_seed(0)
+    nets = [mlp(5, 1, [16, 8], "relu") for _ in range(2)]  # the same draws: each member starts as its mlp
+    inputs = torch.randn(30, 5)
+    q = pair(inputs)
+    assert q.shape == (2, 30)
+    for member, net in enumerate(nets):
+        assert torch.allclose(q[member], net(inputs).squeeze(-1), atol=1e-6)
+    # detached: the actor's loss reaches the inputs (the actions), never the critics' parameters
+    inputs.requires_grad_(True)
+    pair(inputs, detached=True).sum().backward()
+    assert inputs.grad is not None and inputs.grad.abs().sum() > 0
+    assert all(p.grad is None for p in pair.parameters())
 
 
 def test_the_actors_log_probability_is_the_squashed_gaussians():
@@ -152,6 +182,27 @@ def test_a_short_run_spends_its_budget_records_its_curve_and_is_reproducible():
     assert actions.shape == (20, 1) and np.abs(actions).max() <= 1.0
     assert np.array_equal(actions, np.stack([run(3)[1](o) for o in obs]))
     assert not np.array_equal(actions, np.stack([run(4)[1](o) for o in obs]))
+
+
+@needs_demos
+def test_d_trains_every_update_every_rounds_and_sac_every_round(monkeypatch):
+    calls = {"d": 0, "sac": 0}
+    d_update, sac_update = TransitionDiscriminator.update, SoftActorCritic.update
+
+    def count(name, method):
+        def counted(self, *args):
+            calls[name] += 1
+            return method(self, *args)
+        return counted
+
+    monkeypatch.setattr(TransitionDiscriminator, "update", count("d", d_update))
+    monkeypatch.setattr(SoftActorCritic, "update", count("sac", sac_update))
+    context = context_for(ENV_ID, budget=1504, seed=0)
+    with overridden({**SHORT, "dac": {**SHORT["dac"], "update_every": 50}}):
+        resolve_agent(AGENT).train(context)
+    rounds = (1504 - 504) // 8 + 1  # 8 steps a round; learning from the round that reaches 500 steps
+    assert calls == {"d": len(range(0, rounds, 50)), "sac": 2 * rounds}
+    assert all("d_loss" in point for point in context.progress)  # D's last logs at every curve point
 
 
 @needs_demos
