@@ -2,6 +2,12 @@
 task and tuning seed, with its evaluation score and its learning curve's last training score.
 
     python scripts/tuning_table.py            # prints the table (agents/configs/README.md quotes it)
+    python scripts/tuning_table.py --labels gail-double-2.0-final gail-double-d5-final   # one row per setting
+
+``--labels``: one row per setting across its tuning seeds, as agents/configs/README.md's
+comparisons show them: the scores per seed and their mean, the training score over the last
+20 curve points per seed and its mean, and D's mean score of the imitator's batches over the
+last 10% of each curve (``d_imitator_before``; near 0.5: D no longer tells them apart).
 
 Options are shown as they differ from the shipped files at the time of the run; the rows are
 sorted by task, agent and label. Nothing here reads a protocol seed.
@@ -9,6 +15,7 @@ sorted by task, agent and label. Nothing here reads a protocol seed.
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -25,6 +32,30 @@ def final_train_score(curve: pd.DataFrame, window: int = 20) -> float:
     """Mean training score over the run's last ``window`` points (its stochastic policy)."""
     scores = curve["train_score"].dropna() if "train_score" in curve else pd.Series(dtype=float)
     return float(scores.tail(window).mean()) if len(scores) else float("nan")
+
+
+def final_d_imitator(curve: pd.DataFrame, fraction: float = 0.1) -> float:
+    """D's mean score of the imitator's batches over the last ``fraction`` of the curve."""
+    if "d_imitator_before" not in curve or curve.empty:
+        return float("nan")
+    return float(curve["d_imitator_before"].tail(max(1, int(len(curve) * fraction))).mean())
+
+
+def setting_rows(frame: pd.DataFrame, labels: list[str]) -> list[str]:
+    """One Markdown row per label: its seeds' scores, training scores and D at the end."""
+    def each(values) -> str:
+        return " / ".join(f"{v:.2f}" for v in values)
+
+    lines = []
+    for label in labels:
+        runs = frame[frame["label"] == label].sort_values("seed")
+        if runs.empty:
+            raise SystemExit(f"no finished tuning run is labelled {label!r} in {TUNING_DIR}")
+        seeds = ", ".join(str(s) for s in runs["seed"])
+        lines.append(f"| `{label}` ({seeds}) | {each(runs['score'])} | {runs['score'].mean():.2f} | "
+                     f"{each(runs['final_train_score'])} | {runs['final_train_score'].mean():.2f} | "
+                     f"{each(runs['final_d_imitator'])} |")
+    return lines
 
 
 def options_text(options: dict) -> str:
@@ -45,12 +76,21 @@ def tuning_rows() -> pd.DataFrame:
             )
             rows.append({"task": run["task"], "agent": run["agent"], "label": label, "seed": run["seed"],
                          "score": run["normalized_score"], "final_train_score": final_train_score(curve),
-                         "options": options_text(options)})
+                         "final_d_imitator": final_d_imitator(curve), "options": options_text(options)})
     return pd.DataFrame(rows).sort_values(["task", "agent", "label", "seed"]).reset_index(drop=True)
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--labels", nargs="+", help="one row per setting (its tuning seeds side by side)")
+    args = parser.parse_args(argv)
     frame = tuning_rows()
+    if args.labels:
+        print("| setting (label, seeds) | scores | mean | training score, last 20 points | mean "
+              "| D on the imitator at the end |")
+        print("|---|---|---:|---|---:|---|")
+        print("\n".join(setting_rows(frame, args.labels)))
+        return 0
     print(
         "| task | agent | setting (label) | seed | score | training score, last 20 points "
         "| options over the shipped files |"
