@@ -78,9 +78,10 @@ class RunProgress:
         self.bars.update(self.sweep_bar, completed=self.done + self.failed, description=self._sweep_text())
 
 
-def board_score_cells(agent_name: str) -> dict[tuple[str, str, int], str]:
-    """``(task, obs_type, n_demos) -> "mean ± std (N seeds, version V)"`` of the agent's rows
-    on the checkout's leaderboard, to show next to a fresh result (empty if none)."""
+def board_score_cells(agent_name: str) -> dict[tuple[str, str, int], tuple[str, set[str]]]:
+    """``(task, obs_type, n_demos) -> ("mean ± std (N seeds, version V)", settings hashes)``
+    of the agent's rows on the checkout's leaderboard, to show next to a fresh result (empty
+    if none)."""
     from ifo_bench.record import find_leaderboard, read_record
     from ifo_bench.results import ResultsError
 
@@ -94,9 +95,18 @@ def board_score_cells(agent_name: str) -> dict[tuple[str, str, int], str]:
     cells = {}
     for version, rows in record[record["agent"] == agent_name].groupby("agent_version"):
         for r in per_task(rows).itertuples():
+            same = rows[(rows["task"] == r.task) & (rows["obs_type"] == r.obs_type) & (rows["n_demos"] == r.n_demos)]
             cells[(r.task, r.obs_type, r.n_demos)] = (f"{score_cell(r.mean, r.std, r.seeds, 3)} "
-                                                      f"({plural(r.seeds, 'seed')}, version {version})")
+                                                      f"({plural(r.seeds, 'seed')}, version {version}",
+                                                      _settings_of(same))
     return cells
+
+
+def _settings_of(rows: pd.DataFrame) -> set[str]:
+    """The settings hashes that ``rows`` record (none for rows from before they were)."""
+    if "settings_sha256" not in rows:
+        return set()
+    return {str(s) for s in rows["settings_sha256"] if isinstance(s, str) and s}
 
 
 def sweep_summary(frame: pd.DataFrame, agent: str, version: str, protocol: str, output: Path) -> Table:
@@ -108,6 +118,14 @@ def sweep_summary(frame: pd.DataFrame, agent: str, version: str, protocol: str, 
         summary.add_column(column, justify="left" if column in ("task", "obs", "demos") else "right")
     board = board_score_cells(agent)
     for row in per_task(mine).itertuples():
+        key = (row.task, row.obs_type, row.n_demos)
+        cell = "-"
+        if key in board:
+            text, theirs = board[key]
+            ours = _settings_of(mine[(mine["task"] == row.task) & (mine["obs_type"] == row.obs_type)
+                                     & (mine["n_demos"] == row.n_demos)])
+            # the board's rows ran with other settings: the two cells are two computations
+            cell = text + (", other settings)" if theirs and ours and not ours <= theirs else ")")
         summary.add_row(row.task, row.obs_type, str(row.n_demos), score_cell(row.mean, row.std, row.seeds, 3),
-                        str(row.seeds), board.get((row.task, row.obs_type, row.n_demos), "-"))
+                        str(row.seeds), cell)
     return summary

@@ -313,6 +313,31 @@ def test_evaluate_adds_to_rows_that_the_records_equivalence_links_to_the_code_of
     assert sorted(rows["seed"]) == [0, 1] and rows["code_sha256"].nunique() == 2
 
 
+def test_evaluates_summary_says_when_the_boards_cell_ran_with_other_settings(tmp_path, monkeypatch, random_rows):
+    """A fresh result beside the board's: the same version but other settings are two
+    computations, and the summary's "on the leaderboard" cell says so."""
+    from rich.console import Console
+
+    from ifo_bench.cli_views import sweep_summary
+
+    checkout = tmp_path / "checkout"
+    (checkout / "leaderboard").mkdir(parents=True)
+    (checkout / "pyproject.toml").write_text("")
+    rows = random_rows.assign(agent="mine")
+    submit(_file_of(rows.assign(settings_sha256="a" * 64), tmp_path / "a.csv", "mine"),
+           checkout / "leaderboard" / "leaderboard.csv")
+    monkeypatch.chdir(checkout)
+
+    def cell(settings: str) -> str:
+        console = Console(width=250, record=True)
+        console.print(sweep_summary(rows.assign(settings_sha256=settings), "mine", str(rows["agent_version"][0]),
+                                    "quick", tmp_path / "r.csv"))
+        return console.export_text()
+
+    assert "version 1.0)" in cell("a" * 64) and "other settings" not in cell("a" * 64)
+    assert "version 1.0, other settings)" in cell("b" * 64)
+
+
 def test_the_diagnostics_record_keeps_versions_side_by_side(tmp_path, random_rows):
     """Its table shows each version apart, so a new version of a diagnostic is added, not refused."""
     board = tmp_path / "leaderboard.csv"
