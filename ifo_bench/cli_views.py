@@ -79,9 +79,9 @@ class RunProgress:
 
 
 def board_score_cells(agent_name: str) -> dict[tuple[str, str, int], tuple[str, set[str]]]:
-    """``(task, obs_type, n_demos) -> ("mean ± std (N seeds, version V)", settings hashes)``
-    of the agent's rows on the checkout's leaderboard, to show next to a fresh result (empty
-    if none)."""
+    """``(task, obs_type, n_demos) -> ("mean ± std (N seeds, version V", settings hashes)`` of
+    the agent's rows on the checkout's leaderboard, to show next to a fresh result (empty if
+    none); :func:`sweep_summary` closes the parenthesis, saying whether the settings differ."""
     from ifo_bench.record import find_leaderboard, read_record
     from ifo_bench.results import ResultsError
 
@@ -94,19 +94,21 @@ def board_score_cells(agent_name: str) -> dict[tuple[str, str, int], tuple[str, 
         return {}
     cells = {}
     for version, rows in record[record["agent"] == agent_name].groupby("agent_version"):
+        settings = _settings_by_cell(rows)
         for r in per_task(rows).itertuples():
-            same = rows[(rows["task"] == r.task) & (rows["obs_type"] == r.obs_type) & (rows["n_demos"] == r.n_demos)]
-            cells[(r.task, r.obs_type, r.n_demos)] = (f"{score_cell(r.mean, r.std, r.seeds, 3)} "
-                                                      f"({plural(r.seeds, 'seed')}, version {version}",
-                                                      _settings_of(same))
+            key = (r.task, r.obs_type, r.n_demos)
+            cells[key] = (f"{score_cell(r.mean, r.std, r.seeds, 3)} ({plural(r.seeds, 'seed')}, version {version}",
+                          settings.get(key, set()))
     return cells
 
 
-def _settings_of(rows: pd.DataFrame) -> set[str]:
-    """The settings hashes that ``rows`` record (none for rows from before they were)."""
+def _settings_by_cell(rows: pd.DataFrame) -> dict[tuple[str, str, int], set[str]]:
+    """``(task, obs_type, n_demos) -> the settings hashes that rows record`` (rows from before
+    they were recorded add none)."""
     if "settings_sha256" not in rows:
-        return set()
-    return {str(s) for s in rows["settings_sha256"] if isinstance(s, str) and s}
+        return {}
+    recorded = rows[rows["settings_sha256"].map(lambda s: isinstance(s, str) and bool(s))]
+    return {key: set(group) for key, group in recorded.groupby(["task", "obs_type", "n_demos"])["settings_sha256"]}
 
 
 def sweep_summary(frame: pd.DataFrame, agent: str, version: str, protocol: str, output: Path) -> Table:
@@ -117,15 +119,15 @@ def sweep_summary(frame: pd.DataFrame, agent: str, version: str, protocol: str, 
     for column in ("task", "obs", "demos", "score", "seeds", "on the leaderboard"):
         summary.add_column(column, justify="left" if column in ("task", "obs", "demos") else "right")
     board = board_score_cells(agent)
+    ours = _settings_by_cell(mine)
     for row in per_task(mine).itertuples():
         key = (row.task, row.obs_type, row.n_demos)
         cell = "-"
         if key in board:
             text, theirs = board[key]
-            ours = _settings_of(mine[(mine["task"] == row.task) & (mine["obs_type"] == row.obs_type)
-                                     & (mine["n_demos"] == row.n_demos)])
             # the board's rows ran with other settings: the two cells are two computations
-            cell = text + (", other settings)" if theirs and ours and not ours <= theirs else ")")
+            other = theirs and ours.get(key) and not ours[key] <= theirs
+            cell = text + (", other settings)" if other else ")")
         summary.add_row(row.task, row.obs_type, str(row.n_demos), score_cell(row.mean, row.std, row.seeds, 3),
                         str(row.seeds), cell)
     return summary
