@@ -37,6 +37,15 @@ for csv in glob.glob("results/pixels-*.csv") + glob.glob("results/rerun-*.csv") 
 EOF
 }
 
+copy_snapshots() {  # copy_snapshots DEST FILE...: each snapshot into DEST/<the name of its folder>/
+  local dest=$1 path folder
+  shift
+  for path in "$@"; do
+    folder=$dest/$(basename "$(dirname "$path")")
+    mkdir -p "$folder" && cp "$path" "$folder"/
+  done
+}
+
 case "${1:-}" in
   start)
     commit=$(git rev-parse --short "${2:?give the commit the campaign runs at}")
@@ -79,12 +88,9 @@ case "${1:-}" in
     mkdir -p "$saved"
     shopt -s nullglob
     for path in results/{pixels,rerun}-*.curves; do cp -r "$path" "$saved"/; done
-    for path in results/{pixels,rerun}-*.snapshots/*.snapshot; do  # the newest of each run (the one before it stays here)
-      mkdir -p "$saved/$(basename "$(dirname "$path")")" && cp "$path" "$saved/$(basename "$(dirname "$path")")"/
-    done
-    for path in scripts/tuning_runs/*.snapshots/*.snapshot; do  # tuning runs in progress (tune.py)
-      mkdir -p "$saved/tuning/$(basename "$(dirname "$path")")" && cp "$path" "$saved/tuning/$(basename "$(dirname "$path")")"/
-    done
+    # the newest snapshot of each run (the one before it stays here), in a folder named as its own
+    copy_snapshots "$saved" results/{pixels,rerun}-*.snapshots/*.snapshot
+    copy_snapshots "$saved/tuning" scripts/tuning_runs/*.snapshots/*.snapshot  # tuning runs in progress (tune.py)
     for csv in results/{pixels,rerun}-*.csv; do
       python - "$csv" "$saved/$(basename "$csv")" <<'EOF'
 import sys
