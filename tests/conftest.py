@@ -3,6 +3,7 @@ import sys
 
 import gymnasium as gym
 import pytest
+import torch
 
 sys.path.insert(0, os.path.dirname(__file__))
 
@@ -10,6 +11,11 @@ import ifo_bench  # noqa: E402
 from shipped import SHIPPED_TASKS  # noqa: E402
 
 TASKS = list(ifo_bench.TASKS)
+
+# One intra-op thread, as every agent's training sets for itself: the tests' small networks
+# only lose from more, and on a machine whose other core is busy two threads ran a probe's
+# fit ~50x slower (66 s against 1.1 s).
+torch.set_num_threads(1)
 
 
 @pytest.fixture(params=TASKS)

@@ -1,0 +1,62 @@
+"""scripts/pixel_probe.py, the observation diagnostic of issue 25: its default view is the
+registered pixel task, its diagnostic camera really moves, and its probe reads a state that
+is there (the low-dim control), so a low R^2 on frames is about the frames, not the probe."""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import ifo_bench
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+
+@pytest.fixture(scope="module")
+def probe():
+    sys.path.insert(0, str(SCRIPTS))  # the script imports its neighbours the way scripts/ runs them
+    try:
+        spec = importlib.util.spec_from_file_location("pixel_probe", SCRIPTS / "pixel_probe.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["pixel_probe"] = module  # its dataclasses look their module up there
+        spec.loader.exec_module(module)
+        yield module
+    finally:
+        sys.modules.pop("pixel_probe", None)
+        sys.path.remove(str(SCRIPTS))
+
+
+def _frames(env, steps=5):
+    obs, _ = env.reset(seed=3)
+    frames = [obs]
+    for _ in range(steps):
+        obs, *_ = env.step(np.full(env.action_space.shape, 0.2, dtype=np.float32))
+        frames.append(obs)
+    env.close()
+    return np.stack(frames)
+
+
+def test_the_default_view_is_the_registered_task(probe):
+    registered = gym.make(ifo_bench.get_env_id("InvertedDoublePendulum", "pixels"))
+    assert np.array_equal(_frames(probe.make_env("InvertedDoublePendulum", probe.View())), _frames(registered))
+
+
+def test_a_diagnostic_camera_changes_the_frames_and_follows_the_cart(probe):
+    task = "InvertedDoublePendulum"
+    default = _frames(probe.make_env(task, probe.View()))
+    closer = probe.make_env(task, probe.View(distance=1.3, follow=True))
+    assert closer.unwrapped.camera.distance == 1.3 and closer.unwrapped.camera.follow_x
+    assert not np.array_equal(_frames(closer), default)
+    # the class's camera, the registered task's, is left as it was
+    assert type(closer.unwrapped).camera.distance != 1.3
+
+
+def test_the_probe_reads_the_low_dim_state_it_is_given(probe):
+    data = probe.record("InvertedPendulumSwingup", probe.View(state=True), episodes=8,
+                        noise=[0.0, 0.5], seed=100, max_steps=60)
+    assert data.frames.shape == data.states.shape and data.clean.any() and not data.clean.all()
+    scores = probe.fit_probe(data, epochs=30, seed=100)
+    assert (scores["r2"] > 0.9).all(), scores["r2"]
