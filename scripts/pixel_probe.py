@@ -32,6 +32,7 @@ from dataclasses import dataclass, replace
 
 import gymnasium as gym
 import numpy as np
+import pybullet
 import torch
 from torch import nn
 
@@ -55,12 +56,27 @@ class View:
     distance: float | None = None
     follow: bool = False
     state: bool = False
+    markers: bool = False  # posts of distinct heights under the rail, so a following view still shows x
 
     def __str__(self) -> str:
         if self.state:
             return "low-dim state"
         camera = f", camera at {self.distance} m" if self.distance else ""
-        return f"{self.frame_size}px{camera}{', following the cart' if self.follow else ''}"
+        return (f"{self.frame_size}px{camera}{', following the cart' if self.follow else ''}"
+                f"{', rail markers' if self.markers else ''}")
+
+
+#: The markers' x positions (m) and heights: one every 0.5 m of the pendulums' rail (x in [-1, 1]),
+#: each a different height, so the two or three in a close view tell where along the rail it is.
+MARKERS = [(-1.0, 0.04), (-0.5, 0.07), (0.0, 0.10), (0.5, 0.13), (1.0, 0.16)]  # all within a 1.3 m view's bottom edge
+
+
+def _add_rail_markers(inner) -> None:
+    """Visual-only posts under the rail (no collision, no mass: the physics is untouched)."""
+    for x, height in MARKERS:
+        shape = inner._p.createVisualShape(pybullet.GEOM_BOX, halfExtents=[0.02, 0.02, height / 2],
+                                           rgbaColor=[0.2, 0.2, 0.2, 1])
+        inner._p.createMultiBody(baseMass=0, baseVisualShapeIndex=shape, basePosition=[x, 0, -0.05 - height / 2])
 
 
 def make_env(task: str, view: View) -> gym.Env:
@@ -73,6 +89,9 @@ def make_env(task: str, view: View) -> gym.Env:
                                follow_x=view.follow or camera.follow_x)
     if view.follow and not camera.follow_x:  # the pendulums' camera centres on x = 0: centre it on the cart
         inner._prepare_render = lambda: float(inner._joint_states()[0][0])
+    if view.markers:
+        load_props = inner._load_image_props  # called once, when the scene is first loaded
+        inner._load_image_props = lambda: (load_props(), _add_rail_markers(inner))
     return env
 
 
@@ -227,13 +246,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=TUNING_SEEDS[0], choices=TUNING_SEEDS)
     parser.add_argument("--camera-distance", type=float, help="move the task's camera (a diagnostic view)")
     parser.add_argument("--follow", action="store_true", help="centre the camera on the cart (the pendulums)")
+    parser.add_argument("--markers", action="store_true", help="posts under the rail (the pendulums), for --follow")
     parser.add_argument("--state", action="store_true", help="add the low-dim state through an MLP, the control")
     parser.add_argument("--act", action="store_true", help="DAgger from the expert instead of the state probe")
     parser.add_argument("--rounds", type=int, default=6, help="--act: DAgger rounds after the expert's")
     parser.add_argument("--json", help="also write the table to this file")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)  # one core, like the agents' runs (the other is the campaign's)
-    views = [View(size, args.camera_distance, args.follow) for size in args.frame_size]
+    views = [View(size, args.camera_distance, args.follow, markers=args.markers) for size in args.frame_size]
     views += [View(state=True)] if args.state else []
     if args.act:
         results = {}

@@ -60,3 +60,20 @@ def test_the_probe_reads_the_low_dim_state_it_is_given(probe):
     assert data.frames.shape == data.states.shape and data.clean.any() and not data.clean.all()
     scores = probe.fit_probe(data, epochs=30, seed=100)
     assert (scores["r2"] > 0.9).all(), scores["r2"]
+
+
+def test_rail_markers_show_in_the_frames_and_leave_the_physics_alone(probe):
+    task = "InvertedDoublePendulum"
+    runs = {}
+    for markers in (False, True):
+        env = probe.make_env(task, probe.View(distance=1.3, follow=True, markers=markers))
+        obs, info = env.reset(seed=5)
+        frames, states = [obs], [info["state"]]
+        for _ in range(5):
+            obs, _, _, _, info = env.step(np.full(env.action_space.shape, 0.3, dtype=np.float32))
+            frames.append(obs)
+            states.append(info["state"])
+        env.close()
+        runs[markers] = (np.stack(frames), np.stack(states))
+    assert not np.array_equal(runs[True][0], runs[False][0])
+    assert np.array_equal(runs[True][1], runs[False][1])
