@@ -5,7 +5,11 @@ Gaussian action noise (each episode's noise scale drawn from ``--noise``, so the
 the expert's own and those of a failing policy); :class:`PolicyCNN` with a linear head is
 then fitted to the standardized states and scored on held-out episodes. A state feature that
 the trunk cannot read (held-out R^2 near 0) is one that no pixel policy with this trunk can
-act on, whatever the RL settings; ``--frame-size`` asks whether resolution is what hides it.
+act on, whatever the RL settings. ``--frame-size`` asks whether resolution is what hides it,
+``--camera-distance``/``--follow``/``--markers`` whether the camera's framing is (diagnostic
+views: they make another task than the registered one), and ``--state`` adds the control: the
+low-dim state itself through an MLP, which separates what the frames lack from what the probe
+lacks.
 
 ``--act``: can the trunk *act* on the frames? DAgger (Ross et al. 2011) with the expert as the
 teacher: the trunk with a linear action head is fitted to the expert's actions on the
@@ -20,7 +24,11 @@ A diagnostic for issue 25's Deliver 5 (the pixel line that does not learn a task
 protocol run: tuning-seed episodes, nothing written but the printed table (and ``--json``)::
 
     python scripts/pixel_probe.py --task InvertedDoublePendulum --frame-size 64 128
-    python scripts/pixel_probe.py --task InvertedDoublePendulum --act --rounds 6
+    python scripts/pixel_probe.py --task InvertedDoublePendulum --act --rounds 10 --epochs 5
+    python scripts/pixel_probe.py --task InvertedDoublePendulum --act --camera-distance 1.3 --follow --markers
+    python scripts/pixel_probe.py --task InvertedDoublePendulum --act --state --frame-size   # the control only
+
+Outputs and what they showed: ``scripts/tuning_runs/pixel-probe/`` and agents/configs/README.md.
 """
 
 from __future__ import annotations
@@ -68,7 +76,8 @@ class View:
 
 #: The markers' x positions (m) and heights: one every 0.5 m of the pendulums' rail (x in [-1, 1]),
 #: each a different height, so the two or three in a close view tell where along the rail it is.
-MARKERS = [(-1.0, 0.04), (-0.5, 0.07), (0.0, 0.10), (0.5, 0.13), (1.0, 0.16)]  # all within a 1.3 m view's bottom edge
+#: The tallest ends 0.21 m under the rail, inside the frame of a camera 1.3 m away.
+MARKERS = [(-1.0, 0.04), (-0.5, 0.07), (0.0, 0.10), (0.5, 0.13), (1.0, 0.16)]
 
 
 def _add_rail_markers(inner) -> None:
@@ -83,11 +92,11 @@ def make_env(task: str, view: View) -> gym.Env:
     """The task's pixel env as ``view`` sees it (the low-dim state is in ``info['state']`` either way)."""
     env = gym.make(ifo_bench.get_env_id(task, "pixels"), frame_size=view.frame_size)
     inner = env.unwrapped
-    if view.distance is not None or view.follow:
-        camera: SideCamera = inner.camera
-        inner.camera = replace(camera, distance=view.distance or camera.distance,
-                               follow_x=view.follow or camera.follow_x)
-    if view.follow and not camera.follow_x:  # the pendulums' camera centres on x = 0: centre it on the cart
+    registered: SideCamera = inner.camera
+    if view.distance is not None or view.follow:  # on the instance: the class's camera, the task's, stays
+        inner.camera = replace(registered, distance=view.distance or registered.distance,
+                               follow_x=view.follow or registered.follow_x)
+    if view.follow and not registered.follow_x:  # the pendulums' camera centres on x = 0: centre it on the cart
         inner._prepare_render = lambda: float(inner._joint_states()[0][0])
     if view.markers:
         load_props = inner._load_image_props  # called once, when the scene is first loaded
