@@ -77,3 +77,12 @@ def test_rail_markers_show_in_the_frames_and_leave_the_physics_alone(probe):
         runs[markers] = (np.stack(frames), np.stack(states))
     assert not np.array_equal(runs[True][0], runs[False][0])
     assert np.array_equal(runs[True][1], runs[False][1])
+
+
+@pytest.mark.slow
+def test_dagger_from_the_state_holds_the_double_pendulum_after_one_round(probe):
+    """The control that makes the frames' failure mean something: the same DAgger on the low-dim
+    state learns the task at once (1.00 after one round on tuning seed 100)."""
+    rows = probe.dagger("InvertedDoublePendulum", probe.View(state=True), rounds=1, episodes=10, epochs=5, seed=100)
+    assert [row["acting"] for row in rows] == ["expert", "policy"]
+    assert rows[0]["score"] > 0.95 and rows[1]["score"] > 0.9, rows
