@@ -49,7 +49,8 @@ from ifo_bench.envs.camera import SideCamera
 from ifo_bench.experts import load_expert
 from ifo_bench.protocol import TUNING_SEEDS
 from ifo_bench.scoring import normalized_score
-from ifo_bench_agents.vision import TRUNK_FEATURES, PolicyCNN, as_network_input
+from ifo_bench_agents.networks import network_for
+from ifo_bench_agents.vision import as_network_input
 
 
 @dataclass(frozen=True)
@@ -105,11 +106,9 @@ def make_env(task: str, view: View) -> gym.Env:
 
 
 def learner_network(input_shape: tuple[int, ...], outputs: int) -> nn.Module:
-    """The paper's policy trunk and a linear head; on a low-dim input, a 100-100 tanh MLP instead."""
-    if len(input_shape) == 1:
-        return nn.Sequential(nn.Linear(input_shape[0], 100), nn.Tanh(), nn.Linear(100, 100), nn.Tanh(),
-                             nn.Linear(100, outputs))
-    return nn.Sequential(PolicyCNN(input_shape), nn.Linear(TRUNK_FEATURES, outputs))
+    """The agents' network: the paper's policy trunk and a linear head on frames, a 100-100 tanh
+    MLP on a low-dim input."""
+    return network_for(input_shape, outputs, hidden=[100, 100], activation="tanh")
 
 
 def learner_input(view: View, obs: np.ndarray, info: dict) -> np.ndarray:
