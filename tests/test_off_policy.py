@@ -124,7 +124,6 @@ def test_the_actors_log_probability_is_the_squashed_gaussians():
 def test_sac_learns_the_soft_value_of_a_constant_reward():
     """Reward 1 forever, gamma 0.5: the soft Q is (1 + gamma * alpha * entropy) / (1 - gamma)
     (the entropy bonus comes with the next state)."""
-    torch.set_num_threads(1)
     torch.manual_seed(0)
     agent = SoftActorCritic(3, 1, _config(gamma=0.5, tau=0.1))
     buffer = ReplayBuffer(200, 3, 1)
