@@ -2,27 +2,29 @@
 # The Figure 4 campaign across sessions. A session's results/ does not survive it, so the campaign's state
 # (rows, curves, snapshots of the runs in progress, the workers' logs: results/pixels-* and the re-runs'
 # results/rerun-*, the low-dim rows the queue re-runs for a settings change; and the snapshots of tuning runs in
-# progress, scripts/tuning_runs/*.snapshots, whose rows and curves are committed on main) is saved into scripts/campaign_runs/
-# and committed on the branch campaign-state, not on main: main carries no campaign state (it was ~10 MB of
-# snapshots per save); the finished rows reach main by ifo-bench submit, as any agent's do.
+# progress, scripts/tuning_runs/*.snapshots, whose rows and curves are committed on main anyway) is saved into
+# scripts/campaign_runs/ and committed on main, in a commit of that folder alone. main is the only thing that
+# reaches the next session for sure: a new machine gets a fresh clone of main, without other branches or worktrees
+# (the branch campaign-state that held this state until 17 Dec 2026 was lost that way, with two runs' snapshots).
+# Only the newest snapshot of each run in progress is saved (a few MB a save); the finished rows reach the record by
+# ifo-bench submit, as any agent's do.
 #
 #   . .venv/bin/activate && bash scripts/figure4_campaign.sh start COMMIT   # at a session's start
-#   bash scripts/figure4_campaign.sh save                                   # before it ends
-#   git show campaign-state --stat                                          # what the last save holds
+#   bash scripts/figure4_campaign.sh save                                   # before it ends (and now and then)
+#   git log -1 --stat -- scripts/campaign_runs                              # what the last save holds
 #
-# start: (WORKERS=1 for one worker) puts the saved state back into results/ (never over newer files there; from
-#        the branch campaign-state where scripts/campaign_runs/ is absent), makes a worktree of COMMIT beside
-#        the checkout (its results/ and scripts/tuning_runs are the checkout's), and starts two workers on
-#        scripts/figure4_queue.txt in it: finished runs are skipped, and runs killed at the last session's end
-#        resume from their snapshots (they must run at the commit that wrote them: a snapshot of other code is
-#        refused and the run starts again).
-# save:  copies results/{pixels,rerun}-*.csv (less the claims of runs in progress), their curves and snapshots and the
-#        workers' logs into scripts/campaign_runs/, and commits that folder alone on the branch campaign-state.
+# start: (WORKERS=1 for one worker) puts the saved state back into results/ (never over newer files there), makes a
+#        worktree of COMMIT beside the checkout (its results/ and scripts/tuning_runs are the checkout's), and starts
+#        two workers on scripts/figure4_queue.txt in it: finished runs are skipped, and runs killed at the last
+#        session's end resume from their snapshots (they must run at the commit that wrote them: a snapshot of
+#        other code is refused and the run starts again).
+# save:  copies results/{pixels,rerun}-*.csv (less the claims of runs in progress), their curves, the newest snapshot
+#        of each run in progress and the workers' logs into scripts/campaign_runs/, and commits that folder alone
+#        on the checkout's branch (main): other staged changes stay staged and uncommitted.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
 saved=scripts/campaign_runs
-branch=campaign-state
 prune_finished() {  # remove the snapshots of runs whose row is in (as ifo-bench evaluate does when it writes the row)
   python - <<'EOF'
 import glob
@@ -50,9 +52,6 @@ case "${1:-}" in
   start)
     commit=$(git rev-parse --short "${2:?give the commit the campaign runs at}")
     mkdir -p results
-    if [ ! -d "$saved" ] && git rev-parse -q --verify "refs/heads/$branch" >/dev/null; then
-      git archive "$branch" "$saved" | tar -x
-    fi
     if [ -d "$saved" ]; then
       for item in "$saved"/*; do
         case "$(basename "$item")" in
@@ -103,16 +102,14 @@ EOF
     done
     mkdir -p "$saved/logs"
     for log in /tmp/figure4-worker-*.log; do cp "$log" "$saved/logs/"; done
-    # a commit of the folder alone on $branch (its own index: the checkout's index and branch are untouched)
-    index=$(mktemp -u)
-    GIT_INDEX_FILE=$index git add -f "$saved"
-    tree_id=$(GIT_INDEX_FILE=$index git write-tree)
-    rm -f "$index"
-    parent=$(git rev-parse -q --verify "refs/heads/$branch" || true)
-    commit=$(git commit-tree "$tree_id" ${parent:+-p "$parent"} \
-      -m "Figure 4 campaign state, $(date -u +%Y-%m-%dT%H:%MZ): $(ls "$saved" | grep -v logs | tr '\n' ' ')")
-    git update-ref "refs/heads/$branch" "$commit"
-    echo "saved into $saved and committed on $branch ($(git rev-parse --short "$commit")): $(ls "$saved" | tr '\n' ' ')"
+    # a commit of the folder alone (a pathspec commit: whatever else is staged stays staged)
+    git add -A "$saved"
+    if git diff --cached --quiet -- "$saved"; then
+      echo "nothing new to save in $saved"
+    else
+      git commit -q -m "Figure 4 campaign state, $(date -u +%Y-%m-%dT%H:%MZ) (bash scripts/figure4_campaign.sh save): $(ls "$saved" | grep -v logs | tr '\n' ' ')" -- "$saved"
+      echo "saved into $saved and committed ($(git rev-parse --short HEAD)): $(ls "$saved" | tr '\n' ' ')"
+    fi
     ;;
   *)
     echo "usage: bash scripts/figure4_campaign.sh start COMMIT | save" >&2
