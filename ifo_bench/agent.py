@@ -123,9 +123,9 @@ class TrainContext:
 
     def _validated(self, env_id: str, demos: list[Trajectory], seed: int, budget: int,
                    logger: logging.Logger | None, expert_actions: bool) -> None:
-        from ifo_bench.envs.registration import ENV_IDS, obs_type_of, task_of
+        from ifo_bench.envs.registration import ALL_ENV_IDS, ENV_IDS, obs_type_of, task_of
 
-        if env_id not in ENV_IDS:
+        if env_id not in ALL_ENV_IDS:
             raise ValueError(f"unknown task {env_id!r}; the tasks: {', '.join(ENV_IDS)}")
         if isinstance(budget, bool) or not isinstance(budget, numbers.Integral) or budget <= 0:
             raise ValueError(f"budget must be a positive number of env steps, not {budget!r}")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import time
 from typing import Any
@@ -23,10 +24,11 @@ def task_name(spelling: str) -> str:
     """The task that ``spelling`` names: any case, with or without the ``IfO/`` id around it
     (``hopper``, ``IfO/Hopper-v0``), or an unambiguous start of a name (``walker``)."""
     text = spelling.strip()
-    if text.lower().endswith("-pixels-v0"):
+    pixel_id = re.fullmatch(r"(?:.*/)?(.+)-pixels-v\d+", text, flags=re.IGNORECASE)
+    if pixel_id:
         raise argparse.ArgumentTypeError(
             f"{spelling} is a pixel id: name the task and choose the variant, e.g. --tasks "
-            f"{text.split('/')[-1][: -len('-pixels-v0')]} --obs pixels"
+            f"{pixel_id.group(1)} --obs pixels (the variant's current version)"
         )
     text = text.split("/")[-1].removesuffix("-v0").lower()
     exact = [t for t in ifo_bench.TASKS if t.lower() == text]

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from ifo_bench.curves import curve_name, curves_dir
+from ifo_bench.envs.registration import RETIRED_ENV_IDS, get_env_id, obs_type_of, task_of
 from ifo_bench.fileio import atomic_write_bytes
 from ifo_bench.identity import Computations, check_one_computation, equivalences_path, read_equivalences
 from ifo_bench.results import KEY, ResultsError, exclusive, read_results, validate, write_results
@@ -131,6 +132,7 @@ def submit(results: Path, leaderboard: Path, *, finished_only: bool = False,
     new = read_results(results, strict=True)
     if finished_only:
         new = new[new["status"] == "ok"]
+    refuse_retired_ids(new, results)
     validate(new, str(results), diagnostics=diagnostics)
     check_evidence(new, results)
     if diagnostics:
@@ -138,6 +140,21 @@ def submit(results: Path, leaderboard: Path, *, finished_only: bool = False,
     with exclusive(leaderboard):  # concurrent submits wait for each other; a killed one's temp file is removed
         return _merge(results, new, leaderboard, archive_old and not diagnostics, on_archive,
                       one_computation=not diagnostics)
+
+
+def refuse_retired_ids(frame: pd.DataFrame, results: Path) -> None:
+    """Refuse rows of a task id that a new version replaced (:data:`RETIRED_ENV_IDS`): the
+    record's rows of it were archived when the version changed, and the board shows the
+    current version only."""
+    retired = frame[frame["env_id"].isin(RETIRED_ENV_IDS)]
+    if not retired.empty:
+        i, row = retired.index[0], retired.iloc[0]
+        now = get_env_id(task_of(row["env_id"]), obs_type_of(row["env_id"]))
+        raise ResultsError(
+            f"{results} row {i + 2} ({row['agent']}, seed={row['seed']}) is on {row['env_id']}, a task id that "
+            f"{now} replaced ({len(retired)} such rows): the record keeps that version's rows in its archive only. "
+            f"Run the agent on {now}, or remove those rows from {results}; nothing was submitted"
+        )
 
 
 def check_evidence(frame: pd.DataFrame, results: Path) -> None:

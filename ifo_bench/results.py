@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ifo_bench.envs.registration import ENV_IDS, obs_type_of, task_of
+from ifo_bench.envs.registration import ALL_ENV_IDS, obs_type_of, task_of
 from ifo_bench.fileio import atomic_write_bytes
 
 COLUMNS = [
@@ -265,7 +265,7 @@ def validate(frame: pd.DataFrame, source: str, *, diagnostics: bool = False) -> 
             check_agent_name(row["agent"], row["agent_version"])
         except ValueError as exc:
             raise ResultsError(f"{source} row {i + 2}: {exc}") from None
-        if row["env_id"] not in ENV_IDS:
+        if row["env_id"] not in ALL_ENV_IDS:
             raise ResultsError(f"{where}: unknown task {row['env_id']!r}")
         if str(row["git_commit"]).endswith("-dirty"):
             raise ResultsError(

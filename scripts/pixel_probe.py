@@ -23,10 +23,15 @@ what fails.
 A diagnostic for issue 25's Deliver 5 (the pixel line that does not learn a task), not a
 protocol run: tuning-seed episodes, nothing written but the printed table (and ``--json``)::
 
-    python scripts/pixel_probe.py --task InvertedDoublePendulum --frame-size 64 128
-    python scripts/pixel_probe.py --task InvertedDoublePendulum --act --rounds 10 --epochs 5
-    python scripts/pixel_probe.py --task InvertedDoublePendulum --act --camera-distance 1.3 --follow --markers
+    python scripts/pixel_probe.py --task InvertedDoublePendulum --pixels-version 0 --frame-size 64 128
+    python scripts/pixel_probe.py --task InvertedDoublePendulum --pixels-version 0 --act --rounds 10 --epochs 5
+    python scripts/pixel_probe.py --task InvertedDoublePendulum --pixels-version 0 --act \
+        --camera-distance 1.3 --follow --markers
+    python scripts/pixel_probe.py --task InvertedDoublePendulum --act   # pixels-v1: the view that the line above found
     python scripts/pixel_probe.py --task InvertedDoublePendulum --act --state --frame-size   # the control only
+
+(the double pendulum's diagnostics ran on its pixels-v0, the fixed camera; ``--pixels-version
+0`` gives it now that pixels-v1, the following camera with the rail markers, is the current).
 
 Outputs and what they showed: ``scripts/tuning_runs/pixel-probe/`` and agents/configs/README.md.
 """
@@ -40,12 +45,12 @@ from dataclasses import dataclass, replace
 
 import gymnasium as gym
 import numpy as np
-import pybullet
 import torch
 from torch import nn
 
 import ifo_bench
 from ifo_bench.envs.camera import SideCamera
+from ifo_bench.envs.pendulum import add_rail_markers
 from ifo_bench.experts import load_expert
 from ifo_bench.protocol import TUNING_SEEDS
 from ifo_bench.scoring import normalized_score
@@ -66,32 +71,24 @@ class View:
     follow: bool = False
     state: bool = False
     markers: bool = False  # posts of distinct heights under the rail, so a following view still shows x
+    version: int | None = None  # of the task's pixel id (None: the current; the double pendulum's v0: the fixed camera)
 
     def __str__(self) -> str:
         if self.state:
             return "low-dim state"
         camera = f", camera at {self.distance} m" if self.distance else ""
-        return (f"{self.frame_size}px{camera}{', following the cart' if self.follow else ''}"
+        version = "" if self.version is None else f"pixels-v{self.version}, "
+        return (f"{version}{self.frame_size}px{camera}{', following the cart' if self.follow else ''}"
                 f"{', rail markers' if self.markers else ''}")
 
 
-#: The markers' x positions (m) and heights: one every 0.5 m of the pendulums' rail (x in [-1, 1]),
-#: each a different height, so the two or three in a close view tell where along the rail it is.
-#: The tallest ends 0.21 m under the rail, inside the frame of a camera 1.3 m away.
-MARKERS = [(-1.0, 0.04), (-0.5, 0.07), (0.0, 0.10), (0.5, 0.13), (1.0, 0.16)]
-
-
-def _add_rail_markers(inner) -> None:
-    """Visual-only posts under the rail (no collision, no mass: the physics is untouched)."""
-    for x, height in MARKERS:
-        shape = inner._p.createVisualShape(pybullet.GEOM_BOX, halfExtents=[0.02, 0.02, height / 2],
-                                           rgbaColor=[0.2, 0.2, 0.2, 1])
-        inner._p.createMultiBody(baseMass=0, baseVisualShapeIndex=shape, basePosition=[x, 0, -0.05 - height / 2])
-
-
 def make_env(task: str, view: View) -> gym.Env:
-    """The task's pixel env as ``view`` sees it (the low-dim state is in ``info['state']`` either way)."""
-    env = gym.make(ifo_bench.get_env_id(task, "pixels"), frame_size=view.frame_size)
+    """The task's pixel env (``view.version`` of its pixel id, default the current one) as
+    ``view`` sees it (the low-dim state is in ``info['state']`` either way)."""
+    env_id = ifo_bench.get_env_id(task, "pixels")
+    if view.version is not None:
+        env_id = f"IfO/{task}-pixels-v{view.version}"
+    env = gym.make(env_id, frame_size=view.frame_size)
     inner = env.unwrapped
     registered: SideCamera = inner.camera
     if view.distance is not None or view.follow:  # on the instance: the class's camera, the task's, stays
@@ -101,7 +98,7 @@ def make_env(task: str, view: View) -> gym.Env:
         inner._prepare_render = lambda: float(inner._joint_states()[0][0])
     if view.markers:
         load_props = inner._load_image_props  # called once, when the scene is first loaded
-        inner._load_image_props = lambda: (load_props(), _add_rail_markers(inner))
+        inner._load_image_props = lambda: (load_props(), add_rail_markers(inner._p))
     return env
 
 
@@ -255,13 +252,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--camera-distance", type=float, help="move the task's camera (a diagnostic view)")
     parser.add_argument("--follow", action="store_true", help="centre the camera on the cart (the pendulums)")
     parser.add_argument("--markers", action="store_true", help="posts under the rail (the pendulums), for --follow")
+    parser.add_argument("--pixels-version", type=int, help="the version of the task's pixel id (default: the current; "
+                        "the double pendulum's pixels-v0 is its fixed camera, where the outputs' diagnostics ran)")
     parser.add_argument("--state", action="store_true", help="add the low-dim state through an MLP, the control")
     parser.add_argument("--act", action="store_true", help="DAgger from the expert instead of the state probe")
     parser.add_argument("--rounds", type=int, default=6, help="--act: DAgger rounds after the expert's")
     parser.add_argument("--json", help="also write the table to this file")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)  # one core, like the agents' runs (the other is the campaign's)
-    views = [View(size, args.camera_distance, args.follow, markers=args.markers) for size in args.frame_size]
+    views = [View(size, args.camera_distance, args.follow, markers=args.markers, version=args.pixels_version)
+             for size in args.frame_size]
     views += [View(state=True)] if args.state else []
     if args.act:
         results = {}

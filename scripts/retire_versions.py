@@ -12,6 +12,8 @@ else's) are left alone. Both files are rewritten atomically, the archive first::
     python scripts/retire_versions.py            # then: ifo-bench leaderboard
     python scripts/retire_versions.py --dry-run
     python scripts/retire_versions.py --dirty    # rows made from a dirty tree, before their clean re-runs are submitted
+    python scripts/retire_versions.py --retired-ids [--leaderboard leaderboard/diagnostics.csv]
+                                                 # rows of a task id whose new version replaced it (RETIRED_ENV_IDS)
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import sys
 from pathlib import Path
 
 from ifo_bench.agent import registered_agents, resolve_agent
+from ifo_bench.envs.registration import RETIRED_ENV_IDS
 from ifo_bench.identity import Computations, Identity, equivalences_path, read_equivalences
 from ifo_bench.record import archive_rows, find_leaderboard, read_record
 
@@ -37,6 +40,9 @@ def main() -> int:
     parser.add_argument("--dirty", action="store_true",
                         help="retire the rows made from a tree with uncommitted changes (git_commit ends in -dirty) "
                              "instead, to be replaced by clean re-runs")
+    parser.add_argument("--retired-ids", action="store_true",
+                        help="retire the rows of task ids that a new version replaced (e.g. a pixel variant whose view "
+                             f"changed: {', '.join(RETIRED_ENV_IDS)}) instead")
     args = parser.parse_args()
     board_path = args.leaderboard or find_leaderboard()
     if board_path is None:
@@ -45,6 +51,10 @@ def main() -> int:
     if args.dirty:
         retired = board["git_commit"].astype(str).str.endswith("-dirty")
         why = {key: "made from a dirty tree" for key in board[retired].groupby(["agent", "agent_version"]).groups}
+    elif args.retired_ids:
+        retired = board["env_id"].isin(RETIRED_ENV_IDS)
+        why = {key: "a task id that a new version replaced" for key in
+               board[retired].groupby(["agent", "agent_version"]).groups}
     else:
         versions = current_versions(board["agent"].unique())
         links = read_equivalences(equivalences_path(board_path))
@@ -63,11 +73,12 @@ def main() -> int:
                board[retired].groupby(["agent", "agent_version"]).groups}
     moving = board[retired]
     for (agent, version), rows in moving.groupby(["agent", "agent_version"]):
-        print(f"{agent} {version}: {len(rows)} rows retire ({why[(agent, version)]})")
+        ids = ", ".join(sorted(rows["env_id"].unique()))
+        print(f"{agent} {version}: {len(rows)} rows retire ({why[(agent, version)]}; {ids})")
     if moving.empty or args.dry_run:
         return 0
     archive_rows(board_path, board, retired.to_numpy())
-    archive_path = board_path.parent / "archive" / "leaderboard.csv"
+    archive_path = board_path.parent / "archive" / board_path.name
     print(f"moved {len(moving)} rows to {archive_path}; {len(board) - len(moving)} stay on {board_path}")
     return 0
 

@@ -1,6 +1,7 @@
 """Golden reset frames of the pixel tasks: what each task shows after ``reset(seed=0)``.
 
-``tests/golden_frames.json`` pins the sha256 of each pixel task's first observation (the
+``tests/golden_frames.json`` pins, for each pixel id of every version (:data:`PIXEL_IDS`: a
+retired one's rows still stand for what it showed), the sha256 of its first observation (the
 4x64x64 uint8 stack) and of its 320x240 RGB render, so that a change of camera, lighting or
 resolution cannot pass unnoticed (every other pixel test compares the env with itself). When
 the rendering changes on purpose, regenerate the file and say why in the commit:
@@ -18,14 +19,16 @@ from pathlib import Path
 import numpy as np
 
 import ifo_bench
+from ifo_bench.envs.registration import ALL_ENV_IDS, obs_type_of
 
 GOLDEN = Path(__file__).with_name("golden_frames.json")
 SEED = 0
+PIXEL_IDS = [env_id for env_id in ALL_ENV_IDS if obs_type_of(env_id) == "pixels"]
 
 
-def frame_digests(task: str) -> dict[str, str]:
-    """sha256 of ``task``'s pixel observation and RGB render right after ``reset(seed=SEED)``."""
-    env = ifo_bench.make(ifo_bench.get_env_id(task, "pixels"), render_mode="rgb_array")
+def frame_digests(env_id: str) -> dict[str, str]:
+    """sha256 of pixel id ``env_id``'s observation and RGB render right after ``reset(seed=SEED)``."""
+    env = ifo_bench.make(env_id, render_mode="rgb_array")
     try:
         obs, _ = env.reset(seed=SEED)
         rgb = env.render()
@@ -41,7 +44,7 @@ def main(argv: list[str]) -> int:
     if argv != ["--update"]:
         print(__doc__)
         return 2
-    GOLDEN.write_text(json.dumps({task: frame_digests(task) for task in ifo_bench.TASKS}, indent=1) + "\n")
+    GOLDEN.write_text(json.dumps({env_id: frame_digests(env_id) for env_id in PIXEL_IDS}, indent=1) + "\n")
     print(f"wrote {GOLDEN}")
     return 0
 

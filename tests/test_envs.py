@@ -68,6 +68,41 @@ def test_unknown_id_lists_our_ids(bad_id):
         assert env_id in str(info.value)
 
 
+@pytest.mark.filterwarnings("ignore:.*out of date")  # Gymnasium's own word on an old version
+def test_a_retired_version_stays_registered_for_its_rows_but_the_task_names_the_new_one():
+    from ifo_bench.envs.registration import ALL_ENV_IDS, RETIRED_ENV_IDS, obs_type_of, task_of
+
+    assert RETIRED_ENV_IDS == ("IfO/InvertedDoublePendulum-pixels-v0",)
+    assert ifo_bench.get_env_id("InvertedDoublePendulum", "pixels") == "IfO/InvertedDoublePendulum-pixels-v1"
+    assert set(ALL_ENV_IDS) == set(ifo_bench.ENV_IDS) | set(RETIRED_ENV_IDS)
+    for env_id in ("IfO/InvertedDoublePendulum-pixels-v0", "IfO/InvertedDoublePendulum-pixels-v1"):
+        assert (task_of(env_id), obs_type_of(env_id)) == ("InvertedDoublePendulum", "pixels")
+        assert ifo_bench.make(env_id).reset(seed=0)[0].shape == (4, 64, 64)
+    with pytest.raises(ValueError, match="unknown ifo-bench id"):
+        task_of("IfO/InvertedDoublePendulum-pixels-v2")
+
+
+@pytest.mark.filterwarnings("ignore:.*out of date")
+def test_double_pendulum_pixels_v1_follows_the_cart_and_its_rail_posts_tell_where_it_is(make_env):
+    """v1's camera travels with the cart: moving the cart alone along the rail leaves the cart and
+    poles where they were in the frame and moves only the posts under the rail; v0's fixed camera
+    shows the cart itself move."""
+    def frames_with_cart_at(env_id, x):
+        env = make_env(env_id).unwrapped
+        env.reset(seed=0)
+        sim = env.get_sim_state()
+        sim[7 + env._slider] = x
+        return env.render_sim_state(sim).astype(int)
+
+    v1 = [frames_with_cart_at("IfO/InvertedDoublePendulum-pixels-v1", x) for x in (-0.3, 0.3)]
+    v0 = [frames_with_cart_at("IfO/InvertedDoublePendulum-pixels-v0", x) for x in (-0.3, 0.3)]
+    rail_row = int(np.argmin(v1[0][:, :8].mean(axis=1)))  # the rail: the darkest row at the frame's edge
+    assert 32 < rail_row < 63
+    np.testing.assert_array_equal(v1[0][:rail_row - 1], v1[1][:rail_row - 1])  # cart and poles stay put
+    assert (v1[0][rail_row + 2:] != v1[1][rail_row + 2:]).any()  # the posts under the rail move
+    assert (v0[0][:rail_row - 1] != v0[1][:rail_row - 1]).any()  # the fixed camera: the cart moves
+
+
 # ---------------------------------------------------------------- spaces and conventions
 def test_check_env_passes(any_env_id, make_env):
     env = make_env(any_env_id, render_mode="rgb_array")
@@ -232,15 +267,22 @@ def test_unknown_obs_type():
         gym.make("IfO/Hopper-v0", obs_type="depth")
 
 
-@pytest.mark.parametrize("task", ifo_bench.TASKS)
-def test_pixel_reset_frames_match_the_golden_checksums(task):
+def _pixel_ids():
+    from golden_frames import PIXEL_IDS
+
+    return PIXEL_IDS
+
+
+@pytest.mark.filterwarnings("ignore:.*out of date")  # a retired version's own warning
+@pytest.mark.parametrize("env_id", _pixel_ids())
+def test_pixel_reset_frames_match_the_golden_checksums(env_id):
     import json
 
     from golden_frames import GOLDEN, frame_digests
 
-    expected = json.loads(GOLDEN.read_text())[task]
-    assert frame_digests(task) == expected, (
-        f"{task}'s reset frame (seed 0) differs from tests/golden_frames.json: the camera, lighting or "
+    expected = json.loads(GOLDEN.read_text())[env_id]
+    assert frame_digests(env_id) == expected, (
+        f"{env_id}'s reset frame (seed 0) differs from tests/golden_frames.json: the camera, lighting or "
         "rendering changed. If on purpose: python tests/golden_frames.py --update, and say why in the commit"
     )
 
@@ -334,8 +376,9 @@ def test_the_sections_the_spec_sheets_share_say_the_same_in_each():
     share are written four times (or twice, the walkers'): they must not drift apart."""
     classes = [HopperEnv, Walker2DEnv, InvertedPendulumSwingupEnv, InvertedDoublePendulumEnv]
     for heading in ("Pixel Observation Space", "Arguments", "Version History"):
-        texts = {" ".join(_section(cls, heading).split()) for cls in classes}
-        texts = {re.sub(r"IfO/\w+-|``\w+BulletEnv-v0``", "ID", text) for text in texts}  # each names its own task
+        # a later version's entry (the double pendulum's pixels-v1) is its task's own
+        texts = {" ".join(_section(cls, heading).split("* pixels-v1")[0].split()) for cls in classes}
+        texts = {re.sub(r"IfO/\w+-(pixels-v\d)?|``\w+BulletEnv-v0``", "ID", text) for text in texts}  # its own id
         assert len(texts) == 1, f"the {heading} sections differ: {texts}"
     for heading in ("Rewards", "Starting State", "Episode End", "Info"):
         assert _section(HopperEnv, heading) == _section(Walker2DEnv, heading), heading

@@ -349,7 +349,9 @@ def test_tasks_take_any_spelling_that_names_one_task(spelling, task):
 
 @pytest.mark.parametrize("spelling, message", [("inverted", "could be InvertedPendulumSwingup, InvertedDoublePendulum"),
                                                ("cheetah", "names no task"),
-                                               ("IfO/Hopper-pixels-v0", "--tasks Hopper --obs pixels")])
+                                               ("IfO/Hopper-pixels-v0", "--tasks Hopper --obs pixels"),
+                                               ("IfO/InvertedDoublePendulum-pixels-v1",
+                                                "--tasks InvertedDoublePendulum --obs pixels")])
 def test_ambiguous_or_unknown_task_spellings_are_refused_with_the_choices(spelling, message):
     import argparse
 

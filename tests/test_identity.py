@@ -25,15 +25,15 @@ def test_settings_hash_ignores_key_order_and_refuses_what_is_not_data():
 
 
 def test_reference_agents_report_each_tasks_settings_apart_from_their_code():
-    from ifo_bench.envs.registration import ENV_IDS
+    from ifo_bench.envs.registration import ALL_ENV_IDS
     from ifo_bench.harness.server import describe_agent
     from ifo_bench.snapshot import code_sha256_of
 
     gaifo, ppo = describe_agent("gaifo"), describe_agent("gaifo-ppo")
-    assert set(gaifo.settings_sha256) == set(ENV_IDS)
+    assert set(gaifo.settings_sha256) == set(ALL_ENV_IDS)  # a retired id's too: its rows are still read
     from ifo_bench_agents.adversarial import GAIfO
 
-    for env_id in ENV_IDS:  # the hash of what the agent's process reported, each task's own
+    for env_id in ALL_ENV_IDS:  # the hash of what the agent's process reported, each task's own
         assert gaifo.settings_sha256[env_id] == settings_sha256(GAIfO().settings(env_id))
     assert ppo.settings_sha256["IfO/Hopper-v0"] != gaifo.settings_sha256["IfO/Hopper-v0"]  # the variant's options
     # the code hash is the package's .py files: the configs are the settings

@@ -44,10 +44,20 @@ def test_the_default_view_is_the_registered_task(probe):
     assert np.array_equal(_frames(probe.make_env("InvertedDoublePendulum", probe.View())), _frames(registered))
 
 
+@pytest.mark.filterwarnings("ignore:.*out of date")
+def test_the_double_pendulums_pixels_v1_is_the_view_the_probe_found_on_v0(probe):
+    """pixels-v1 registers the diagnostic view that DAgger learned from (v0's camera at 1.3 m,
+    following the cart, with the rail markers): frame for frame the same."""
+    found = probe.View(distance=1.3, follow=True, markers=True, version=0)
+    registered = gym.make("IfO/InvertedDoublePendulum-pixels-v1")
+    assert np.array_equal(_frames(probe.make_env("InvertedDoublePendulum", found)), _frames(registered))
+
+
+@pytest.mark.filterwarnings("ignore:.*out of date")
 def test_a_diagnostic_camera_changes_the_frames_and_follows_the_cart(probe):
     task = "InvertedDoublePendulum"
-    default = _frames(probe.make_env(task, probe.View()))
-    closer = probe.make_env(task, probe.View(distance=1.3, follow=True))
+    default = _frames(probe.make_env(task, probe.View(version=0)))
+    closer = probe.make_env(task, probe.View(distance=1.3, follow=True, version=0))
     assert closer.unwrapped.camera.distance == 1.3 and closer.unwrapped.camera.follow_x
     assert not np.array_equal(_frames(closer), default)
     # the class's camera, the registered task's, is left as it was
@@ -62,11 +72,12 @@ def test_the_probe_reads_the_low_dim_state_it_is_given(probe):
     assert (scores["r2"] > 0.9).all(), scores["r2"]
 
 
+@pytest.mark.filterwarnings("ignore:.*out of date")
 def test_rail_markers_show_in_the_frames_and_leave_the_physics_alone(probe):
     task = "InvertedDoublePendulum"
     runs = {}
     for markers in (False, True):
-        env = probe.make_env(task, probe.View(distance=1.3, follow=True, markers=markers))
+        env = probe.make_env(task, probe.View(distance=1.3, follow=True, markers=markers, version=0))
         obs, info = env.reset(seed=5)
         frames, states = [obs], [info["state"]]
         for _ in range(5):

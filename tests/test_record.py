@@ -357,6 +357,20 @@ def test_code_hashes_are_compared_per_version_when_the_record_holds_one_row(tmp_
         submit(_file_of(random_rows.iloc[2:].assign(code_sha256="b" * 64), tmp_path / "c.csv", "mine"), board)
 
 
+@pytest.mark.filterwarnings("ignore:.*out of date")
+def test_rows_of_a_retired_task_id_are_refused_and_the_record_is_left_alone(tmp_path, random_rows):
+    from ifo_bench.results import ResultsError
+
+    board = tmp_path / "leaderboard.csv"
+    submit(_file_of(random_rows.iloc[:1], tmp_path / "a.csv", "mine"), board)
+    before = board.read_bytes()
+    old_view = _on(random_rows.iloc[1:], "IfO/InvertedDoublePendulum-pixels-v0").assign(obs_type="pixels")
+    with pytest.raises(ResultsError, match="pixels-v0, a task id that IfO/InvertedDoublePendulum-pixels-v1 replaced "
+                                           "\\(2 such rows\\).* nothing was submitted"):
+        submit(_file_of(old_view, tmp_path / "b.csv", "mine"), board)
+    assert board.read_bytes() == before
+
+
 def test_a_row_from_a_dirty_tree_is_refused(tmp_path, random_rows):
     from ifo_bench.results import ResultsError
 

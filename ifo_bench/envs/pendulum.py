@@ -197,7 +197,7 @@ class InvertedDoublePendulumEnv(_CartPoleEnv):
     reward sees it); ``step`` adds the reward terms.
 
     ## Pixel Observation Space
-    With ``obs_type="pixels"`` (``IfO/InvertedDoublePendulum-pixels-v0``) the observation is what the GAIfO
+    With ``obs_type="pixels"`` (``IfO/InvertedDoublePendulum-pixels-v1``) the observation is what the GAIfO
     paper's visual agents see: the last ``frame_stack`` grayscale ``frame_size`` x
     ``frame_size`` images of a side camera, ``Box(0, 255, (4, 64, 64), uint8)`` by default,
     newest last; after ``reset`` every slot holds the first frame. The low-dimensional
@@ -218,6 +218,8 @@ class InvertedDoublePendulumEnv(_CartPoleEnv):
     ## Version History
     * v0: PyBullet's ``InvertedDoublePendulumBulletEnv-v0`` of ``pybullet-envs-gymnasium`` 0.6.0, step for step (tested
       in ``tests/test_differential.py``), on Gymnasium 1.x, with the pixel variant.
+    * pixels-v1 (:class:`InvertedDoublePendulumFollowingEnv`): the pixel variant's camera follows the cart, closer,
+      with posts under the rail; the task is otherwise v0's.
     """
 
     mjcf_file = "inverted_double_pendulum.xml"
@@ -263,3 +265,46 @@ class InvertedDoublePendulumEnv(_CartPoleEnv):
         terms = {"reward_alive": 10.0, "reward_distance": -distance_penalty, "reward_velocity": -0.0}
         reward = sum(terms.values())
         return reward, bool(self._tip_z + 0.3 <= 1), terms
+
+
+#: Visual-only posts under the rail in the double pendulum's pixels-v1 view, as (x, height) in
+#: m: one every 0.5 m of the rail (the cart keeps to x in [-1, 1]), each of another height, so
+#: the two or three that a frame shows tell where along the rail the cart is. The tallest ends
+#: 0.21 m under the rail, inside the frame.
+RAIL_MARKERS: tuple[tuple[float, float], ...] = ((-1.0, 0.04), (-0.5, 0.07), (0.0, 0.10), (0.5, 0.13), (1.0, 0.16))
+
+
+def add_rail_markers(client) -> None:
+    """Load the :data:`RAIL_MARKERS` posts into a cart-pole scene (bodies with no mass and no
+    collision shape: seen in images, absent from the physics)."""
+    for x, height in RAIL_MARKERS:
+        shape = client.createVisualShape(pybullet.GEOM_BOX, halfExtents=[0.02, 0.02, height / 2],
+                                         rgbaColor=[0.2, 0.2, 0.2, 1])
+        client.createMultiBody(baseMass=0, baseVisualShapeIndex=shape, basePosition=[x, 0, -0.05 - height / 2])
+
+
+class InvertedDoublePendulumFollowingEnv(InvertedDoublePendulumEnv):
+    """``IfO/InvertedDoublePendulum-pixels-v1``: the double pendulum seen by a camera that follows the cart.
+
+    The task of ``IfO/InvertedDoublePendulum-v0`` (the same physics, reward, starting state and
+    end; the low-dim state is in ``info["state"]``), seen as the walkers are: a side camera 1.3 m
+    away that travels with the cart, and posts of five heights under the rail
+    (:data:`RAIL_MARKERS`; no mass and no collision shape, so the physics is untouched) that
+    show where along the rail it is. v0's fixed camera 2.7 m away draws 4.9 cm a pixel: the
+    second pole's angle (the expert holds it within 0.9°) moves its top by a fifth of a pixel,
+    and a 4-frame stack (50 ms) shows a tenth of a pixel of the expert's motion; an expert-taught
+    policy (DAgger) could not balance from those frames (0.007-0.034) and balances from these
+    (0.55 at its tenth round; ``scripts/pixel_probe.py``, docs/tasks.md).
+
+    ## Version History
+    * pixels-v1: this view. pixels-v0 (the fixed camera) stays registered for the rows made on it.
+    """
+
+    camera = SideCamera(target=(0.0, 0.0, 0.5), distance=1.3, pitch=0.0, follow_x=True)
+
+    def _load_image_props(self) -> None:
+        super()._load_image_props()
+        add_rail_markers(self._p)
+
+    def _prepare_render(self) -> float:
+        return float(self._joint_states()[0][0])  # the cart's x: the slider's position on the rail at x = 0

@@ -22,6 +22,14 @@ ORIGINAL_ENV_IDS: dict[str, str] = {
     "Hopper": "HopperBulletEnv-v0",
     "Walker2D": "Walker2DBulletEnv-v0",
 }
+#: Pixel variants whose view changed since v0: task -> (the version of its pixel id now, the
+#: entry point of that version). A changed view is another task (its rows are another
+#: computation), so it gets a new version; the old id stays registered for its old rows.
+PIXEL_VERSIONS: dict[str, tuple[int, str]] = {
+    # v1: a camera that follows the cart at 1.3 m, with posts under the rail; v0's fixed camera
+    # at 2.7 m draws the second pole's angle and the poles' motion below a pixel (docs/tasks.md)
+    "InvertedDoublePendulum": (1, "ifo_bench.envs.pendulum:InvertedDoublePendulumFollowingEnv"),
+}
 MAX_EPISODE_STEPS = 1000
 
 
@@ -33,7 +41,8 @@ def get_env_id(task: str, obs_type: str = "state") -> str:
         obs_type: ``"state"`` (the low-dim variant) or ``"pixels"``.
 
     Returns:
-        The id to pass to ``gym.make``, e.g. ``"IfO/Hopper-v0"`` or ``"IfO/Hopper-pixels-v0"``.
+        The id to pass to ``gym.make``, e.g. ``"IfO/Hopper-v0"`` or ``"IfO/Hopper-pixels-v0"``:
+        the current version of the variant (:data:`PIXEL_VERSIONS`).
 
     Raises:
         ValueError: an unknown task (any case is accepted: ``"hopper"``) or ``obs_type``; the
@@ -44,7 +53,9 @@ def get_env_id(task: str, obs_type: str = "state") -> str:
     canonical = {name.lower(): name for name in TASKS}.get(str(task).lower())
     if canonical is None:
         raise ValueError(f"unknown task {task!r}; the tasks are: {', '.join(TASKS)}")
-    return f"IfO/{canonical}-v0" if obs_type == "state" else f"IfO/{canonical}-pixels-v0"
+    if obs_type == "state":
+        return f"IfO/{canonical}-v0"
+    return f"IfO/{canonical}-pixels-v{PIXEL_VERSIONS.get(canonical, (0, ''))[0]}"
 
 
 def env_id(task: str, obs_type: str = "state") -> str:
@@ -55,16 +66,25 @@ def env_id(task: str, obs_type: str = "state") -> str:
     return get_env_id(task, obs_type)
 
 
+#: The registered ids of every version: id -> (task, obs type, entry point). The old versions
+#: are there for the rows made on them; only :data:`ENV_IDS` (the current ones) are run.
+_REGISTRY: dict[str, tuple[str, str, str]] = {
+    **{f"IfO/{task}-v0": (task, "state", entry) for task, entry in TASKS.items()},
+    **{f"IfO/{task}-pixels-v0": (task, "pixels", entry) for task, entry in TASKS.items()},
+    **{f"IfO/{task}-pixels-v{version}": (task, "pixels", entry)
+       for task, (version, entry) in PIXEL_VERSIONS.items()},
+}
+
+
 def task_of(env_id: str) -> str:
-    """The task of an ifo-bench id (``"IfO/Hopper-pixels-v0"`` -> ``"Hopper"``).
+    """The task of an ifo-bench id, of any version (``"IfO/Hopper-pixels-v0"`` -> ``"Hopper"``).
 
     Raises:
         ValueError: anything that is not an ifo-bench id (the message lists them).
     """
-    for task in TASKS:
-        if env_id in (get_env_id(task), get_env_id(task, "pixels")):
-            return task
-    raise ValueError(f"unknown ifo-bench id {env_id!r}; the ids are: {', '.join(ENV_IDS)}")
+    if env_id not in _REGISTRY:
+        raise ValueError(f"unknown ifo-bench id {env_id!r}; the ids are: {', '.join(ENV_IDS)}")
+    return _REGISTRY[env_id][0]
 
 
 def obs_type_of(env_id: str) -> str:
@@ -74,27 +94,25 @@ def obs_type_of(env_id: str) -> str:
         ValueError: anything that is not an ifo-bench id.
     """
     task_of(env_id)
-    return "pixels" if env_id.endswith("-pixels-v0") else "state"
+    return _REGISTRY[env_id][1]
 
 
 ENV_IDS: tuple[str, ...] = tuple(
     get_env_id(task, obs_type) for obs_type in ("state", "pixels") for task in TASKS
 )
+#: Ids of old versions, still registered (``gym.make`` works) and valid in result files, whose
+#: rows were archived when the version changed; no protocol runs them.
+RETIRED_ENV_IDS: tuple[str, ...] = tuple(env_id for env_id in _REGISTRY if env_id not in ENV_IDS)
+#: Every id a row may hold.
+ALL_ENV_IDS: tuple[str, ...] = ENV_IDS + RETIRED_ENV_IDS
 
 
 def register_envs() -> None:
-    """Register every id in :data:`ENV_IDS`; calling it again changes nothing."""
-    for task, entry_point in TASKS.items():
-        for obs_type in ("state", "pixels"):
-            name = get_env_id(task, obs_type)
-            if name in gym.registry:
-                continue
-            gym.register(
-                id=name,
-                entry_point=entry_point,
-                max_episode_steps=MAX_EPISODE_STEPS,
-                kwargs={"obs_type": obs_type},
-            )
+    """Register every id of :data:`ALL_ENV_IDS`; calling it again changes nothing."""
+    for name, (_, obs_type, entry_point) in _REGISTRY.items():
+        if name not in gym.registry:
+            gym.register(id=name, entry_point=entry_point, max_episode_steps=MAX_EPISODE_STEPS,
+                         kwargs={"obs_type": obs_type})
 
 
 def make(env_id: str, **kwargs: Any) -> gym.Env:

@@ -73,14 +73,14 @@ class AgentInfo:
         """What the agent's process says of a resolved agent: its declarations, where its
         code is (the harness hashes the code itself: the agent's process may not read all of
         it) and, if it reports them, its settings for each task it has settings for."""
-        from ifo_bench.envs.registration import ENV_IDS
+        from ifo_bench.envs.registration import ALL_ENV_IDS
         from ifo_bench.snapshot import reports_settings
 
         cls = type(agent)
         reports = reports_settings(agent)
         settings: dict[str, Any] = {}
         if reports:
-            for env_id in ENV_IDS:
+            for env_id in ALL_ENV_IDS:
                 try:
                     settings[env_id] = agent.settings(env_id)
                 except Exception:  # noqa: BLE001 - a task it has no settings for; a run there fails as it would
