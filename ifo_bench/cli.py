@@ -151,7 +151,7 @@ def cmd_demos_export_minari(args: argparse.Namespace) -> int:
 
     if args.dataset_id and len(args.task) > 1:
         console.print("[red]--dataset-id names one dataset: export one task with it, or leave it out for the "
-                      "default ids (ifo_bench/<task>[-pixels]/expert-v0)[/red]")
+                      "default ids (ifo_bench/<task>[-pixels]/expert-vN)[/red]")
         return 2
     failed = 0
     for task in args.task:
@@ -517,7 +517,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="observations of the low-dim or the pixel variant (default: state)")
     _option(export, "--demos", "--episodes", dest="demos", type=int, metavar="N",
             help="the first N demos (default: all 50)")
-    export.add_argument("--dataset-id", help="the Minari dataset id (default: ifo_bench/<task>[-pixels]/expert-v0)")
+    export.add_argument("--dataset-id", help="the Minari dataset id (default: ifo_bench/<task>[-pixels]/expert-vN, "
+                        "N the env id's version)")
     _option(export, "--output", "--path", dest="path", metavar="FOLDER",
             help="Minari datasets folder (default: $MINARI_DATASETS_PATH or ~/.minari/datasets)")
     export.set_defaults(func=cmd_demos_export_minari)

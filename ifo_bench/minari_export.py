@@ -29,9 +29,10 @@ NAMESPACE = "ifo_bench"
 
 
 def default_dataset_id(env_id: str) -> str:
-    """``ifo_bench/<task>[-pixels]/expert-v0``: Minari's ``namespace/env_name/dataset-vN``."""
+    """``ifo_bench/<task>[-pixels]/expert-vN``: Minari's ``namespace/env_name/dataset-vN``, N the
+    version of the env id (a pixel view's new version renders other frames: another dataset)."""
     suffix = "-pixels" if obs_type_of(env_id) == "pixels" else ""
-    return f"{NAMESPACE}/{task_of(env_id)}{suffix}/expert-v0"
+    return f"{NAMESPACE}/{task_of(env_id)}{suffix}/expert-v{env_id.rsplit('-v', 1)[1]}"
 
 
 @contextmanager

@@ -44,6 +44,9 @@ def test_pixel_export_is_lossless(tmp_path):
     env_id = ifo_bench.get_env_id("InvertedPendulumSwingup", "pixels")
     dataset = export_minari(env_id, datasets_path=tmp_path, n_demos=1)
     assert dataset.spec.dataset_id == default_dataset_id(env_id) == "ifo_bench/InvertedPendulumSwingup-pixels/expert-v0"
+    # a pixel view's new version is another dataset
+    v1 = "IfO/InvertedDoublePendulum-pixels-v1"
+    assert default_dataset_id(v1) == "ifo_bench/InvertedDoublePendulum-pixels/expert-v1"
     (episode,), (demo,) = list(dataset.iterate_episodes()), load_demos(env_id, n_demos=1)
     assert episode.observations.dtype == np.uint8
     np.testing.assert_array_equal(episode.observations, demo.observations)
