@@ -42,11 +42,12 @@ def plotted_agents(frame: pd.DataFrame, requested: list[str] | None = None) -> s
 
 def cell_grids(stats: pd.DataFrame, cell: Callable[[dict], str]) -> list[tuple[str, int, pd.DataFrame]]:
     """Per observation type and demo count: ``(obs_type, n_demos, grid)`` where ``grid`` is
-    agents (sorted) × that group's tasks (in :data:`TASKS` order) of ``cell(stats row)``
-    strings, ``"-"`` where an agent has no run of a task."""
+    agents (sorted) × every task (in :data:`TASKS` order: a task that no agent has run yet
+    stays in view as a column of ``"-"``) of ``cell(stats row)`` strings, ``"-"`` where an
+    agent has no run of a task."""
     grids = []
     for (obs_type, n_demos), group in stats.groupby(["obs_type", "n_demos"]):
-        tasks = [t for t in TASKS if t in set(group["task"])]
+        tasks = list(TASKS)
         cells = group.assign(cell=[cell(row) for row in group.to_dict("records")])
         grid = cells.pivot(index="agent", columns="task", values="cell").reindex(columns=tasks).fillna("-")
         grids.append((obs_type, n_demos, grid.sort_index()))

@@ -201,7 +201,7 @@ def render_html(frame: pd.DataFrame, stats: pd.DataFrame, agg: pd.DataFrame, fig
     options = "".join(f'<option value="{_esc(t)}">{_esc(t)}</option>' for t in tasks_on_board)
     sections = []
     for (obs_type, n_demos), group in stats.groupby(["obs_type", "n_demos"]):
-        tasks = [t for t in TASKS if t in set(group["task"])]
+        tasks = list(TASKS)  # a task no agent has run yet stays in view (and the IQM says it covers fewer)
         runs = ok[(ok["obs_type"] == obs_type) & (ok["n_demos"] == n_demos)]
         cell_agg = agg[(agg["obs_type"] == obs_type) & (agg["n_demos"] == n_demos)]
         sections.append(

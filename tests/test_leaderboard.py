@@ -202,11 +202,21 @@ def test_markdown_table_says_when_an_iqm_covers_fewer_tasks(results_file):
     from ifo_bench.leaderboard import markdown_table
 
     frame = read_results(results_file)
-    expert_elsewhere = frame[frame["agent"] == "expert"].assign(task="Hopper")  # a second task for the expert only
-    table = markdown_table(pd.concat([frame, expert_elsewhere]))
+    expert = frame[frame["agent"] == "expert"]
+    others = [t for t in ifo_bench.TASKS if t not in set(expert["task"])]
+    expert_elsewhere = [expert.assign(task=task) for task in others]  # the expert on every task, random on one
+    table = markdown_table(pd.concat([frame, *expert_elsewhere]))
     random_line = next(line for line in table.splitlines() if line.startswith("| random |"))
     expert_line = next(line for line in table.splitlines() if line.startswith("| expert |"))
-    assert random_line.endswith("(1 of 2 tasks) |") and "tasks)" not in expert_line
+    assert random_line.endswith("(1 of 4 tasks) |") and "tasks)" not in expert_line
+    assert random_line.count("| - ") == 3  # the tasks it has not run are columns of "-", not left out
+
+
+def test_a_task_no_agent_has_run_yet_stays_a_column(results_file):
+    from ifo_bench.leaderboard import markdown_table
+
+    table = markdown_table(read_results(results_file))  # one task's rows
+    assert "| agent | " + " | ".join(ifo_bench.TASKS) + " | IQM [95% CI] |" in table
 
 
 def test_markdown_table_marks_a_single_seed(results_file):
@@ -217,8 +227,9 @@ def test_markdown_table_marks_a_single_seed(results_file):
     table = markdown_table(pd.concat([frame[frame["agent"] == "random"], one_seed]))
     expert_line = next(line for line in table.splitlines() if line.startswith("| expert |"))
     random_line = next(line for line in table.splitlines() if line.startswith("| random |"))
-    assert "(1 seed)" in expert_line and "±" not in expert_line.split("|")[2]
-    assert "±" in random_line.split("|")[2]
+    column = 2 + list(ifo_bench.TASKS).index(one_seed["task"].iloc[0])  # the cells of the task they ran
+    assert "(1 seed)" in expert_line and "±" not in expert_line.split("|")[column]
+    assert "±" in random_line.split("|")[column]
 
 
 def test_plots_of_a_large_board_keep_to_the_reference_agents_unless_asked():
