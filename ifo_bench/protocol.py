@@ -106,6 +106,10 @@ PROTOCOLS = {
     "tune": replace(QUICK, name="tune", seeds=TUNING_SEEDS, on_leaderboard=False),
     # the tuning seeds on the pixel tasks, with the pixel budgets (pixel settings are chosen here)
     "tune-pixels": replace(QUICK, name="tune-pixels", env_ids=PIXELS, seeds=TUNING_SEEDS, on_leaderboard=False),
+    # the same with three times the budget: where a curve still climbs at the budget's end, how far it goes
+    # (a pixel budget is chosen here, from curves)
+    "tune-pixels-long": replace(QUICK, name="tune-pixels-long", env_ids=PIXELS, seeds=TUNING_SEEDS, budget_factor=3,
+                                on_leaderboard=False),
     # the pixel tasks as quick has the low-dim ones: 10 demos, seeds 0-2, the pixel budgets
     "pixels": replace(QUICK, name="pixels", env_ids=PIXELS),
 }

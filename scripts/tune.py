@@ -11,7 +11,8 @@ Each label is one setting: its rows go to ``scripts/tuning_runs/<label>.csv`` (c
 and a killed run resumes from its newest snapshot (``<label>.snapshots/``, not committed; the
 Figure 4 campaign's save carries them across sessions), so a queue of these commands goes on
 where it stopped. ``--set SECTION.KEY=VALUE`` takes a TOML value (``true``, ``0.03``,
-``[64, 64]``, ``"ppo"``). ``--obs pixels``: the pixel task (the ``tune-pixels`` protocol)::
+``[64, 64]``, ``"ppo"``). ``--obs pixels``: the pixel task (the ``tune-pixels`` protocol; ``--long``: three
+times its budget, the ``tune-pixels-long`` protocol, to see where a curve that still climbs goes)::
 
     python scripts/tune.py ifo_bench_agents.reinforcement:EnvRewardRL --task Walker2D --obs pixels --seed 100 \\
         --label pixels-walker-line-ent0 --set rl.entropy_coef=0.0
@@ -60,6 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--label", required=True, help="the setting's name: its file in scripts/tuning_runs/")
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                         help="a config option over the task's shipped file (repeatable)")
+    parser.add_argument("--long", action="store_true", help="three times the pixel budget (the tune-pixels-long "
+                        "protocol): how far a curve that still climbs at the budget's end goes")
     args = parser.parse_args(argv)
     options = parse_options(args.set)
 
@@ -76,7 +79,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args.label}: {args.task} ({args.obs}) seed {args.seed} already in {output}")
         return 0
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s", stream=sys.stdout)
-    protocol = "tune" if args.obs == "state" else "tune-pixels"
+    if args.long and args.obs != "pixels":
+        raise SystemExit("--long is for the pixel tasks (the low-dim walkers have ifo-bench evaluate's long protocol)")
+    protocol = "tune" if args.obs == "state" else "tune-pixels-long" if args.long else "tune-pixels"
     runs = get_protocol(protocol).runs([task_env], seeds=[args.seed])  # refuses what the protocol lacks
     with overridden(options):  # the run's processes are forked within: they see the options
         rows = sweep(args.agent, protocol, runs, output)

@@ -60,6 +60,14 @@ def test_the_long_protocol_triples_the_walkers_budget_and_stays_off_the_leaderbo
     assert quick.on_leaderboard and full.on_leaderboard and not long.on_leaderboard
 
 
+def test_the_long_pixel_tuning_protocol_triples_the_pixel_budget_on_the_tuning_seeds_only():
+    short, long = PROTOCOLS["tune-pixels"], PROTOCOLS["tune-pixels-long"]
+    assert long.env_ids == short.env_ids and long.seeds == short.seeds == (100, 101, 102, 103, 104)
+    pixels = ifo_bench.get_env_id("InvertedDoublePendulum", "pixels")
+    assert long.budget(pixels) == 3 * short.budget(pixels) == 1_800_000
+    assert not long.on_leaderboard
+
+
 def test_a_selection_outside_the_protocol_is_refused(capsys):
     with pytest.raises(ValueError, match="demo count 3 is not part of the quick protocol; its demo counts are: 10"):
         PROTOCOLS["quick"].runs(demo_counts=[3])
