@@ -95,7 +95,7 @@ def make_env(task: str, view: View) -> gym.Env:
         inner.camera = replace(registered, distance=view.distance or registered.distance,
                                follow_x=view.follow or registered.follow_x)
     if view.follow and not registered.follow_x:  # the pendulums' camera centres on x = 0: centre it on the cart
-        inner._prepare_render = lambda: float(inner._joint_states()[0][0])
+        inner._prepare_render = inner._cart_x
     if view.markers:
         load_props = inner._load_image_props  # called once, when the scene is first loaded
         inner._load_image_props = lambda: (load_props(), add_rail_markers(inner._p))

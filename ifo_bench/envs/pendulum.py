@@ -53,6 +53,11 @@ class _CartPoleEnv(BulletEnv):
     def _joint_states(self) -> list[tuple[float, float]]:
         return [s[:2] for s in self._get_joint_states(self._body, self._state_joints)]
 
+    def _cart_x(self) -> float:
+        """The cart's x: the slider's position on the rail, which lies at x = 0 (what a camera
+        that follows the cart centres on)."""
+        return float(self._joint_states()[0][0])
+
     def _diagnostics(self, state: np.ndarray) -> dict[str, float]:
         return {"x_position": float(state[0])}
 
@@ -307,4 +312,4 @@ class InvertedDoublePendulumFollowingEnv(InvertedDoublePendulumEnv):
         add_rail_markers(self._p)
 
     def _prepare_render(self) -> float:
-        return float(self._joint_states()[0][0])  # the cart's x: the slider's position on the rail at x = 0
+        return self._cart_x()
