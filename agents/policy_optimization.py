@@ -22,6 +22,7 @@ from torch.distributions import Normal, kl_divergence
 
 from ifo_bench_agents.config import section, task_config
 from ifo_bench_agents.iterates import RETURNED_POLICIES, IterateChoice
+from ifo_bench_agents.mlp_gradients import SquaredErrorGradients
 from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean, RunningNorm, ValueFunction
 from ifo_bench_agents.sampling import Batch, Sampler
 from ifo_bench_agents.timing import PhaseTimer
@@ -341,11 +342,16 @@ class PolicyOptimizer:
         loss = torch.tensor(0.0)
         with torch.no_grad():  # normalized once: the statistics stay fixed during the fit
             inputs = self.value.obs_norm(obs)
+        # an MLP's gradients by the written-out backward pass (autograd's bit for bit, cheaper); a CNN's by autograd
+        written_out = SquaredErrorGradients.of(self.value.net)
         for _ in range(self.config.value_epochs):
             for idx in self._minibatches(len(obs), generator):
-                loss = ((self.value.net(inputs[idx]).squeeze(-1) - returns[idx]) ** 2).mean()
                 self.value_optimizer.zero_grad()
-                loss.backward()
+                if written_out is not None:
+                    loss = written_out(inputs[idx], returns[idx])
+                else:
+                    loss = ((self.value.net(inputs[idx]).squeeze(-1) - returns[idx]) ** 2).mean()
+                    loss.backward()
                 self.value_optimizer.step()
         return float(loss.detach())
 
