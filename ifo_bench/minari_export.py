@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 from ifo_bench import __version__
 from ifo_bench.demos import load_demos, read_manifest
-from ifo_bench.envs.registration import obs_type_of, task_of
+from ifo_bench.envs.registration import obs_type_of, task_of, version_of
 from ifo_bench.references import reference_returns
 
 if TYPE_CHECKING:
@@ -32,7 +32,7 @@ def default_dataset_id(env_id: str) -> str:
     """``ifo_bench/<task>[-pixels]/expert-vN``: Minari's ``namespace/env_name/dataset-vN``, N the
     version of the env id (a pixel view's new version renders other frames: another dataset)."""
     suffix = "-pixels" if obs_type_of(env_id) == "pixels" else ""
-    return f"{NAMESPACE}/{task_of(env_id)}{suffix}/expert-v{env_id.rsplit('-v', 1)[1]}"
+    return f"{NAMESPACE}/{task_of(env_id)}{suffix}/expert-v{version_of(env_id)}"
 
 
 @contextmanager

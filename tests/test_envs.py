@@ -70,16 +70,19 @@ def test_unknown_id_lists_our_ids(bad_id):
 
 @pytest.mark.filterwarnings("ignore:.*out of date")  # Gymnasium's own word on an old version
 def test_a_retired_version_stays_registered_for_its_rows_but_the_task_names_the_new_one():
-    from ifo_bench.envs.registration import ALL_ENV_IDS, RETIRED_ENV_IDS, obs_type_of, task_of
+    from ifo_bench.envs.registration import ALL_ENV_IDS, RETIRED_ENV_IDS, obs_type_of, task_of, version_of
 
     assert RETIRED_ENV_IDS == ("IfO/InvertedDoublePendulum-pixels-v0",)
     assert ifo_bench.get_env_id("InvertedDoublePendulum", "pixels") == "IfO/InvertedDoublePendulum-pixels-v1"
     assert set(ALL_ENV_IDS) == set(ifo_bench.ENV_IDS) | set(RETIRED_ENV_IDS)
-    for env_id in ("IfO/InvertedDoublePendulum-pixels-v0", "IfO/InvertedDoublePendulum-pixels-v1"):
+    for version, env_id in enumerate(("IfO/InvertedDoublePendulum-pixels-v0", "IfO/InvertedDoublePendulum-pixels-v1")):
         assert (task_of(env_id), obs_type_of(env_id)) == ("InvertedDoublePendulum", "pixels")
+        assert version_of(env_id) == version
         assert ifo_bench.make(env_id).reset(seed=0)[0].shape == (4, 64, 64)
-    with pytest.raises(ValueError, match="unknown ifo-bench id"):
-        task_of("IfO/InvertedDoublePendulum-pixels-v2")
+    assert version_of("IfO/Hopper-v0") == 0
+    for unknown in (task_of, version_of):
+        with pytest.raises(ValueError, match="unknown ifo-bench id"):
+            unknown("IfO/InvertedDoublePendulum-pixels-v2")
 
 
 @pytest.mark.filterwarnings("ignore:.*out of date")

@@ -97,6 +97,16 @@ def obs_type_of(env_id: str) -> str:
     return _REGISTRY[env_id][1]
 
 
+def version_of(env_id: str) -> int:
+    """The version of an ifo-bench id (``"IfO/InvertedDoublePendulum-pixels-v1"`` -> ``1``).
+
+    Raises:
+        ValueError: anything that is not an ifo-bench id.
+    """
+    task_of(env_id)
+    return int(env_id.rsplit("-v", 1)[1])
+
+
 ENV_IDS: tuple[str, ...] = tuple(
     get_env_id(task, obs_type) for obs_type in ("state", "pixels") for task in TASKS
 )
