@@ -94,6 +94,19 @@ def learned_reward_ranking(model, pairs: np.ndarray, task_rewards: np.ndarray) -
     return float(torch.sigmoid(logits).mean()), float(rho)
 
 
+def instances_of(cls: type) -> list:
+    """A list that every ``cls`` made from now on joins (the agent's learned parts, which it does not return)."""
+    made: list = []
+    original_init = cls.__init__
+
+    def init_and_keep(self, *args, **kwargs):
+        original_init(self, *args, **kwargs)
+        made.append(self)
+
+    cls.__init__ = init_and_keep  # type: ignore[method-assign]
+    return made
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seed", type=int, required=True, choices=[100, 101, 102, 103, 104])
@@ -106,22 +119,7 @@ def main() -> None:
         name, value = item.split("=", 1)
         sect, key = name.split(".", 1)
         options.setdefault(sect, {})[key] = json.loads(value)
-    kept: list = []
-    original_init = adversarial.AdversarialReward.__init__
-
-    def keep(self, *a, **k):
-        original_init(self, *a, **k)
-        kept.append(self)
-
-    adversarial.AdversarialReward.__init__ = keep  # type: ignore[method-assign]
-    optimizers: list = []
-    original_optimizer_init = policy_optimization.PolicyOptimizer.__init__
-
-    def keep_optimizer(self, *a, **k):
-        original_optimizer_init(self, *a, **k)
-        optimizers.append(self)
-
-    policy_optimization.PolicyOptimizer.__init__ = keep_optimizer  # type: ignore[method-assign]
+    kept, optimizers = instances_of(adversarial.AdversarialReward), instances_of(policy_optimization.PolicyOptimizer)
     budget = PROTOCOLS["quick"].budget(ENV_ID)
     context = TrainContext(env_id=ENV_ID, demos=load_demos(ENV_ID, n_demos=10), seed=args.seed, budget=budget,
                            logger=logging.getLogger("plateau"))
