@@ -1,13 +1,14 @@
 """Squared-error gradients of a small MLP with its backward pass written out.
 
-The value fit of the on-policy agents takes hundreds of Adam steps on minibatches of a few
-hundred rows through a ``[100, 100]`` MLP every iteration (Hopper: 20 epochs of 16
+The value fit of the on-policy agents takes hundreds of Adam steps on minibatches of 128
+rows through a ``[100, 100]`` MLP every iteration (Hopper: 20 epochs of 16
 minibatches). At that size the arithmetic takes microseconds and autograd's bookkeeping
 (building the graph, running its engine) costs more than the products themselves, so the
 backward pass here calls the kernels autograd's own formulas call (``AddmmBackward0``,
 ``TanhBackward0``, ``ReluBackward0``, ``MeanBackward0``, ``PowBackward0``), in the same
 order and on the same operands: the gradients are autograd's bit for bit
-(``tests/test_mlp_gradients.py``), at about half the cost of a step.
+(``tests/test_mlp_gradients.py``), and a value fit takes ~0.8 of its time with autograd (what
+is left of a step is Adam's own overhead: ``benchmarks/value_fit.py``, docs/speed.md).
 """
 
 from __future__ import annotations
