@@ -51,6 +51,7 @@ def main(argv: list[str] | None = None) -> None:
     config = section(task_config(args.task, "state"), "rl", RLConfig)
     env = ifo_bench.make(ifo_bench.get_env_id(args.task))
     obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    env.close()
     optimizer = PolicyOptimizer(obs_dim, act_dim, config)
     obs, returns = torch.randn(config.steps_per_iteration, obs_dim), 20 * torch.randn(config.steps_per_iteration)
     seconds: dict[bool, list[float]] = {False: [], True: []}

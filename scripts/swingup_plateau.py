@@ -148,7 +148,6 @@ def main() -> None:
     saliency = np.abs(grad).mean(0) * spread
     with torch.no_grad():
         d_expert = float(torch.sigmoid(model.logits(torch.as_tensor(expert))).mean())
-        d_imitator = float(torch.sigmoid(model.logits(torch.as_tensor(imitator))).mean())
     rows = [{"feature": name, "auc": auc(e[:, k], i[:, k]), "expert_mean": float(e[:, k].mean()),
              "imitator_mean": float(i[:, k].mean()), "expert_std": float(e[:, k].std()),
              "imitator_std": float(i[:, k].std()), "stochastic_auc": auc(e[:, k], i_noisy[:, k]),
@@ -160,7 +159,7 @@ def main() -> None:
     upright = {"expert": float((expert[:, 2] > 0.95).mean()), "imitator": float((imitator[:, 2] > 0.95).mean()),
                "stochastic_imitator": float((noisy[:, 2] > 0.95).mean())}
     score = normalized_score(ENV_ID, float(np.mean(returns)))
-    _, rho = learned_reward_ranking(model, imitator, task_rewards)
+    d_imitator, rho = learned_reward_ranking(model, imitator, task_rewards)
     d_noisy, rho_noisy = learned_reward_ranking(model, noisy, noisy_task_rewards)
     policy_std = float(optimizer.policy.log_std.detach().exp().mean())
     stochastic_result = {"score": normalized_score(ENV_ID, float(np.mean(noisy_returns))), "returns": noisy_returns,
