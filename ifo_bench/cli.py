@@ -232,9 +232,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         return 2
     output = Path(args.output or f"results/{agent.name}-{protocol.name}.csv")
     from ifo_bench.evaluate import code_change, errors_dir
+    from ifo_bench.record import record_computations
 
     refusal = _record_refusal(output) or code_change(output, agent, {env_id for env_id, _, _ in runs},
-                                                     _record_computations())
+                                                     record_computations())
     if refusal:
         console.print(f"[red]{escape(refusal)}[/red]")
         return 2
@@ -319,11 +320,15 @@ def cmd_replay_check(args: argparse.Namespace) -> int:
     env_ids = [ifo_bench.get_env_id(t, args.obs) for t in args.tasks]
     console.print(f"replaying {args.agent} on {len(env_ids)} task(s) at {args.against} and with the code of {repo}")
     try:
-        verdicts = replay_check(args.agent, env_ids, args.against, repo, leaderboard, timeout_s=args.timeout)
-    except RuntimeError as exc:
+        verdicts = replay_check(args.agent, env_ids, args.against, repo, leaderboard, timeout_s=args.timeout,
+                                settings=args.set)
+    except (RuntimeError, ValueError) as exc:
         console.print(f"[red]{escape(str(exc))}[/red]")
         return 2
-    table = Table(title=f"ifo-bench replay-check {args.agent} --against {args.against}")
+    from ifo_bench.config_options import options_arguments
+
+    title = f"ifo-bench replay-check {args.agent} --against {args.against} {options_arguments(args.set)}"
+    table = Table(title=title.strip())
     for column in ("task", "before", "after", "same computation", "why"):
         table.add_column(column)
     for v in verdicts:
@@ -348,16 +353,6 @@ def subprocess_output(command: list[str]) -> str:
         return subprocess.run(command, capture_output=True, text=True, timeout=10, check=True).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return ""
-
-
-def _record_computations():
-    """The identities that the checkout's record links as one computation (its
-    equivalences, from ``ifo-bench replay-check``); none outside a checkout."""
-    from ifo_bench.identity import Computations, equivalences_path, read_equivalences
-    from ifo_bench.record import find_leaderboard
-
-    board = find_leaderboard()
-    return Computations(read_equivalences(equivalences_path(board)) if board else None)
 
 
 def _record_refusal(output) -> str | None:
@@ -587,6 +582,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="the earlier commit (that of the record's rows: their git_commit)")
     _option(check, "--leaderboard", dest="leaderboard", metavar="CSV",
             help="the record whose equivalences.csv gets the links (default: the checkout's)")
+    check.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                       help="a config option over the task's files on both sides (repeatable; a TOML value, as "
+                            "scripts/tune.py's --set): links the identities of tuning runs made with it")
     check.add_argument("--dry-run", action="store_true", help="compare only; write no link")
     check.add_argument("--timeout", type=float, metavar="SECONDS", help="give up on a replay after this long")
     check.set_defaults(func=cmd_replay_check)

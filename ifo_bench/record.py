@@ -37,6 +37,13 @@ def find_leaderboard(start: Path | None = None) -> Path | None:
     return None
 
 
+def record_computations() -> Computations:
+    """The identities that the checkout's record links as one computation (its equivalences,
+    from ``ifo-bench replay-check``); none outside a checkout."""
+    board = find_leaderboard()
+    return Computations(read_equivalences(equivalences_path(board)) if board else None)
+
+
 def read_record(leaderboard: Path) -> pd.DataFrame:
     """The leaderboard record, read strictly: a corrupt record (a truncated line, a
     non-numeric score) is refused with how to restore it, never silently used."""

@@ -12,6 +12,10 @@ change is taken to leave that task's computation as it was: a line in the record
 (:mod:`ifo_bench.identity`), and the task's rows stand for the new code. Any difference, or
 a failed replay, links nothing: that task's rows are re-run.
 
+With config options (``--set SECTION.KEY=VALUE``, as ``scripts/tune.py`` takes them) both sides
+replay with them over their task's files, and the link joins the identities of runs made with
+them: how a tuning run's rows (whose settings hash has its options) stand for newer code.
+
 Floats are exact only on one CPU kind, which is why both sides run here, now: the evidence
 is the comparison, not either number.
 """
@@ -24,9 +28,12 @@ import os
 import subprocess
 import sys
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+from ifo_bench.config_options import options_arguments, parse_options
 from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.identity import Identity, add_equivalence, equivalences_path
 from ifo_bench.snapshot import package_files_sha256
@@ -65,10 +72,11 @@ class Verdict:
 
 
 def run_replay(tree: Path, agent: str, env_id: str, timeout_s: float | None = None,
-               earlier_configs: Path | None = None) -> Replay:
+               earlier_configs: Path | None = None, options: dict[str, dict[str, Any]] | None = None) -> Replay:
     """The short replay of ``agent`` on ``env_id`` with the code of the checkout at ``tree``;
     ``earlier_configs``: an earlier commit's config folder whose settings for the task this
-    code reports too (:attr:`Replay.settings_of_earlier_files`).
+    code reports too (:attr:`Replay.settings_of_earlier_files`); ``options``: config options
+    over the task's files (:mod:`ifo_bench.config_options`).
 
     Raises:
         RuntimeError: the replay process printed no result (its last line says why).
@@ -79,7 +87,7 @@ def run_replay(tree: Path, agent: str, env_id: str, timeout_s: float | None = No
         (Path(links) / "ifo_bench_agents").symlink_to(tree / "agents")
         env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tree), links])}
         try:
-            extra = [str(earlier_configs)] if earlier_configs is not None else []
+            extra = ["" if earlier_configs is None else str(earlier_configs), json.dumps(options or {})]
             done = subprocess.run([sys.executable, "-c", _LAUNCH, agent, env_id, str(_RUNNER), *extra], cwd=tree,
                                   env=env, capture_output=True, text=True, timeout=timeout_s)
         except subprocess.TimeoutExpired:
@@ -121,12 +129,21 @@ def compare(before: Replay, after: Replay) -> tuple[bool, str]:
 
 
 def replay_check(agent: str, env_ids: list[str], against: str, repo: Path, leaderboard: Path | None, *,
-                 timeout_s: float | None = None) -> list[Verdict]:
+                 timeout_s: float | None = None, settings: Sequence[str] = ()) -> list[Verdict]:
     """Replay ``agent`` on each of ``env_ids`` at commit ``against`` and with the checkout
     ``repo``'s code; where a task's computation is unchanged and its identity is not,
-    link the two in ``leaderboard``'s equivalences (``None``: only compare)."""
+    link the two in ``leaderboard``'s equivalences (``None``: only compare). ``settings``:
+    config options (``SECTION.KEY=VALUE``) both sides replay with.
+
+    Raises:
+        ValueError: a setting that :func:`~ifo_bench.config_options.parse_options` refuses.
+        RuntimeError: ``against`` cannot be checked out.
+    """
     from ifo_bench.evaluate import _machine
     from ifo_bench.reproduce import checkout_commit
+
+    options = parse_options(list(settings))
+    set_arguments = (" " + options_arguments(list(settings))) if settings else ""
 
     verdicts: list[Verdict] = []
     with tempfile.TemporaryDirectory(prefix="ifo-bench-replay-") as name:
@@ -137,8 +154,9 @@ def replay_check(agent: str, env_ids: list[str], against: str, repo: Path, leade
         try:
             for env_id in env_ids:
                 try:
-                    before = run_replay(tree, agent, env_id, timeout_s)
-                    after = run_replay(repo, agent, env_id, timeout_s, earlier_configs=tree / "agents" / "configs")
+                    before = run_replay(tree, agent, env_id, timeout_s, options=options)
+                    after = run_replay(repo, agent, env_id, timeout_s, earlier_configs=tree / "agents" / "configs",
+                                       options=options)
                 except RuntimeError as exc:
                     verdicts.append(Verdict(env_id, None, None, False, str(exc)))
                     continue
@@ -154,7 +172,7 @@ def replay_check(agent: str, env_ids: list[str], against: str, repo: Path, leade
                         "from_commit": before.git_commit, "to_commit": after.git_commit, "machine": _machine(),
                         "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
                         "command": (f"ifo-bench replay-check {agent} --tasks {task_of(env_id)} "
-                                    f"--obs {obs_type_of(env_id)} --against {before.git_commit}"),
+                                    f"--obs {obs_type_of(env_id)} --against {before.git_commit}{set_arguments}"),
                     })
                 verdicts.append(Verdict(env_id, before, after, same, why, linked))
         finally:

@@ -12,15 +12,19 @@ would record (code and settings hashes, from before the short settings are appli
 folder of the agent's package (whose data files, ``.toml`` and ``.json``, the caller hashes).
 Given an earlier commit's config folder (``EARLIER_CONFIGS``), the reference agents also say
 which settings hash this code reads from those files for the task: how a commit whose rows
-record no settings hash is compared.
+record no settings hash is compared. Given config options (``OPTIONS``: JSON of
+``{section: {key: value}}``, a tuning run's ``--set``), a reference agent replays with them
+over its task's files, and its identity is that of a run made with them.
 
-    python -c "import runpy, sys; sys.argv = ['', AGENT, ENV_ID, EARLIER_CONFIGS]; runpy.run_path(THIS_FILE)"
+    python -c "import runpy, sys; sys.argv = ['', AGENT, ENV_ID, EARLIER_CONFIGS, OPTIONS]; runpy.run_path(THIS_FILE)"
 """
 
 import dataclasses
 import importlib.util
 import json
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +59,7 @@ def settings_from(config_dir: str, agent: Any, env_id: str) -> str:
         config.CONFIG_DIR = kept
 
 
-def main(agent_spec: str, env_id: str, earlier_configs: str = "") -> dict:
+def main(agent_spec: str, env_id: str, earlier_configs: str = "", options_json: str = "") -> dict:
     import ifo_bench
     from ifo_bench import protocol
     from ifo_bench.agent import resolve_agent
@@ -63,16 +67,20 @@ def main(agent_spec: str, env_id: str, earlier_configs: str = "") -> dict:
     from ifo_bench.snapshot import code_sha256
 
     agent = resolve_agent(agent_spec)
-    settings = ""
-    if callable(getattr(agent, "settings", None)):
-        from ifo_bench.identity import settings_sha256  # a checkout whose rows record settings has it
-
-        settings = settings_sha256(getattr(agent, "settings")(env_id))  # noqa: B009 - optional, not in Agent
     module = type(agent).__module__
-    identity = {"name": str(agent.name), "version": str(agent.version), "code_sha256": code_sha256(agent),
-                "settings_sha256": settings, "package_root": package_root(module)}
-    if earlier_configs and settings and module.startswith("ifo_bench_agents."):
-        identity["settings_of_earlier_files"] = settings_from(earlier_configs, agent, env_id)
+    options: dict[str, dict[str, Any]] = json.loads(options_json) if options_json else {}
+    if options and not module.startswith("ifo_bench_agents."):
+        raise SystemExit(f"config options are the reference agents' task configs; {agent_spec} has none")
+    with overridden(options):
+        settings = ""
+        if callable(getattr(agent, "settings", None)):
+            from ifo_bench.identity import settings_sha256  # a checkout whose rows record settings has it
+
+            settings = settings_sha256(getattr(agent, "settings")(env_id))  # noqa: B009 - optional, not in Agent
+        identity = {"name": str(agent.name), "version": str(agent.version), "code_sha256": code_sha256(agent),
+                    "settings_sha256": settings, "package_root": package_root(module)}
+        if earlier_configs and settings and module.startswith("ifo_bench_agents."):
+            identity["settings_of_earlier_files"] = settings_from(earlier_configs, agent, env_id)
     for task in protocol.STEP_BUDGETS:
         protocol.STEP_BUDGETS[task] = REPLAY_STEPS
     quick = protocol.PROTOCOLS["quick"]
@@ -83,13 +91,27 @@ def main(agent_spec: str, env_id: str, earlier_configs: str = "") -> dict:
     if module.startswith("ifo_bench_agents."):
         from ifo_bench_agents import config
 
-        config._OVERRIDES = SHORT_SETTINGS
+        config._OVERRIDES = {section: {**options.get(section, {}), **SHORT_SETTINGS.get(section, {})}
+                             for section in {*options, *SHORT_SETTINGS}}
     row = run_one(agent_spec, "quick", env_id, 10, 0)
     return {**identity, "status": row["status"], "mean_return": repr(row["mean_return"]),
             "env_steps": int(row["env_steps"]), "error": str(row.get("error", ""))[:300],
             "git_commit": str(row.get("git_commit", "")),
             "ifo_bench": str(Path(ifo_bench.__file__).resolve().parent),
             "ifo_bench_agents": agents_folder()}
+
+
+@contextmanager
+def overridden(options: dict[str, dict[str, Any]]) -> Iterator[None]:
+    """The reference agents' config with ``options`` over its files within the block (nothing
+    to do without options: then any agent, and any commit's code, will do)."""
+    if not options:
+        yield
+        return
+    from ifo_bench_agents import config
+
+    with config.overridden(options):
+        yield
 
 
 def agents_folder() -> str:
@@ -101,4 +123,4 @@ def agents_folder() -> str:
 
 
 if __name__ == "__main__":
-    print(json.dumps(main(*sys.argv[1:4])), flush=True)
+    print(json.dumps(main(*sys.argv[1:5])), flush=True)

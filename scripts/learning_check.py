@@ -16,11 +16,11 @@ from rich.console import Console
 from rich.table import Table
 
 from ifo_bench.agent import TrainContext, resolve_agent
+from ifo_bench.config_options import command_line_options
 from ifo_bench.demos import load_demos
 from ifo_bench.envs.registration import get_env_id
 from ifo_bench.protocol import TUNING_SEEDS
 from ifo_bench_agents.config import overridden
-from tune import parse_options  # scripts/ is on sys.path when this script runs
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> None:
                            budget=args.steps, logger=logging.getLogger("learning_check"),
                            expert_actions=getattr(agent, "uses_expert_actions", False))
     start = time.perf_counter()
-    with overridden(parse_options(args.set)):
+    with overridden(command_line_options(args.set)):
         agent.train(context)
     seconds = time.perf_counter() - start
     title = f"{args.agent} on {env_id}, seed {args.seed}: {context.steps_used:,} env steps in {seconds:.0f} s"

@@ -13,9 +13,9 @@ import logging
 
 import ifo_bench
 from ifo_bench.agent import TrainContext, resolve_agent
+from ifo_bench.config_options import command_line_options
 from ifo_bench.protocol import TUNING_SEEDS
 from ifo_bench_agents.config import overridden
-from tune import parse_options
 
 SHOWN = ("d_imitator_before", "d_expert_before", "learned_reward", "kl", "surrogate_gain", "value_loss", "policy_std")
 
@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> None:
         logger=logging.getLogger("diagnostic"),
         expert_actions=bool(getattr(agent, "uses_expert_actions", False)),
     )
-    with overridden(parse_options(args.set)):
+    with overridden(command_line_options(args.set)):
         agent.train(context)
     for point in context.progress:
         shown = {k: round(v, 3) for k, v in point.items() if k in SHOWN}

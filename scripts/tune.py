@@ -24,31 +24,18 @@ import argparse
 import json
 import logging
 import sys
-import tomllib
 from pathlib import Path
 
+from ifo_bench.config_options import command_line_options, options_arguments
 from ifo_bench.envs.registration import get_env_id
-from ifo_bench.evaluate import sweep
+from ifo_bench.evaluate import code_change, sweep
+from ifo_bench.harness.server import describe_agent
 from ifo_bench.protocol import TUNING_SEEDS, get_protocol
+from ifo_bench.record import record_computations
 from ifo_bench.results import read_results
 from ifo_bench_agents.config import overridden
 
 TUNING_DIR = Path(__file__).parent / "tuning_runs"
-
-
-def parse_options(settings: list[str]) -> dict[str, dict]:
-    """``["rl.max_kl=0.03", ...]`` -> ``{"rl": {"max_kl": 0.03}}`` (values parsed as TOML)."""
-    options: dict[str, dict] = {}
-    for setting in settings:
-        name, sep, value = setting.partition("=")
-        section, dot, key = name.partition(".")
-        if not (sep and dot and section and key):
-            raise SystemExit(f"--set takes SECTION.KEY=VALUE, not {setting!r}")
-        try:
-            options.setdefault(section, {})[key] = tomllib.loads(f"v = {value}")["v"]
-        except tomllib.TOMLDecodeError:
-            raise SystemExit(f"--set {setting!r}: {value!r} is not a TOML value (strings need quotes)") from None
-    return options
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -64,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--long", action="store_true", help="three times the pixel budget (the tune-pixels-long "
                         "protocol): how far a curve that still climbs at the budget's end goes")
     args = parser.parse_args(argv)
-    options = parse_options(args.set)
+    options = command_line_options(args.set)
 
     output = TUNING_DIR / f"{args.label}.csv"
     settings = TUNING_DIR / f"{args.label}.json"
@@ -84,6 +71,12 @@ def main(argv: list[str] | None = None) -> int:
     protocol = "tune" if args.obs == "state" else "tune-pixels-long" if args.long else "tune-pixels"
     runs = get_protocol(protocol).runs([task_env], seeds=[args.seed])  # refuses what the protocol lacks
     with overridden(options):  # the run's processes are forked within: they see the options
+        # a label's rows are one computation, as a protocol file's: rows of other code join them only where a
+        # replay-check (with these --set options) linked the two
+        refusal = code_change(output, describe_agent(args.agent), [task_env], record_computations())
+        if refusal:
+            options_note = f" (with this label's options: {options_arguments(args.set)})" if args.set else ""
+            raise SystemExit(refusal + options_note)
         rows = sweep(args.agent, protocol, runs, output)
     (row,) = rows[(rows["env_id"] == task_env) & (rows["seed"] == args.seed)].tail(1).to_dict("records")
     print(f"{args.label}: {args.task} ({args.obs}) seed {args.seed}: {row['status']} score "

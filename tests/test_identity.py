@@ -129,6 +129,27 @@ def test_replay_check_links_a_code_change_that_leaves_the_computation(tmp_path):
     (changed,) = replay_check("gaifo", [env_id], before, clone, board)
     assert not changed.same and "differ" in changed.why
     assert len(read_equivalences(equivalences_path(board))) == 1
+    # with a tuning run's --set options, both sides replay with them and the link is that label's identity
+    policy.write_text(policy.read_text().replace("torch.manual_seed(context.seed + 7)", "torch.manual_seed(context.seed)"))
+    (tuned,) = replay_check("gaifo", [env_id], before, clone, board, settings=["rl.max_kl=0.02"])
+    assert tuned.same and tuned.linked, tuned.why
+    from ifo_bench_agents.adversarial import GAIfO
+    from ifo_bench_agents.config import overridden
+
+    with overridden({"rl": {"max_kl": 0.02}}):
+        assert tuned.after.identity.settings == settings_sha256(GAIfO().settings(env_id))
+    assert tuned.after.identity.settings != verdict.after.identity.settings
+    assert tuned.after.mean_return != verdict.after.mean_return  # the option reached the replay's computation
+    links = read_equivalences(equivalences_path(board))
+    assert len(links) == 2 and links.iloc[1]["command"].endswith("--set rl.max_kl=0.02")
+
+
+def test_replay_check_refuses_a_malformed_option_before_replaying(capsys):
+    from ifo_bench.cli import main
+
+    assert main(["replay-check", "gaifo", "--tasks", "Hopper", "--against", "HEAD", "--dry-run",
+                 "--set", "max_kl=0.02"]) == 2
+    assert "--set takes SECTION.KEY=VALUE, not 'max_kl=0.02'" in " ".join(capsys.readouterr().out.split())
 
 
 def test_replay_check_names_a_commit_it_cannot_check_out(capsys):
