@@ -130,7 +130,8 @@ def test_replay_check_links_a_code_change_that_leaves_the_computation(tmp_path):
     assert not changed.same and "differ" in changed.why
     assert len(read_equivalences(equivalences_path(board))) == 1
     # with a tuning run's --set options, both sides replay with them and the link is that label's identity
-    policy.write_text(policy.read_text().replace("torch.manual_seed(context.seed + 7)", "torch.manual_seed(context.seed)"))
+    policy.write_text(policy.read_text().replace("torch.manual_seed(context.seed + 7)",
+                                                 "torch.manual_seed(context.seed)"))
     (tuned,) = replay_check("gaifo", [env_id], before, clone, board, settings=["rl.max_kl=0.02"])
     assert tuned.same and tuned.linked, tuned.why
     from ifo_bench_agents.adversarial import GAIfO
