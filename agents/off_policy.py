@@ -10,6 +10,12 @@ the survival or early-exit bias of a learned reward): each state carries an abso
 a terminal step goes to the absorbing state, which loops on itself, and D learns what that
 is worth from the demos, whose episodes do not terminate. The env's reward is never read.
 
+OPOLO's inverse-action regularizer (Zhu et al. 2020) is an option (``[idm] weight``, 0: off):
+an inverse-dynamics model I(s, s') -> a fitted on the agent's own replay transitions infers
+what the demonstrator did at each demo transition, and the actor's loss gets the squared
+distance of its mean action on the demo's state to that inference. The demos' actions are
+never read (IfO has none).
+
 Settings: each task's ``[sac]`` and ``[dac]`` sections (``configs/<Task>.toml``), with their
 sources in ``configs/README.md``.
 """
@@ -17,7 +23,7 @@ sources in ``configs/README.md``.
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -28,7 +34,7 @@ from torch.nn import functional as F
 
 from ifo_bench_agents.adversarial import Discriminator, DiscriminatorConfig, discriminator_loss, transition_features
 from ifo_bench_agents.config import Configured, section, task_config
-from ifo_bench_agents.networks import ACTIVATIONS, DeterministicPolicy, PolicyMean, mlp
+from ifo_bench_agents.networks import ACTIVATIONS, DeterministicPolicy, PolicyMean, RunningNorm, mlp
 from ifo_bench_agents.sampling import Batch, Sampler
 from ifo_bench_agents.timing import PhaseTimer
 
@@ -62,6 +68,26 @@ class SACConfig:
         if self.learning_starts < self.batch_size:
             raise ValueError(f"learning_starts ({self.learning_starts}) must be at least batch_size "
                              f"({self.batch_size}): the first update samples a batch from the buffer")
+
+
+@dataclass(frozen=True)
+class InverseActionConfig:
+    """OPOLO's inverse-action regularizer (each task's ``[idm]``; sources in ``configs/README.md``)."""
+
+    weight: float  # of the actor's squared distance to I's inferred actions on the demos; 0: off (DACfO)
+    decay: bool  # the weight follows the learning rate's linear decay (OPOLO's "decay" runs)
+    hidden: Sequence[int]
+    activation: str
+    learning_rate: float
+    l2: float  # weight of 0.5 * ||theta||^2 over I's parameters
+    batch_size: int
+    pretrain_updates: int  # Adam steps when learning starts (the warm-up's uniform-action data)
+    update_every: int  # env steps between I's rounds of training
+    updates: int  # Adam steps per round
+
+    def __post_init__(self):
+        if self.weight < 0:
+            raise ValueError(f"[idm] weight must be >= 0 (0: no regularizer), not {self.weight}")
 
 
 class Actor(nn.Module):
@@ -255,8 +281,10 @@ class SoftActorCritic:
             for group in optimizer.param_groups:
                 group["lr"] = lr
 
-    def update(self, sample: dict[str, torch.Tensor], rewards: torch.Tensor,
-               generator: torch.Generator) -> dict[str, float]:
+    def update(self, sample: dict[str, torch.Tensor], rewards: torch.Tensor, generator: torch.Generator,
+               actor_penalty: Callable[[Actor], torch.Tensor] | None = None) -> dict[str, float]:
+        """One step of the critics, the actor and the temperature; ``actor_penalty``: a term
+        added to the actor's loss (a function of the actor: the inverse-action regularizer)."""
         cfg, alpha = self.config, float(self.log_alpha.detach().exp())
         obs, actions, next_obs, done = sample["obs"], sample["actions"], sample["next_obs"], sample["done"]
         with torch.no_grad():
@@ -271,14 +299,18 @@ class SoftActorCritic:
         new_actions, log_prob = self.actor.sample_with_log_prob(
             obs, torch.randn((len(obs), self.actor.act_dim), generator=generator))
         actor_loss = (alpha * log_prob - self._q(self.critics, obs, new_actions, detached=True)).mean()
-        self._step("actor", actor_loss)
+        penalty = actor_penalty(self.actor) if actor_penalty is not None else None
+        self._step("actor", actor_loss if penalty is None else actor_loss + penalty)
         alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
         self._step("alpha", alpha_loss)
         with torch.no_grad():
             for target_param, param in zip(self.targets.parameters(), self.critics.parameters(), strict=True):
                 target_param.lerp_(param, cfg.tau)
-        return {"critic_loss": float(critic_loss.detach()), "actor_loss": float(actor_loss.detach()), "alpha": alpha,
+        logs = {"critic_loss": float(critic_loss.detach()), "actor_loss": float(actor_loss.detach()), "alpha": alpha,
                 "entropy": float(-log_prob.detach().mean()), "q": float(target.mean())}
+        if penalty is not None:
+            logs["actor_penalty"] = float(penalty.detach())
+        return logs
 
     def _step(self, name: str, loss: torch.Tensor) -> None:
         self.optimizers[name].zero_grad()
@@ -335,24 +367,102 @@ class TransitionDiscriminator:
         self.generator.set_state(state["generator"])
 
 
+class InverseActionModel:
+    """I(s, s') -> a, an MLP on running-standardized states fitted to the agent's own replay
+    transitions (OPOLO's inverse model: squared error plus an L2 penalty); the absorbing
+    state's transitions are left out (its self-loop's action means nothing, and a state
+    followed by it shows nothing of the action). ``absorbing``: the replay's states carry the
+    absorbing flag (last column), which I does not see."""
+
+    def __init__(self, state_dim: int, act_dim: int, config: InverseActionConfig, absorbing: bool, seed: int):
+        self.config, self.absorbing = config, absorbing
+        self.norm = RunningNorm(state_dim)
+        self.net = mlp(2 * state_dim, act_dim, config.hidden, config.activation)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)
+        self.generator = torch.Generator().manual_seed(seed + 3)
+
+    def _inputs(self, states: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
+        return torch.cat([self.norm(states), self.norm(next_states)], dim=-1)
+
+    def update(self, replay: ReplayBuffer, steps: int) -> dict[str, float]:
+        """``steps`` Adam steps on replay batches; the last batch's prediction loss."""
+        loss = torch.tensor(float("nan"))
+        for _ in range(steps):
+            sample = replay.sample(self.config.batch_size, self.generator)
+            states, actions, next_states = sample["obs"], sample["actions"], sample["next_obs"]
+            if self.absorbing:
+                real = (states[:, -1] == 0) & (next_states[:, -1] == 0)
+                states, actions, next_states = states[real, :-1], actions[real], next_states[real, :-1]
+            if not len(states):
+                continue
+            self.norm.update(torch.cat([states, next_states]).numpy())
+            loss = (self.net(self._inputs(states, next_states)) - actions).pow(2).mean()
+            l2 = sum(parameter.pow(2).sum() for parameter in self.net.parameters())
+            self.optimizer.zero_grad()
+            (loss + 0.5 * self.config.l2 * l2).backward()
+            self.optimizer.step()
+        return {"inverse_loss": float(loss.detach())}
+
+    @torch.no_grad()
+    def infer(self, states: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
+        """The actions I infers for ``s -> s'`` (unflagged states), clipped to the action bounds."""
+        return self.net(self._inputs(states, next_states)).clamp(-1.0, 1.0)
+
+    def state_dict(self) -> dict:
+        return {"norm": self.norm.state_dict(), "net": self.net.state_dict(), "optimizer": self.optimizer.state_dict(),
+                "generator": self.generator.get_state()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.norm.load_state_dict(state["norm"])
+        self.net.load_state_dict(state["net"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"])
+
+
+class InverseActionRegularizer:
+    """OPOLO's regularizer of the actor: on a batch of demo transitions ``(s, s')``, the mean
+    squared distance of the actor's mean action at ``s`` to ``I(s, s')``, times ``weight``."""
+
+    def __init__(self, model: InverseActionModel, expert_states: np.ndarray, expert_next_states: np.ndarray):
+        self.model = model
+        self.states, self.next_states = torch.as_tensor(expert_states), torch.as_tensor(expert_next_states)
+
+    def penalty(self, weight: float, batch_size: int) -> Callable[[Actor], torch.Tensor]:
+        """The actor's penalty on a fresh batch of demo transitions (drawn with I's generator)."""
+        idx = torch.randint(len(self.states), (batch_size,), generator=self.model.generator)
+        states, next_states = self.states[idx], self.next_states[idx]
+        targets = self.model.infer(states, next_states)
+        actor_states = with_flag(states, 0.0) if self.model.absorbing else states
+
+        def penalty(actor: Actor) -> torch.Tensor:
+            return weight * (actor.mean_action(actor_states) - targets).pow(2).mean()
+
+        return penalty
+
+
 def expert_transitions(context, absorbing: bool) -> np.ndarray:
     """The demos' ``(s, s')`` pairs, flagged as non-absorbing (the demos never terminate)."""
-    pairs = []
-    for demo in context.demos:
-        obs = demo.observations.astype(np.float32)
-        if absorbing:
-            obs = with_flag(obs, 0.0)
-        pairs.append(transition_features(obs[:-1], obs[1:]))
-    return np.concatenate(pairs)
+    states, next_states = expert_state_pairs(context)
+    if absorbing:
+        states, next_states = with_flag(states, 0.0), with_flag(next_states, 0.0)
+    return transition_features(states, next_states)
+
+
+def expert_state_pairs(context) -> tuple[np.ndarray, np.ndarray]:
+    """The demos' states ``s`` and their successors ``s'``, each demo's transitions in order."""
+    observations = [demo.observations.astype(np.float32) for demo in context.demos]
+    return np.concatenate([obs[:-1] for obs in observations]), np.concatenate([obs[1:] for obs in observations])
 
 
 def train_dacfo(context, name: str) -> DeterministicPolicy:
     """Rounds until the budget is spent: collect ``train_freq`` steps; every ``update_every``
-    rounds (``[dac]``) ``updates_per_iteration`` steps of D; then ``gradient_steps`` SAC
-    updates on D's reward. Return the actor's mean action."""
+    rounds (``[dac]``) ``updates_per_iteration`` steps of D; with the inverse-action
+    regularizer (``[idm] weight > 0``) I's training every ``update_every`` env steps; then
+    ``gradient_steps`` SAC updates on D's reward. Return the actor's mean action."""
     config = task_config(context.task, context.obs_type)
     cfg = section(config, "sac", SACConfig)
     d_config = section(config, "dac", DiscriminatorConfig)
+    idm_config = section(config, "idm", InverseActionConfig)
     if context.obs_type == "pixels":
         raise ValueError(f"{name} runs on the low-dim tasks only (its pixel variant is not built yet)")
     if context.steps_left < cfg.learning_starts + cfg.train_freq:
@@ -367,18 +477,25 @@ def train_dacfo(context, name: str) -> DeterministicPolicy:
     agent = SoftActorCritic(obs_dim, act_dim, cfg)
     discriminator = TransitionDiscriminator(expert_transitions(context, cfg.absorbing_states), d_config, context.seed)
     replay = ReplayBuffer(cfg.buffer_size, obs_dim, act_dim)
+    regularizer = None
+    if idm_config.weight > 0:
+        inverse = InverseActionModel(env.observation_space.shape[0], act_dim, idm_config, cfg.absorbing_states,
+                                     context.seed)
+        regularizer = InverseActionRegularizer(inverse, *expert_state_pairs(context))
     sampler = Sampler([env], context.seed, timer)
     generator = torch.Generator().manual_seed(context.seed + 1)
     explorer, acting = UniformActions(act_dim), EnvActor(agent.actor, cfg.absorbing_states)
     logs: dict[str, list[float]] = {}
     d_logs: dict[str, float] = {}  # D's last update's (each curve point has them, though D trains less often)
-    last_record, learning_rounds = 0, 0
+    idm_logs: dict[str, float] = {}
+    last_record, learning_rounds, last_inverse_fit = 0, 0, -1
 
     def snapshot() -> dict:
         return {"agent": agent.state_dict(), "discriminator": discriminator.state_dict(), "replay":
                 replay.state_dict(), "sampler": sampler.state_dict(), "generator": generator.get_state(),
                 "last_record": last_record, "learning_rounds": learning_rounds, "d_logs": d_logs,
-                "timer": dict(timer.seconds)}
+                "timer": dict(timer.seconds), "last_inverse_fit": last_inverse_fit, "idm_logs": idm_logs,
+                "inverse": regularizer.model.state_dict() if regularizer is not None else None}
 
     resumed = context.restore_snapshot()
     if resumed is not None:
@@ -389,28 +506,40 @@ def train_dacfo(context, name: str) -> DeterministicPolicy:
         generator.set_state(resumed["generator"])
         last_record, learning_rounds, d_logs = resumed["last_record"], resumed["learning_rounds"], resumed["d_logs"]
         timer.seconds.update(resumed["timer"])
+        last_inverse_fit, idm_logs = resumed["last_inverse_fit"], resumed["idm_logs"]
+        if regularizer is not None:
+            regularizer.model.load_state_dict(resumed["inverse"])
     while context.steps_left >= cfg.train_freq:
         warming_up = context.steps_used < cfg.learning_starts
         batch = sampler.collect(explorer if warming_up else acting, cfg.train_freq)
         replay.add(*replay_transitions(batch, cfg.absorbing_states))
         if context.steps_used < cfg.learning_starts:
             continue
+        lr_scale = context.steps_left / context.budget if cfg.linear_lr_decay else 1.0
         if cfg.linear_lr_decay:
-            agent.set_learning_rate(cfg.learning_rate * context.steps_left / context.budget)
+            agent.set_learning_rate(cfg.learning_rate * lr_scale)
         if learning_rounds % d_config.update_every == 0:
             with timer("discriminator"):
                 d_logs = discriminator.update(replay)
+        if regularizer is not None and (last_inverse_fit < 0 or
+                                        context.steps_used - last_inverse_fit >= idm_config.update_every):
+            with timer("inverse_model"):  # a long first fit on the warm-up's data, as OPOLO's
+                idm_logs = regularizer.model.update(
+                    replay, idm_config.pretrain_updates if last_inverse_fit < 0 else idm_config.updates)
+            last_inverse_fit = context.steps_used
         learning_rounds += 1
+        weight = idm_config.weight * (lr_scale if idm_config.decay else 1.0)
         for _ in range(cfg.gradient_steps):
             with timer("update"):
                 sample = replay.sample(cfg.batch_size, generator)
                 rewards = discriminator.rewards(sample)
-                for key, value in {**agent.update(sample, rewards, generator),
+                penalty = regularizer.penalty(weight, cfg.batch_size) if regularizer is not None else None
+                for key, value in {**agent.update(sample, rewards, generator, penalty),
                                    "learned_reward": float(rewards.mean())}.items():
                     logs.setdefault(key, []).append(value)
         if context.steps_used - last_record >= cfg.record_every:
-            context.record_progress(**d_logs, **{key: float(np.mean(values)) for key, values in logs.items()},
-                                    **timer.summary())
+            means = {key: float(np.mean(values)) for key, values in logs.items()}
+            context.record_progress(**d_logs, **idm_logs, **means, **timer.summary())
             logs, last_record = {}, context.steps_used
             context.checkpoint(snapshot)
     context.logger.info("%s done after %d env steps; time split %s", name, context.steps_used, timer.summary())
@@ -423,7 +552,7 @@ class DACfO(Configured):
 
     name = "dacfo"
     version = "1.0"
-    sections = ("sac", "dac")
+    sections = ("sac", "dac", "idm")
 
     def train(self, context: TrainContext) -> Policy:
         return train_dacfo(context, self.name)

@@ -19,6 +19,7 @@ from ifo_bench_agents.adversarial import AdversarialReward, Discriminator, Discr
 from ifo_bench_agents.bco import BCOConfig, _Experience, _explore, infer_actions, transition_inputs
 from ifo_bench_agents.config import overridden, section, task_config
 from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean
+from ifo_bench_agents.off_policy import InverseActionConfig, SACConfig
 from ifo_bench_agents.policy_optimization import (
     PolicyOptimizer,
     ReturnScaler,
@@ -58,6 +59,9 @@ def test_every_task_has_a_complete_config_for_every_agent():
         section(config, "adversarial", DiscriminatorConfig)
         section(config, "bco", BCOConfig)
         section(config, "tcn", TCNConfig)
+        section(config, "sac", SACConfig)
+        section(config, "dac", DiscriminatorConfig)
+        section(config, "idm", InverseActionConfig)
 
 
 def test_variants_apply_their_options_over_the_paper_defaults():

@@ -16,10 +16,14 @@ from ifo_bench_agents.networks import mlp
 from ifo_bench_agents.off_policy import (
     Actor,
     CriticPair,
+    InverseActionConfig,
+    InverseActionModel,
+    InverseActionRegularizer,
     ReplayBuffer,
     SACConfig,
     SoftActorCritic,
     TransitionDiscriminator,
+    expert_state_pairs,
     expert_transitions,
     replay_transitions,
     with_flag,
@@ -32,6 +36,17 @@ AGENT = "ifo_bench_agents.off_policy:DACfO"
 SHORT = {"sac": {"hidden": [32, 32], "learning_starts": 500, "record_every": 500, "batch_size": 64,
                  "gradient_steps": 2},
          "dac": {"hidden": [32, 32], "batch_size": 64}}
+
+
+#: the inverse-action regularizer on, at a test's scale
+IDM_ON = {"idm": {"weight": 0.1, "hidden": [32, 32], "batch_size": 64, "pretrain_updates": 20, "update_every": 200,
+                  "updates": 5}}
+
+
+def _idm_config(**changes) -> InverseActionConfig:
+    values = dict(weight=0.1, decay=False, hidden=[32, 32], activation="tanh", learning_rate=3e-3, l2=0.0,
+                  batch_size=128, pretrain_updates=10, update_every=100, updates=5)
+    return InverseActionConfig(**{**values, **changes})
 
 
 def _config(**changes) -> SACConfig:
@@ -247,3 +262,99 @@ def test_d_sees_the_imitators_transitions_as_it_sees_the_demos(monkeypatch):
     sample = replay.sample(16, torch.Generator().manual_seed(0))
     expected = -discriminator.model.logits(torch.cat([sample["obs"], sample["next_obs"]], dim=-1)).detach()
     assert torch.equal(discriminator.rewards(sample), expected)
+
+
+def _transitions(n: int, absorbing: bool, seed: int = 0) -> ReplayBuffer:
+    """A replay of ``s' = s + 0.5 * (a, 0)`` on 3-dim states, 2-dim actions in [-1, 1]: I's
+    answer is ``a = 2 * (s' - s)[:2]``."""
+    rng = np.random.default_rng(seed)
+    states = rng.normal(size=(n, 3)).astype(np.float32)
+    actions = rng.uniform(-1, 1, size=(n, 2)).astype(np.float32)
+    next_states = states + 0.5 * np.hstack([actions, np.zeros((n, 1), np.float32)])
+    if absorbing:
+        states, next_states = with_flag(states, 0.0), with_flag(next_states, 0.0)
+    replay = ReplayBuffer(n, states.shape[1], 2)
+    replay.add(states, actions, next_states, np.zeros(n, np.float32))
+    return replay
+
+
+def test_the_inverse_model_learns_what_action_made_a_transition():
+    replay = _transitions(2000, absorbing=True)
+    model = InverseActionModel(3, 2, _idm_config(), absorbing=True, seed=0)
+    first = model.update(replay, 1)["inverse_loss"]
+    last = model.update(replay, 600)["inverse_loss"]
+    assert last < 0.1 * first and last < 0.02  # the actions' own variance is 1/3
+    states, next_states = torch.tensor([[0.2, -0.1, 0.3]]), torch.tensor([[0.5, -0.3, 0.3]])  # a = (0.6, -0.4)
+    assert torch.allclose(model.infer(states, next_states), torch.tensor([[0.6, -0.4]]), atol=0.1)
+    assert model.infer(states, states + torch.tensor([[5.0, 5.0, 0.0]])).max() <= 1.0  # clipped to the bounds
+
+
+def test_the_inverse_model_never_trains_on_the_absorbing_states_transitions():
+    """The absorbing state's self-loop (action 0) and a step into it tell nothing of an action."""
+    replay = _transitions(50, absorbing=True)
+    replay.obs[:, -1] = 1.0  # every row starts at the absorbing state ...
+    model = InverseActionModel(3, 2, _idm_config(), absorbing=True, seed=0)
+    before = [p.detach().clone() for p in model.net.parameters()]
+    assert np.isnan(model.update(replay, 5)["inverse_loss"])
+    replay.obs[:, -1], replay.next_obs[:, -1] = 0.0, 1.0  # ... or steps into it
+    model.update(replay, 5)
+    assert all(torch.equal(a, b) for a, b in zip(before, model.net.parameters(), strict=True))
+    assert float(model.norm.count) < 1  # nothing reached the running statistics either
+
+
+def test_the_regularizer_pulls_the_actors_mean_action_toward_the_inferred_actions():
+    model = InverseActionModel(3, 1, _idm_config(), absorbing=True, seed=0)
+    with torch.no_grad():  # I infers 0.5 for every transition
+        for parameter in model.net.parameters():
+            parameter.zero_()
+        model.net[-1].bias.fill_(0.5)
+    states = np.random.default_rng(1).normal(size=(40, 3)).astype(np.float32)
+    regularizer = InverseActionRegularizer(model, states, states + 0.1)
+    actor = Actor(4, 1, [16], "relu")  # on flagged states
+    flagged = with_flag(torch.as_tensor(states), 0.0)
+    penalty = regularizer.penalty(2.0, 40)
+    assert torch.isclose(penalty(actor), 2.0 * (actor.mean_action(flagged) - 0.5).pow(2).mean(), rtol=0.2)
+    optimizer = torch.optim.Adam(actor.parameters(), lr=1e-2)
+    for _ in range(300):
+        loss = regularizer.penalty(2.0, 40)(actor)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    assert torch.allclose(actor.mean_action(flagged), torch.full((40, 1), 0.5), atol=0.05)
+
+
+def test_a_negative_regularizer_weight_is_refused():
+    with pytest.raises(ValueError, match=r"\[idm\] weight must be >= 0"):
+        _idm_config(weight=-0.1)
+
+
+@needs_demos
+def test_i_sees_the_demos_transitions_as_it_sees_the_imitators():
+    """The regularizer's definition: I infers on the demos' unflagged (s, s') as it fits the
+    replay's, and the actor is penalized on the flagged demo states it acts on."""
+    context = context_for(ENV_ID, budget=1000, n_demos=1)
+    states, next_states = expert_state_pairs(context)
+    flagged = expert_transitions(context, absorbing=True)
+    assert np.array_equal(with_flag(states, 0.0), flagged[:, : OBS_DIM + 1])
+    assert np.array_equal(with_flag(next_states, 0.0), flagged[:, OBS_DIM + 1:])
+    demo = context.demos[0].observations.astype(np.float32)
+    assert np.array_equal(states, demo[:-1]) and np.array_equal(next_states, demo[1:])
+
+
+@needs_demos
+def test_a_short_run_with_the_inverse_action_regularizer_trains_i_and_penalizes_the_actor(monkeypatch):
+    fits = []
+    update = InverseActionModel.update
+
+    def counted(self, replay, steps):
+        fits.append(steps)
+        return update(self, replay, steps)
+
+    monkeypatch.setattr(InverseActionModel, "update", counted)
+    context = context_for(ENV_ID, budget=1504, seed=0)
+    with overridden({**SHORT, **IDM_ON}):
+        resolve_agent(AGENT).train(context)
+    # the long first fit when learning starts (504 steps), then 5 steps every 200 env steps
+    assert fits[0] == 20 and set(fits[1:]) == {5} and len(fits) == 1 + (1504 - 504) // 200
+    assert all({"inverse_loss", "actor_penalty"} <= set(point) for point in context.progress)
+    assert all(point["actor_penalty"] > 0 for point in context.progress)

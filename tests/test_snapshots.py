@@ -236,7 +236,10 @@ BCO_SHORT = {"pre_demo_steps": 2000, "inverse_epochs": 3, "policy_epochs": 3, "i
 #: DACfO's settings shrunk likewise: a short warm-up, small networks, a snapshot every 250 steps.
 DACFO_SHORT = {"sac": {"learning_starts": 500, "record_every": 250, "hidden": [32, 32], "gradient_steps": 2,
                        "batch_size": 64},
-               "dac": {"hidden": [32, 32], "batch_size": 64}}
+               "dac": {"hidden": [32, 32], "batch_size": 64},
+               # the inverse-action regularizer on: I's state in each snapshot too
+               "idm": {"weight": 0.1, "hidden": [32, 32], "batch_size": 64, "pretrain_updates": 20,
+                       "update_every": 200, "updates": 5}}
 
 
 @pytest.mark.parametrize("agent, env_id, budget, kills", [
