@@ -533,7 +533,7 @@ def train_dacfo(context, name: str) -> DeterministicPolicy:
             with timer("update"):
                 sample = replay.sample(cfg.batch_size, generator)
                 rewards = discriminator.rewards(sample)
-                penalty = regularizer.penalty(weight, cfg.batch_size) if regularizer is not None else None
+                penalty = regularizer.penalty(weight, idm_config.batch_size) if regularizer is not None else None
                 for key, value in {**agent.update(sample, rewards, generator, penalty),
                                    "learned_reward": float(rewards.mean())}.items():
                     logs.setdefault(key, []).append(value)
