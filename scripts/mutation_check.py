@@ -49,6 +49,7 @@ RELEVANT_TESTS = {
     "ifo_bench/scoring.py": ["tests/test_experts_and_scores.py", "tests/test_leaderboard.py"],
     "ifo_bench/aggregate.py": ["tests/test_leaderboard.py"],
     "ifo_bench/evaluate.py": ["tests/test_evaluate.py", "tests/test_hostile.py"],
+    "agents/off_policy.py": ["tests/test_off_policy.py", "tests/test_method_definitions.py"],
     "agents/": ["tests/test_method_definitions.py", "tests/test_agents.py"],
 }
 
@@ -254,6 +255,31 @@ MUTANTS = [
         'reached = self.embedding(torch.as_tensor(batch.flat("next_obs")))',
         'reached = self.embedding(torch.as_tensor(batch.flat("obs")))',
         'TCN: the reward embeds the state before the step',
+    ),
+    # --- DACfO (agents/off_policy.py) and its inverse-action regularizer
+    Mutant(
+        "agents/off_policy.py",
+        'return -self.model.logits(torch.cat([sample["obs"], sample["next_obs"]], dim=-1))',
+        'return self.model.logits(torch.cat([sample["obs"], sample["next_obs"]], dim=-1))',
+        "DACfO: reward logit D instead of -logit D (pays for looking unlike the demos)",
+    ),
+    Mutant(
+        "agents/off_policy.py",
+        "    next_obs[terminal] = absorbing_state\n",
+        "",
+        "DACfO: a termination does not lead to the absorbing state",
+    ),
+    Mutant(
+        "agents/off_policy.py",
+        "targets = self.model.infer(states, next_states)",
+        "targets = self.model.infer(states, states)",
+        "DACfO's regularizer: I infers the demo's action from (s, s)",
+    ),
+    Mutant(
+        "agents/off_policy.py",
+        "actor_states = with_flag(states, 0.0) if self.model.absorbing else states",
+        "actor_states = with_flag(next_states, 0.0) if self.model.absorbing else next_states",
+        "DACfO's regularizer: the actor is pulled toward the inferred action at s' instead of s",
     ),
 ]
 

@@ -358,3 +358,30 @@ def test_a_short_run_with_the_inverse_action_regularizer_trains_i_and_penalizes_
     assert fits[0] == 20 and set(fits[1:]) == {5} and len(fits) == 1 + (1504 - 504) // 200
     assert all({"inverse_loss", "actor_penalty"} <= set(point) for point in context.progress)
     assert all(point["actor_penalty"] > 0 for point in context.progress)
+
+
+@needs_demos
+def test_the_regularizer_pulls_the_actor_at_each_demo_state_toward_i_on_that_transition(monkeypatch):
+    """The regularizer's definition: I infers on demo pairs (s_t, s_t+1) of one demo, and the
+    actor's mean action is compared to that inference at the same s_t (flagged, as it acts)."""
+    context = context_for(ENV_ID, budget=1000, n_demos=2)
+    states, next_states = expert_state_pairs(context)
+    demo_pairs = {tuple(np.hstack([s, n])) for s, n in zip(states, next_states, strict=True)}
+    model = InverseActionModel(OBS_DIM, 1, _idm_config(), absorbing=True, seed=0)
+    fed_i = []
+
+    def spy_infer(self, s, n):
+        fed_i.append((s, n))
+        return s[:, :1]  # an "inference" that names its own input: the state's first coordinate
+
+    monkeypatch.setattr(InverseActionModel, "infer", spy_infer)
+    regularizer = InverseActionRegularizer(model, states, next_states)
+    actor = Actor(OBS_DIM + 1, 1, [16], "relu")
+    fed_actor = []
+    mean_action = actor.mean_action
+    monkeypatch.setattr(actor, "mean_action", lambda obs: fed_actor.append(obs) or mean_action(obs))
+    penalty = regularizer.penalty(1.0, 32)(actor)
+    (s, n), (acted_on,) = fed_i[0], fed_actor
+    assert all(tuple(row) in demo_pairs for row in torch.cat([s, n], dim=1).numpy())  # true (s_t, s_t+1) pairs
+    assert torch.equal(acted_on, with_flag(s, 0.0))  # the actor at the same s_t, flagged as not absorbing
+    assert torch.isclose(penalty, (mean_action(acted_on) - s[:, :1]).pow(2).mean())
