@@ -17,7 +17,8 @@
 #        worktree of COMMIT beside the checkout (its results/ and scripts/tuning_runs are the checkout's), and starts
 #        two workers on scripts/figure4_queue.txt in it: finished runs are skipped, and runs killed at the last
 #        session's end resume from their snapshots (they must run at the commit that wrote them: a snapshot of
-#        other code is refused and the run starts again).
+#        other code is refused and the run starts again). Then one worker for each line of scripts/side_queues.txt
+#        (QUEUE COMMIT: another issue's tuning queue, in a worktree of its own commit; SIDE_QUEUES=0 starts none).
 # save:  copies results/{pixels,rerun}-*.csv (less the claims of runs in progress), their curves, the newest snapshot
 #        of each run in progress and the workers' logs into scripts/campaign_runs/, and commits that folder alone
 #        on the checkout's branch (main): other staged changes stay staged and uncommitted.
@@ -25,6 +26,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
 saved=scripts/campaign_runs
+side=scripts/side_queues.txt  # QUEUE COMMIT per line: other issues' tuning queues that start alongside
 prune_finished() {  # remove the snapshots of runs whose row is in (as ifo-bench evaluate does when it writes the row)
   python - <<'EOF'
 import glob
@@ -48,6 +50,30 @@ copy_snapshots() {  # copy_snapshots DEST FILE...: each snapshot into DEST/<the 
   done
 }
 
+tree_of() {  # tree_of COMMIT: the worktree of COMMIT beside the checkout (made once), its results/ and
+  # scripts/tuning_runs the checkout's
+  local tree
+  tree=$(dirname "$root")/campaign-$1
+  if [ ! -d "$tree" ]; then
+    git worktree add --detach "$tree" "$1" >&2
+    (cd "$tree" && rm -rf results scripts/tuning_runs && ln -s "$root/results" results \
+      && ln -s "$root/scripts/tuning_runs" scripts/tuning_runs && ln -s agents ifo_bench_agents)
+  fi
+  echo "$tree"
+}
+
+start_worker() {  # start_worker TREE QUEUE CLAIMS LOG: one worker on the checkout's QUEUE, running TREE's code
+  local tree=$1 queue=$2 claims=$3 log=$4
+  mkdir -p "$claims"
+  # the checkout's worker script (the queue machinery is no part of a run's computation), the tree's code
+  # fds beyond 2 closed: a worker must not hold the pipe of whatever started it (a caller waiting on it hangs)
+  # exec: no shell stays behind holding the caller's stdout (a caller reading it until EOF would wait for the worker)
+  (for fd in $(ls /proc/$BASHPID/fd); do [ "$fd" -gt 2 ] && eval "exec $fd>&-"; done
+   cd "$tree" || exit 1
+   CLAIMS=$claims PYTHONPATH=$tree exec setsid nohup bash "$root/scripts/tuning_worker.sh" \
+    "$root/$queue" < /dev/null >> "$log" 2>&1) &
+}
+
 case "${1:-}" in
   start)
     commit=$(git rev-parse --short "${2:?give the commit the campaign runs at}")
@@ -62,24 +88,22 @@ case "${1:-}" in
       done
     fi
     prune_finished  # a saved snapshot of a run that has finished since must not come back
-    tree=$(dirname "$root")/campaign-$commit
-    if [ ! -d "$tree" ]; then
-      git worktree add --detach "$tree" "$commit"
-      (cd "$tree" && rm -rf results scripts/tuning_runs && ln -s "$root/results" results \
-        && ln -s "$root/scripts/tuning_runs" scripts/tuning_runs && ln -s agents ifo_bench_agents)
-    fi
+    tree=$(tree_of "$commit")
     claims=${CLAIMS:-/tmp/figure4-claims-$commit}  # workers started later share the claims
-    mkdir -p "$claims"
     for w in $(seq "${WORKERS:-2}"); do
-      # the checkout's worker script (the queue machinery is no part of a run's computation), the tree's code
-      # fds beyond 2 closed: a worker must not hold the pipe of whatever started it (a caller waiting on it hangs)
-      # exec: no shell stays behind holding the caller's stdout (a caller reading it until EOF would wait for the worker)
-      (for fd in $(ls /proc/$BASHPID/fd); do [ "$fd" -gt 2 ] && eval "exec $fd>&-"; done
-       cd "$tree" || exit 1
-       CLAIMS=$claims PYTHONPATH=$tree exec setsid nohup bash "$root/scripts/tuning_worker.sh" \
-        "$root/scripts/figure4_queue.txt" < /dev/null >> "/tmp/figure4-worker-$commit-$w.log" 2>&1) &
+      start_worker "$tree" scripts/figure4_queue.txt "$claims" "/tmp/figure4-worker-$commit-$w.log"
     done
     echo "${WORKERS:-2} worker(s) on scripts/figure4_queue.txt in $tree (logs: /tmp/figure4-worker-$commit-*.log)"
+    # the side queues (other issues' tuning runs), one worker each at its own commit, unless SIDE_QUEUES=0
+    if [ "${SIDE_QUEUES:-1}" != 0 ] && [ -f "$side" ]; then
+      while read -r queue side_commit _; do
+        case "$queue" in ''|\#*) continue ;; esac
+        side_commit=$(git rev-parse --short "$side_commit")
+        name=$(basename "$queue" .txt)-$side_commit
+        start_worker "$(tree_of "$side_commit")" "$queue" "/tmp/side-claims-$name" "/tmp/side-worker-$name.log"
+        echo "1 worker on $queue at $side_commit (log: /tmp/side-worker-$name.log)"
+      done < "$side"
+    fi
     ;;
   save)
     prune_finished
@@ -101,7 +125,7 @@ write_results(sys.argv[2], frame[frame["status"] != "running"])  # a claim's pid
 EOF
     done
     mkdir -p "$saved/logs"
-    for log in /tmp/figure4-worker-*.log; do cp "$log" "$saved/logs/"; done
+    for log in /tmp/figure4-worker-*.log /tmp/side-worker-*.log; do cp "$log" "$saved/logs/"; done
     # a commit of the folder alone (a pathspec commit: whatever else is staged stays staged)
     git add -A "$saved"
     if git diff --cached --quiet -- "$saved"; then
