@@ -11,6 +11,13 @@ with their actions).
     python benchmarks/agent_throughput.py                                   # Hopper, low-dim
     python benchmarks/agent_throughput.py --agents gaifo bco --steps 20000 --repeats 3
     python benchmarks/agent_throughput.py --task InvertedPendulumSwingup --obs pixels --agents gaifo --steps 20000
+
+An agent named ``NAME@SECTION.KEY=VALUE[@...]`` runs with those config options over the task's
+files (as ``scripts/tune.py``'s ``--set``), so that an option's cost is measured beside the
+agent without it in the same run::
+
+    python benchmarks/agent_throughput.py --agents dacfo@sac.learning_starts=1000 \
+        dacfo@sac.learning_starts=1000@idm.weight=0.1 --steps 5000 --repeats 1
 """
 
 from __future__ import annotations
@@ -28,7 +35,15 @@ from rich.table import Table
 import ifo_bench
 from env_speed import pin_to_one_core, steps_per_second  # the env benchmark's timing loop (benchmarks/ is on sys.path)
 from ifo_bench.agent import Agent, TrainContext, resolve_agent
+from ifo_bench.config_options import parse_options
 from ifo_bench.demos import load_demos
+from ifo_bench_agents.config import overridden
+
+
+def split_spec(spec: str) -> tuple[str, dict[str, dict]]:
+    """``"dacfo@idm.weight=0.1@sac.gradient_steps=4"`` -> the agent's name and its config options."""
+    name, *settings = spec.split("@")
+    return name, parse_options(settings)
 
 
 def fresh_run(name: str, env_id: str, steps: int, n_demos: int) -> tuple[Agent, TrainContext]:
@@ -45,11 +60,13 @@ def train(agent: Agent, context: TrainContext) -> TrainContext:
 
 
 def time_agent(name: str, env_id: str, steps: int, n_demos: int) -> dict[str, float]:
-    """One training run of ``name`` for ``steps`` env steps, in this process."""
-    agent, context = fresh_run(name, env_id, steps, n_demos)
-    start = time.perf_counter()
-    train(agent, context)
-    seconds = time.perf_counter() - start
+    """One training run of ``name`` (with any ``@`` options) for ``steps`` env steps, in this process."""
+    name, options = split_spec(name)
+    with overridden(options):
+        agent, context = fresh_run(name, env_id, steps, n_demos)
+        start = time.perf_counter()
+        train(agent, context)
+        seconds = time.perf_counter() - start
     split = {k[len("time_"):-2]: v for k, v in context.progress[-1].items() if k.startswith("time_")}
     return {"steps_per_s": context.steps_used / seconds, "seconds": seconds,
             **{f"{k}_share": v / seconds for k, v in split.items()}}
@@ -82,6 +99,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--demos", type=int, default=10)
     args = parser.parse_args(argv)
     env_id = ifo_bench.get_env_id(args.task, args.obs)
+    for spec in args.agents:
+        try:
+            split_spec(spec)
+        except ValueError as exc:
+            parser.error(f"{spec}: {exc}")
     pin_to_one_core()
     raw_rows = ["raw env"] + (["raw low-dim env (no rendering)"] if args.obs == "pixels" else [])
     samples: dict[str, list[dict]] = {name: [] for name in [*raw_rows, *args.agents]}
