@@ -172,7 +172,12 @@ class AdversarialReward:
     @torch.no_grad()
     def rewards(self, batch: Batch) -> np.ndarray:
         logits = self.model.logits(as_network_input(self.features(batch)))
-        return F.softplus(-logits).numpy().reshape(batch.env_rewards.shape)  # -log sigmoid(logit) = -log D
+        return reward_of_logits(logits).numpy().reshape(batch.env_rewards.shape)
+
+
+def reward_of_logits(logits: torch.Tensor) -> torch.Tensor:
+    """The policy's reward ``-log D`` from D's logits (``D = sigmoid(logit)``, near 1 for the imitator)."""
+    return F.softplus(-logits)  # -log sigmoid(logit), without forming D
 
 
 def transition_features(obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:

@@ -178,8 +178,8 @@ MUTANTS = [
     # --- the discriminator
     Mutant(
         "agents/adversarial.py",
-        "return F.softplus(-logits).numpy()",
-        "return -F.softplus(-logits).numpy()",
+        "return F.softplus(-logits)  # -log sigmoid(logit)",
+        "return -F.softplus(-logits)  # -log sigmoid(logit)",
         "policy reward log D instead of -log D",
     ),
     Mutant(

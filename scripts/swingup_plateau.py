@@ -89,7 +89,7 @@ def learned_reward_ranking(model, pairs: np.ndarray, task_rewards: np.ndarray) -
     """Mean D on the pairs, and the Spearman correlation of -log D with the task's reward over them."""
     with torch.no_grad():
         logits = model.logits(torch.as_tensor(pairs))
-    learned = torch.nn.functional.softplus(-logits).numpy()
+    learned = adversarial.reward_of_logits(logits).numpy()
     rho = pd.Series(learned).rank().corr(pd.Series(task_rewards).rank())  # Spearman's: Pearson's of the ranks
     return float(torch.sigmoid(logits).mean()), float(rho)
 
