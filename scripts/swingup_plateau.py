@@ -32,6 +32,7 @@ import torch
 
 import ifo_bench
 from ifo_bench.agent import TrainContext
+from ifo_bench.config_options import command_line_options
 from ifo_bench.demos import load_demos
 from ifo_bench.protocol import PROTOCOLS
 from ifo_bench.scoring import normalized_score
@@ -112,13 +113,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, required=True, choices=[100, 101, 102, 103, 104])
     parser.add_argument("--label", required=True,
                         help="the setting's name in the output file: 2.0 for 2.0's settings, d5 for the shipped ones")
-    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help="a config option over the task's shipped file (repeatable; a TOML value, as tune.py's)")
     args = parser.parse_args()
-    options: dict[str, dict] = {}
-    for item in args.set:
-        name, value = item.split("=", 1)
-        sect, key = name.split(".", 1)
-        options.setdefault(sect, {})[key] = json.loads(value)
+    options = command_line_options(args.set)
     kept, optimizers = instances_of(adversarial.AdversarialReward), instances_of(policy_optimization.PolicyOptimizer)
     budget = PROTOCOLS["quick"].budget(ENV_ID)
     context = TrainContext(env_id=ENV_ID, demos=load_demos(ENV_ID, n_demos=10), seed=args.seed, budget=budget,
