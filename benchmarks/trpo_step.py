@@ -14,7 +14,6 @@ rows of random observations, actions and advantages) with the task's policy netw
 
 from __future__ import annotations
 
-import argparse
 import copy
 import dataclasses
 import statistics
@@ -24,24 +23,15 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
-import ifo_bench
-from ifo_bench_agents.config import section, task_config
-from ifo_bench_agents.policy_optimization import PolicyOptimizer, RLConfig
+from core_setup import core_setup, task_and_repeats  # benchmarks/ is on sys.path when a benchmark runs
+from ifo_bench_agents.policy_optimization import PolicyOptimizer
 
 SETTINGS = (("autograd", 1.0), ("analytic", 1.0), ("autograd", 0.2), ("analytic", 0.2))
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--task", default="Hopper", choices=list(ifo_bench.TASKS))
-    parser.add_argument("--repeats", type=int, default=5)
-    args = parser.parse_args(argv)
-    torch.set_num_threads(1)
-    torch.manual_seed(0)
-    config = section(task_config(args.task, "state"), "rl", RLConfig)
-    env = ifo_bench.make(ifo_bench.get_env_id(args.task))
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
-    env.close()
+    args = task_and_repeats(__doc__, argv, repeats=5)
+    config, obs_dim, act_dim = core_setup(args.task)
     n = config.steps_per_iteration
     obs, actions, adv = torch.randn(n, obs_dim), 0.3 * torch.randn(n, act_dim), torch.randn(n)
     optimizers = {(product, share): PolicyOptimizer(obs_dim, act_dim, dataclasses.replace(

@@ -12,7 +12,6 @@ in ``tests/test_mlp_gradients.py``).
 
 from __future__ import annotations
 
-import argparse
 import copy
 import statistics
 import time
@@ -22,10 +21,9 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
-import ifo_bench
+from core_setup import core_setup, task_and_repeats  # benchmarks/ is on sys.path when a benchmark runs
 from ifo_bench_agents import mlp_gradients
-from ifo_bench_agents.config import section, task_config
-from ifo_bench_agents.policy_optimization import PolicyOptimizer, RLConfig
+from ifo_bench_agents.policy_optimization import PolicyOptimizer
 
 
 def timed_fit(optimizer: PolicyOptimizer, obs: torch.Tensor, returns: torch.Tensor,
@@ -42,16 +40,8 @@ def timed_fit(optimizer: PolicyOptimizer, obs: torch.Tensor, returns: torch.Tens
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--task", default="Hopper", choices=list(ifo_bench.TASKS))
-    parser.add_argument("--repeats", type=int, default=7)
-    args = parser.parse_args(argv)
-    torch.set_num_threads(1)
-    torch.manual_seed(0)
-    config = section(task_config(args.task, "state"), "rl", RLConfig)
-    env = ifo_bench.make(ifo_bench.get_env_id(args.task))
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
-    env.close()
+    args = task_and_repeats(__doc__, argv, repeats=7)
+    config, obs_dim, act_dim = core_setup(args.task)
     optimizer = PolicyOptimizer(obs_dim, act_dim, config)
     obs, returns = torch.randn(config.steps_per_iteration, obs_dim), 20 * torch.randn(config.steps_per_iteration)
     seconds: dict[bool, list[float]] = {False: [], True: []}
