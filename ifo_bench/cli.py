@@ -209,6 +209,17 @@ def cmd_agents(args: argparse.Namespace) -> int:
     return 0
 
 
+def planned_runs(args: argparse.Namespace) -> list[tuple[str, int, int]]:
+    """The ``(env_id, n_demos, seed)`` runs an ``ifo-bench evaluate`` command line asks for
+    (``ValueError``: a task, demo count or seed its protocol lacks)."""
+    from ifo_bench.protocol import get_protocol
+
+    protocol = get_protocol(args.protocol)
+    obs = args.obs or ("pixels" if all(obs_type_of(e) == "pixels" for e in protocol.env_ids) else "state")
+    env_ids = [ifo_bench.get_env_id(t, obs) for t in args.tasks] if args.tasks else None
+    return protocol.runs(env_ids, args.demos, args.seeds)
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -223,10 +234,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     except (LookupError, FileNotFoundError, TypeError, ValueError, ImportError, AgentFailed) as exc:
         console.print(f"[red]{escape(str(exc))}[/red]")
         return 2
-    obs = args.obs or ("pixels" if all(obs_type_of(e) == "pixels" for e in protocol.env_ids) else "state")
-    env_ids = [ifo_bench.get_env_id(t, obs) for t in args.tasks] if args.tasks else None
     try:
-        runs = protocol.runs(env_ids, args.demos, args.seeds)
+        runs = planned_runs(args)
     except ValueError as exc:
         console.print(f"[red]{escape(str(exc))}[/red]")
         return 2

@@ -186,6 +186,17 @@ def read_snapshot(path: Path, identity: RunIdentity) -> tuple[dict, Any]:
     return header, payload
 
 
+def snapshot_steps(path: Path) -> int:
+    """Env steps behind the newest valid snapshot at ``path`` (or the one before it), whatever
+    run it is of; 0 where there is none (how far an unfinished run has got, for a status)."""
+    for candidate in (Path(path), previous_path(Path(path))):
+        try:
+            return int(_split(candidate)[0]["counters"]["steps_used"])
+        except (SnapshotError, KeyError, TypeError, ValueError):
+            continue
+    return 0
+
+
 def newest_snapshot(path: Path, identity: RunIdentity) -> tuple[dict | None, Any, list[str]]:
     """The newest valid snapshot of this run: ``(header, payload, notes)``, trying the
     snapshot and then the one before it; ``(None, None, notes)`` if neither is usable, with

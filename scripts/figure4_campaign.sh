@@ -11,6 +11,7 @@
 #
 #   . .venv/bin/activate && bash scripts/figure4_campaign.sh start COMMIT   # at a session's start
 #   bash scripts/figure4_campaign.sh save                                   # before it ends (and now and then)
+#   bash scripts/figure4_campaign.sh status                                 # runs done, running, left; hours to go
 #   git log -1 --stat -- scripts/campaign_runs                              # what the last save holds
 #
 # start: (WORKERS=1 for one worker) puts the saved state back into results/ (never over newer files there), makes a
@@ -22,6 +23,8 @@
 # save:  copies results/{pixels,rerun}-*.csv (less the claims of runs in progress), their curves, the newest snapshot
 #        of each run in progress and the workers' logs into scripts/campaign_runs/, and commits that folder alone
 #        on the checkout's branch (main): other staged changes stay staged and uncommitted.
+# status: scripts/queue_status.py on the campaign's queue and the side queues: each run done, failed, running (how
+#        far), interrupted, waiting or held, and the hours of one worker left at the rates measured so far.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
@@ -135,8 +138,18 @@ EOF
       echo "saved into $saved and committed ($(git rev-parse --short HEAD)): $(ls "$saved" | tr '\n' ' ')"
     fi
     ;;
+  status)
+    queues=(scripts/figure4_queue.txt)
+    if [ -f "$side" ]; then
+      while read -r queue _; do
+        case "$queue" in ''|\#*) continue ;; esac
+        queues+=("$queue")
+      done < "$side"
+    fi
+    python scripts/queue_status.py "${queues[@]}"
+    ;;
   *)
-    echo "usage: bash scripts/figure4_campaign.sh start COMMIT | save" >&2
+    echo "usage: bash scripts/figure4_campaign.sh start COMMIT | save | status" >&2
     exit 2
     ;;
 esac

@@ -38,7 +38,8 @@ from ifo_bench_agents.config import overridden
 TUNING_DIR = Path(__file__).parent / "tuning_runs"
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of one tuning run (also read by scripts/queue_status.py)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("agent", help="a registered agent name or module:Class")
     parser.add_argument("--task", required=True, help="a task, e.g. Hopper")
@@ -50,26 +51,38 @@ def main(argv: list[str] | None = None) -> int:
                         help="a config option over the task's shipped file (repeatable)")
     parser.add_argument("--long", action="store_true", help="three times the pixel budget (the tune-pixels-long "
                         "protocol): how far a curve that still climbs at the budget's end goes")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def planned_run(args: argparse.Namespace, tuning_dir: Path | None = None) -> tuple[Path, str, tuple[str, int, int]]:
+    """Where a tuning run's row goes (in ``tuning_dir``, default :data:`TUNING_DIR`), its
+    protocol and its ``(env_id, n_demos, seed)``."""
+    if args.long and args.obs != "pixels":
+        raise SystemExit("--long is for the pixel tasks (the low-dim walkers have ifo-bench evaluate's long protocol)")
+    protocol = "tune" if args.obs == "state" else "tune-pixels-long" if args.long else "tune-pixels"
+    # the protocol refuses what it lacks (a seed outside the tuning seeds, an unknown task)
+    (run,) = get_protocol(protocol).runs([get_env_id(args.task, args.obs)], seeds=[args.seed])
+    return (tuning_dir or TUNING_DIR) / f"{args.label}.csv", protocol, run
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     options = command_line_options(args.set)
 
-    output = TUNING_DIR / f"{args.label}.csv"
+    output, protocol, run = planned_run(args)
+    task_env = run[0]
     settings = TUNING_DIR / f"{args.label}.json"
     if settings.exists() and json.loads(settings.read_text()) != options:
         raise SystemExit(f"{settings} records other options for label {args.label!r}: {settings.read_text()}")
     TUNING_DIR.mkdir(exist_ok=True)
     settings.write_text(json.dumps(options, indent=1, sort_keys=True) + "\n")
 
-    task_env = get_env_id(args.task, args.obs)
     done = read_results(output)
     if ((done["env_id"] == task_env) & (done["seed"] == args.seed) & (done["status"] == "ok")).any():
         print(f"{args.label}: {args.task} ({args.obs}) seed {args.seed} already in {output}")
         return 0
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s", stream=sys.stdout)
-    if args.long and args.obs != "pixels":
-        raise SystemExit("--long is for the pixel tasks (the low-dim walkers have ifo-bench evaluate's long protocol)")
-    protocol = "tune" if args.obs == "state" else "tune-pixels-long" if args.long else "tune-pixels"
-    runs = get_protocol(protocol).runs([task_env], seeds=[args.seed])  # refuses what the protocol lacks
+    runs = [run]
     with overridden(options):  # the run's processes are forked within: they see the options
         # a label's rows are one computation, as a protocol file's: rows of other code join them only where a
         # replay-check (with these --set options) linked the two

@@ -1,0 +1,260 @@
+"""How far a queue of runs has got: done, failed, running (with its progress), waiting and held,
+and the hours of one worker left at the rates its finished runs were measured at.
+
+    python scripts/queue_status.py scripts/figure4_queue.txt scripts/tuning_queue_d3.txt
+    bash scripts/figure4_campaign.sh status     # the campaign's queue and its side queues
+
+A queue (``scripts/tuning_worker.sh``'s) holds one ``ifo-bench evaluate ...`` or ``python
+scripts/tune.py ...`` command a line; ``# held: COMMAND`` marks a run that waits for a decision.
+Each command is read with its own parser (``ifo-bench evaluate``'s, ``tune.py``'s) and expanded
+into its runs; a run's state comes from the results file it writes (``--output`` under
+``--tree``, the worktree the workers run in; a tuning run's ``scripts/tuning_runs/<label>.csv``):
+its row (``ok`` or ``failed``; the campaign's worktrees share the checkout's ``results/`` and
+``scripts/tuning_runs/``, so the default ``--tree .`` sees them), a live claim (running), or a
+partial curve or snapshot with no live claim (interrupted: a restarted worker resumes it). Runs
+are matched by agent name, protocol, task, demo count and seed (not version: a queue runs one
+version of each agent).
+
+The estimate: each (agent, task) pair's median training seconds per env step over the finished
+runs of every file the queue writes, times the env steps each unfinished run has left; a pair
+with no finished run yet is counted as unmeasured, not guessed. Rates measured beside other
+work on a shared machine are what the estimate repeats.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import shlex
+import sys
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from ifo_bench.agent import resolve_agent
+from ifo_bench.cli import build_parser, planned_runs
+from ifo_bench.curves import curve_name, partial_curve_path
+from ifo_bench.protocol import get_protocol
+from ifo_bench.results import claim_is_live, read_results
+from ifo_bench.snapshot import snapshot_path, snapshot_steps
+from ifo_bench.text import plural
+
+sys.path.insert(0, str(Path(__file__).parent))  # tune.py, this script's neighbour
+import tune  # noqa: E402
+
+HELD = "# held:"
+RECORD = [Path(__file__).parents[1] / "leaderboard" / name for name in ("leaderboard.csv", "diagnostics.csv")]
+STATES = ("done", "failed", "running", "interrupted", "waiting", "held")
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run a queue line asks for, and where its row goes."""
+    agent_spec: str
+    protocol: str
+    env_id: str
+    n_demos: int
+    seed: int
+    output: Path
+    held: bool
+    label: str = ""  # a tuning run's label
+
+    @property
+    def budget(self) -> int:
+        return get_protocol(self.protocol).budget(self.env_id)
+
+
+@dataclass
+class RunState:
+    state: str
+    steps_done: int = 0
+
+
+@dataclass
+class Group:
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(STATES, 0))
+    progress: list[str] = field(default_factory=list)
+    hours_left: float = 0.0  # of the runs not held
+    hours_held: float = 0.0
+    unmeasured: int = 0
+
+
+def queue_runs(queue: Path, tree: Path) -> tuple[list[Run], list[str]]:
+    """The runs of a queue file (and the lines that are neither comments nor known commands)."""
+    runs, unknown = [], []
+    for number, raw in enumerate(queue.read_text().splitlines(), 1):
+        line, held = raw.strip(), False
+        if line.startswith(HELD):
+            line, held = line.removeprefix(HELD).strip(), True
+        if not line or line.startswith("#"):
+            continue
+        errors = io.StringIO()
+        try:
+            with contextlib.redirect_stderr(errors):  # argparse prints its usage and exits on what it cannot read
+                runs += list(_runs_of(shlex.split(line), tree, held))
+        except (SystemExit, ValueError) as exc:
+            reason = errors.getvalue().strip().splitlines()[-1:] or [str(exc)]
+            unknown.append(f"line {number}: {line} ({reason[0]})")
+    return runs, unknown
+
+
+def _runs_of(words: list[str], tree: Path, held: bool) -> Iterable[Run]:
+    if words[:2] == ["ifo-bench", "evaluate"]:
+        args = build_parser().parse_args(words[1:])
+        if args.output is None:
+            raise ValueError("no --output (the status of a default output name needs the agent's process)")
+        output = tree / args.output
+        for env_id, n_demos, seed in planned_runs(args):
+            yield Run(args.agent, args.protocol, env_id, n_demos, seed, output, held)
+    elif words[:2] == ["python", "scripts/tune.py"]:
+        args = tune.build_parser().parse_args(words[2:])
+        output, protocol, (env_id, n_demos, seed) = tune.planned_run(args, tree / "scripts" / "tuning_runs")
+        yield Run(args.agent, protocol, env_id, n_demos, seed, output, held, args.label)
+    else:
+        raise ValueError("not an `ifo-bench evaluate` or `python scripts/tune.py` command")
+
+
+def agent_identity(spec: str) -> tuple[str, str]:
+    """An agent spec's name and version, as its rows record them."""
+    agent = resolve_agent(spec)
+    return agent.name, str(agent.version)
+
+
+def _steps_so_far(run: Run, key: dict) -> int:
+    """Env steps an unfinished run has behind it: its partial curve's last point or its newest snapshot's."""
+    steps = 0
+    partial = partial_curve_path(run.output, key)
+    if partial.exists():
+        for line in reversed(partial.read_text().splitlines()):  # the last line may be half-written (a kill)
+            try:
+                steps = int(json.loads(line)["env_steps"])
+                break
+            except (ValueError, KeyError, TypeError):
+                continue
+    return max(steps, snapshot_steps(snapshot_path(run.output, curve_name(key).removesuffix(".csv"))))
+
+
+def run_state(run: Run, frame: pd.DataFrame, name: str, version: str) -> RunState:
+    """Where a run stands, from its results file's rows, claim, partial curve and snapshots."""
+    key = {"agent": name, "agent_version": version, "protocol": run.protocol, "env_id": run.env_id,
+           "n_demos": run.n_demos, "seed": run.seed}
+    if not frame.empty:
+        mine = frame[(frame["agent"] == name) & (frame["protocol"] == run.protocol) & (frame["env_id"] == run.env_id)
+                     & (frame["n_demos"] == run.n_demos) & (frame["seed"] == run.seed)]
+        if (mine["status"] == "ok").any():
+            return RunState("done", run.budget)
+        if (mine["status"] == "failed").any():
+            return RunState("failed")
+        claims = mine[mine["status"] == "running"]
+        live = any(claim_is_live(str(e)) for e in claims["error"])
+        if not claims.empty:
+            key["agent_version"] = str(claims["agent_version"].iloc[-1])
+        if live:
+            return RunState("running", _steps_so_far(run, key))
+    steps = _steps_so_far(run, key)
+    if run.held:
+        return RunState("held", steps)
+    return RunState("interrupted" if steps else "waiting", steps)
+
+
+def group_of(run: Run, name: str) -> str:
+    """The table row a run is counted in: its agent, protocol and task, or its tuning label."""
+    task = run.env_id.removeprefix("IfO/")
+    return f"{run.label} ({task})" if run.label else f"{name} {run.protocol} {task}"
+
+
+def seconds_per_step(frames: Iterable[pd.DataFrame]) -> dict[tuple[str, str], float]:
+    """Median training seconds per env step of each (agent, env_id) over finished runs."""
+    rows = [f[f["status"] == "ok"] for f in frames if not f.empty]
+    if not rows:
+        return {}
+    done = pd.concat(rows, ignore_index=True)
+    wall = done["train_wall_time_s"].fillna(done["wall_time_s"]) if "train_wall_time_s" in done else done["wall_time_s"]
+    done = done.assign(rate=wall / done["env_steps"]).dropna(subset=["rate"])
+    return done.groupby(["agent", "env_id"])["rate"].median().to_dict()
+
+
+def queue_status(queue: Path, tree: Path, rate_files: Iterable[Path] = ()) -> tuple[dict[str, Group], list[str]]:
+    """Each table group's counts, progress and hours left; and the lines not understood.
+    Rates come from the queue's own files first, then from ``rate_files`` (e.g. the record)."""
+    runs, unknown = queue_runs(queue, tree)
+    frames = {output: read_results(output) for output in dict.fromkeys(r.output for r in runs)}
+    rates = {**seconds_per_step(read_results(f) for f in rate_files), **seconds_per_step(frames.values())}
+    identities = {spec: agent_identity(spec) for spec in dict.fromkeys(r.agent_spec for r in runs)}
+    groups: dict[str, Group] = {}
+    for run in runs:
+        name, version = identities[run.agent_spec]
+        state = run_state(run, frames[run.output], name, version)
+        group = groups.setdefault(group_of(run, name), Group())
+        group.counts[state.state] += 1
+        if state.state in ("running", "interrupted") or (state.state == "held" and state.steps_done):
+            group.progress.append(f"s{run.seed}{'' if run.n_demos == 10 else f'/{run.n_demos}d'} "
+                                  f"{state.steps_done / run.budget:.0%}")
+        if state.state in ("done", "failed"):
+            continue
+        rate = rates.get((name, run.env_id))
+        if rate is None:
+            group.unmeasured += 1
+        elif run.held:
+            group.hours_held += rate * max(0, run.budget - state.steps_done) / 3600
+        else:
+            group.hours_left += rate * max(0, run.budget - state.steps_done) / 3600
+    return groups, unknown
+
+
+def render(queue: Path, groups: dict[str, Group], unknown: list[str], console: Console) -> None:
+    """The queue's table (one row per agent, protocol and task, or tuning label) and its totals."""
+    table = Table(title=str(queue))
+    table.add_column("runs")
+    for column in STATES:
+        table.add_column(column, justify="right")
+    table.add_column("in progress")
+    table.add_column("hours left", justify="right")
+    total = Group()
+    for name, group in groups.items():
+        hours = [f"{group.hours_left:.1f}"] if group.hours_left else []
+        hours += [f"{group.hours_held:.1f} held"] if group.hours_held else []
+        hours += [f"{group.unmeasured} unmeasured"] if group.unmeasured else []
+        table.add_row(name, *(str(group.counts[s] or "") for s in STATES), ", ".join(group.progress), " + ".join(hours))
+        for s in STATES:
+            total.counts[s] += group.counts[s]
+        total.hours_left += group.hours_left
+        total.hours_held += group.hours_held
+        total.unmeasured += group.unmeasured
+    console.print(table)
+    counts = ", ".join(f"{total.counts[s]} {s}" for s in STATES)
+    console.print(f"{plural(sum(total.counts.values()), 'run')}: {counts}; about {total.hours_left:.1f} hours "
+                  f"of one worker left at the measured rates, {total.hours_held:.1f} more for the held runs"
+                  + (f"; {plural(total.unmeasured, 'run')} with no measured rate yet" if total.unmeasured else ""),
+                  soft_wrap=True)
+    for line in unknown:
+        console.print(f"[yellow]not counted: {escape(line)}[/yellow]", soft_wrap=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("queues", nargs="+", type=Path, help="queue files (scripts/tuning_worker.sh's)")
+    parser.add_argument("--tree", type=Path, default=Path("."),
+                        help="the worktree the queue's workers run in (where its --output paths lie; default: .)")
+    parser.add_argument("--rates-from", nargs="*", type=Path, default=RECORD, metavar="CSV",
+                        help="results files whose finished runs give rates where the queue's own have none "
+                             "(default: the leaderboard's record and diagnostics)")
+    args = parser.parse_args(argv)
+    console = Console(width=None if sys.stdout.isatty() else 160)
+    for queue in args.queues:
+        if not queue.is_file():
+            raise SystemExit(f"no queue file {queue}")
+        groups, unknown = queue_status(queue, args.tree, args.rates_from)
+        render(queue, groups, unknown, console)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
