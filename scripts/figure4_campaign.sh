@@ -19,7 +19,8 @@
 #        two workers on scripts/figure4_queue.txt in it: finished runs are skipped, and runs killed at the last
 #        session's end resume from their snapshots (they must run at the commit that wrote them: a snapshot of
 #        other code is refused and the run starts again). Then one worker for each line of scripts/side_queues.txt
-#        (QUEUE COMMIT: another issue's tuning queue, in a worktree of its own commit; SIDE_QUEUES=0 starts none).
+#        (QUEUE COMMIT: another issue's tuning queue, in a worktree of its own commit; `QUEUE COMMIT then QUEUE2
+#        COMMIT2`: the second queue once the first is done, in the same worker; SIDE_QUEUES=0 starts none).
 # save:  copies results/{pixels,rerun}-*.csv (less the claims of runs in progress), their curves, the newest snapshot
 #        of each run in progress and the workers' logs into scripts/campaign_runs/, and commits that folder alone
 #        on the checkout's branch (main): other staged changes stay staged and uncommitted.
@@ -65,16 +66,22 @@ tree_of() {  # tree_of COMMIT: the worktree of COMMIT beside the checkout (made 
   echo "$tree"
 }
 
-start_worker() {  # start_worker TREE QUEUE CLAIMS LOG: one worker on the checkout's QUEUE, running TREE's code
-  local tree=$1 queue=$2 claims=$3 log=$4
-  mkdir -p "$claims"
+start_worker() {  # start_worker LOG TREE QUEUE CLAIMS [TREE QUEUE CLAIMS ...]: one worker through the checkout's
+  # QUEUEs in turn (the next once the one before is done), each running its TREE's code
+  local log=$1
+  shift
   # the checkout's worker script (the queue machinery is no part of a run's computation), the tree's code
   # fds beyond 2 closed: a worker must not hold the pipe of whatever started it (a caller waiting on it hangs)
   # exec: no shell stays behind holding the caller's stdout (a caller reading it until EOF would wait for the worker)
   (for fd in $(ls /proc/$BASHPID/fd); do [ "$fd" -gt 2 ] && eval "exec $fd>&-"; done
-   cd "$tree" || exit 1
-   CLAIMS=$claims PYTHONPATH=$tree exec setsid nohup bash "$root/scripts/tuning_worker.sh" \
-    "$root/$queue" < /dev/null >> "$log" 2>&1) &
+   exec setsid nohup bash -c '
+     worker=$1 root=$2
+     shift 2
+     while [ $# -ge 3 ]; do
+       mkdir -p "$3"
+       (cd "$1" && CLAIMS=$3 PYTHONPATH=$1 bash "$worker" "$root/$2") || true
+       shift 3
+     done' chain "$root/scripts/tuning_worker.sh" "$root" "$@" < /dev/null >> "$log" 2>&1) &
 }
 
 case "${1:-}" in
@@ -94,17 +101,29 @@ case "${1:-}" in
     tree=$(tree_of "$commit")
     claims=${CLAIMS:-/tmp/figure4-claims-$commit}  # workers started later share the claims
     for w in $(seq "${WORKERS:-2}"); do
-      start_worker "$tree" scripts/figure4_queue.txt "$claims" "/tmp/figure4-worker-$commit-$w.log"
+      start_worker "/tmp/figure4-worker-$commit-$w.log" "$tree" scripts/figure4_queue.txt "$claims"
     done
     echo "${WORKERS:-2} worker(s) on scripts/figure4_queue.txt in $tree (logs: /tmp/figure4-worker-$commit-*.log)"
     # the side queues (other issues' tuning runs), one worker each at its own commit, unless SIDE_QUEUES=0
     if [ "${SIDE_QUEUES:-1}" != 0 ] && [ -f "$side" ]; then
-      while read -r queue side_commit _; do
-        case "$queue" in ''|\#*) continue ;; esac
-        side_commit=$(git rev-parse --short "$side_commit")
-        name=$(basename "$queue" .txt)-$side_commit
-        start_worker "$(tree_of "$side_commit")" "$queue" "/tmp/side-claims-$name" "/tmp/side-worker-$name.log"
-        echo "1 worker on $queue at $side_commit (log: /tmp/side-worker-$name.log)"
+      while read -r -a words; do
+        case "${words[0]:-#}" in \#*) continue ;; esac
+        chain=() names=()
+        for ((i = 0; i < ${#words[@]}; i += 3)); do  # QUEUE COMMIT [then QUEUE COMMIT ...]
+          if [ -z "${words[i + 1]:-}" ] || { [ -n "${words[i + 2]:-}" ] && [ "${words[i + 2]}" != then ]; }; then
+            echo "$side: '${words[*]}' is not QUEUE COMMIT [then QUEUE COMMIT ...]; that line's worker not started" >&2
+            continue 2
+          fi
+          queue=${words[i]} side_commit=$(git rev-parse --short "${words[i + 1]}")
+          name=$(basename "$queue" .txt)-$side_commit
+          chain+=("$(tree_of "$side_commit")" "$queue" "/tmp/side-claims-$name")
+          names+=("$queue at $side_commit")
+        done
+        log=/tmp/side-worker-$(basename "${words[0]}" .txt)-$(git rev-parse --short "${words[1]}").log
+        start_worker "$log" "${chain[@]}"
+        then_part=""
+        for n in "${names[@]:1}"; do then_part+=", then $n"; done
+        echo "1 worker on ${names[0]}$then_part (log: $log)"
       done < "$side"
     fi
     ;;
@@ -141,9 +160,9 @@ EOF
   status)
     queues=(scripts/figure4_queue.txt)
     if [ -f "$side" ]; then
-      while read -r queue _; do
-        case "$queue" in ''|\#*) continue ;; esac
-        queues+=("$queue")
+      while read -r -a words; do
+        case "${words[0]:-#}" in \#*) continue ;; esac
+        for ((i = 0; i < ${#words[@]}; i += 3)); do queues+=("${words[i]}"); done
       done < "$side"
     fi
     python scripts/queue_status.py "${queues[@]}"
