@@ -91,6 +91,12 @@ def read_results(path: Path, *, strict: bool = False) -> pd.DataFrame:
     return frame
 
 
+def training_seconds(frame: pd.DataFrame) -> pd.Series:
+    """Each row's training wall time: ``train_wall_time_s`` where recorded (every segment of a
+    resumed run), else ``wall_time_s`` (rows from before it was recorded: training and evaluation)."""
+    return frame["train_wall_time_s"].fillna(frame["wall_time_s"])
+
+
 def _check_lines(path: Path, n_fields: int) -> None:
     """Every line has the header's number of fields and the file ends with a line break (a
     write cut short leaves neither); our writers always produce both."""

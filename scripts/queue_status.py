@@ -42,7 +42,7 @@ from ifo_bench.agent import resolve_agent
 from ifo_bench.cli import build_parser, planned_runs
 from ifo_bench.curves import curve_name, partial_curve_path
 from ifo_bench.protocol import get_protocol
-from ifo_bench.results import claim_is_live, read_results
+from ifo_bench.results import claim_is_live, read_results, training_seconds
 from ifo_bench.snapshot import snapshot_path, snapshot_steps
 from ifo_bench.text import plural
 
@@ -176,8 +176,7 @@ def seconds_per_step(frames: Iterable[pd.DataFrame]) -> dict[tuple[str, str], fl
     if not rows:
         return {}
     done = pd.concat(rows, ignore_index=True)
-    wall = done["train_wall_time_s"].fillna(done["wall_time_s"]) if "train_wall_time_s" in done else done["wall_time_s"]
-    done = done.assign(rate=wall / done["env_steps"]).dropna(subset=["rate"])
+    done = done.assign(rate=training_seconds(done) / done["env_steps"]).dropna(subset=["rate"])
     return done.groupby(["agent", "env_id"])["rate"].median().to_dict()
 
 

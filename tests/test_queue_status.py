@@ -150,3 +150,23 @@ def test_the_command_line_prints_the_table_and_totals(tmp_path):
     assert "random quick InvertedPendulumSwingup-v0" in out
     assert "1 run: 0 done, 0 failed, 0 running, 0 interrupted, 1 waiting, 0 held" in out
     assert "1 run with no measured rate yet" in out
+
+
+def test_run_costs_take_each_tasks_median_and_count_the_protocols_runs(monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT / "scripts"))
+    import run_costs
+
+    rows = [{**_row(s, "ok", wall=w, agent="gaifo"), "protocol": "pixels", "env_id": "IfO/Hopper-pixels-v0"}
+            for s, w in ((0, 3600.0), (1, 7200.0), (2, 10800.0))]
+    rows.append({**_row(0, "failed", wall=99999.0, agent="gaifo"), "protocol": "pixels",
+                 "env_id": "IfO/Hopper-pixels-v0"})  # a failed run costs no protocol hours
+    rows.append({**_row(0, "ok", wall=60.0, agent="gaifo"), "train_wall_time_s": float("nan")})  # quick, not pixels
+    frame = pd.DataFrame(rows).astype({"wall_time_s": float, "train_wall_time_s": float, "env_steps": int})
+
+    costs = run_costs.run_costs(frame, "pixels")
+    (hopper,) = costs.to_dict("records")
+    assert hopper["runs"] == 3 and hopper["hours_per_run"] == pytest.approx(2.0)
+    assert hopper["env_steps_per_s"] == pytest.approx(BUDGET / 7200.0)
+    (total,) = run_costs.protocol_hours(costs, "pixels").to_dict("records")
+    assert total["hours"] == pytest.approx(3 * 2.0) and total["runs"] == 3  # three seeds of the one measured task
+    assert "Walker2D-pixels-v0" in total["unmeasured"] and "Hopper" not in total["unmeasured"]
