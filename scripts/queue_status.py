@@ -10,8 +10,9 @@ Each command is read with its own parser (``ifo-bench evaluate``'s, ``tune.py``'
 into its runs; a run's state comes from the results file it writes (``--output`` under
 ``--tree``, the worktree the workers run in; a tuning run's ``scripts/tuning_runs/<label>.csv``):
 its row (``ok`` or ``failed``; the campaign's worktrees share the checkout's ``results/`` and
-``scripts/tuning_runs/``, so the default ``--tree .`` sees them), a live claim (running), or a
-partial curve or snapshot with no live claim (interrupted: a restarted worker resumes it). Runs
+``scripts/tuning_runs/``, so the default ``--tree .`` sees them), a live claim (running: how far by
+its partial curve), or a snapshot and no live claim (interrupted: a restarted worker at the
+snapshot's commit resumes it). Runs
 are matched by agent name, protocol, task, demo count and seed (not version: a queue runs one
 version of each agent).
 
@@ -127,11 +128,13 @@ def agent_identity(spec: str) -> tuple[str, str]:
     return agent.name, str(agent.version)
 
 
-def _steps_so_far(run: Run, key: dict) -> int:
-    """Env steps an unfinished run has behind it: its partial curve's last point or its newest snapshot's."""
+def _steps_so_far(run: Run, key: dict, *, running: bool) -> int:
+    """Env steps an unfinished run has behind it: its newest snapshot's (where a restart resumes), and
+    for a running run its partial curve's last point (a killed run's partial curve is no progress: the
+    next attempt replaces it)."""
     steps = 0
     partial = partial_curve_path(run.output, key)
-    if partial.exists():
+    if running and partial.exists():
         for line in reversed(partial.read_text().splitlines()):  # the last line may be half-written (a kill)
             try:
                 steps = int(json.loads(line)["env_steps"])
@@ -157,8 +160,8 @@ def run_state(run: Run, frame: pd.DataFrame, name: str, version: str) -> RunStat
         if not claims.empty:
             key["agent_version"] = str(claims["agent_version"].iloc[-1])
         if live:
-            return RunState("running", _steps_so_far(run, key))
-    steps = _steps_so_far(run, key)
+            return RunState("running", _steps_so_far(run, key, running=True))
+    steps = _steps_so_far(run, key, running=False)
     if run.held:
         return RunState("held", steps)
     return RunState("interrupted" if steps else "waiting", steps)

@@ -69,14 +69,21 @@ def test_each_run_of_a_queue_has_its_state_and_the_hours_left_follow_the_measure
     queue.write_text(f"# a comment\n{command} --seeds 0 1 2\n\n# held: {held} --output results/random.csv\n"
                      "echo something else\n")
 
+    stale = partial_curve_path(results, _key(0) | {"seed": 5})  # a killed run's curve, no snapshot: no progress
+    stale.write_text(json.dumps({"env_steps": 100_000}) + "\n")
+    queue.write_text(queue.read_text() + command.replace("--tasks", "--seeds 5 --tasks").replace(
+        "--output results/random.csv", "--output results/random.csv --protocol full --demos 10") + "\n")
+
     groups, unknown = status.queue_status(queue, tmp_path, rate_files=())
 
+    assert groups["random full InvertedPendulumSwingup-v0"].counts["waiting"] == 1  # seed 5: its stale curve ignored
     quick, full = groups["random quick InvertedPendulumSwingup-v0"], groups["random full InvertedPendulumSwingup-v0"]
     assert quick.counts == {"done": 1, "failed": 0, "running": 1, "interrupted": 1, "waiting": 0, "held": 0}
     assert quick.progress == ["s1 40%", "s2 25%"]
     rate = 100.0 / BUDGET  # seed 0's seconds per env step
     assert quick.hours_left == pytest.approx(rate * (300_000 + 375_000) / 3600)
-    assert full.counts["held"] == 1 and full.hours_left == 0
+    assert full.counts["held"] == 1 and full.progress == []
+    assert full.hours_left == pytest.approx(rate * BUDGET / 3600)  # seed 5 waits for all of its budget
     assert full.hours_held == pytest.approx(rate * BUDGET / 3600)  # the same agent and task: the same rate
     assert len(unknown) == 1 and unknown[0].startswith("line 5: echo something else")
 
