@@ -168,9 +168,9 @@ def run_state(run: Run, frame: pd.DataFrame, name: str, version: str) -> RunStat
 
 
 def group_of(run: Run, name: str) -> str:
-    """The table row a run is counted in: its agent, protocol and task, or its tuning label."""
+    """The table row a run is counted in: its agent, protocol, task and results file, or its tuning label."""
     task = run.env_id.removeprefix("IfO/")
-    return f"{run.label} ({task})" if run.label else f"{name} {run.protocol} {task}"
+    return f"{run.label} ({task})" if run.label else f"{name} {run.protocol} {task} ({run.output.name})"
 
 
 def seconds_per_step(frames: Iterable[pd.DataFrame]) -> dict[tuple[str, str], float]:

@@ -76,8 +76,9 @@ def test_each_run_of_a_queue_has_its_state_and_the_hours_left_follow_the_measure
 
     groups, unknown = status.queue_status(queue, tmp_path, rate_files=())
 
-    assert groups["random full InvertedPendulumSwingup-v0"].counts["waiting"] == 1  # seed 5: its stale curve ignored
-    quick, full = groups["random quick InvertedPendulumSwingup-v0"], groups["random full InvertedPendulumSwingup-v0"]
+    quick = groups["random quick InvertedPendulumSwingup-v0 (random.csv)"]
+    full = groups["random full InvertedPendulumSwingup-v0 (random.csv)"]
+    assert full.counts["waiting"] == 1  # seed 5: its stale curve ignored
     assert quick.counts == {"done": 1, "failed": 0, "running": 1, "interrupted": 1, "waiting": 0, "held": 0}
     assert quick.progress == ["s1 40%", "s2 25%"]
     rate = 100.0 / BUDGET  # seed 0's seconds per env step
@@ -154,7 +155,7 @@ def test_the_command_line_prints_the_table_and_totals(tmp_path):
     queue.write_text("ifo-bench evaluate random --tasks InvertedPendulumSwingup --seeds 0 --output results/x.csv\n")
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "queue_status.py"), str(queue), "--tree",
                           str(tmp_path), "--rates-from"], capture_output=True, text=True, check=True).stdout
-    assert "random quick InvertedPendulumSwingup-v0" in out
+    assert "random quick InvertedPendulumSwingup-v0 (x.csv)" in out
     assert "1 run: 0 done, 0 failed, 0 running, 0 interrupted, 1 waiting, 0 held" in out
     assert "1 run with no measured rate yet" in out
 
