@@ -243,12 +243,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from ifo_bench.evaluate import code_change, errors_dir
     from ifo_bench.record import record_computations
 
-    refusal = _record_refusal(output) or code_change(output, agent, {env_id for env_id, _, _ in runs},
-                                                     record_computations())
+    refusal = _record_refusal(output)
     if refusal:
         console.print(f"[red]{escape(refusal)}[/red]")
         return 2
     todo = pending_runs(output, agent, protocol.name, runs, retry_failed=args.retry_failed)
+    changed = code_change(output, agent, {env_id for env_id, _, _ in runs}, record_computations())
+    if changed and todo:  # new rows would join rows of another computation
+        console.print(f"[red]{escape(changed)}[/red]")
+        return 2
     recorded_failed = len(pending_runs(output, agent, protocol.name, runs, retry_failed=True)) - len(todo)
     console.print(
         f"{agent.name} {agent.version}: {plural(len(runs), 'run')} of the {protocol.name} protocol, "
@@ -259,6 +262,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         console.print(
             f"[yellow]{recorded_failed} of the recorded runs failed; re-run them with --retry-failed[/yellow]"
         )
+    if changed:  # every run is in already: nothing is added, so nothing is mixed
+        console.print(f"[yellow]nothing to run; note that {escape(changed)}[/yellow]")
     watch = RunProgress(console, protocol, len(todo))
     try:
         with watch:

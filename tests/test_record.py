@@ -281,6 +281,12 @@ def test_evaluate_shows_one_version_and_refuses_changed_code(tmp_path, capsys):
     message = " ".join(capsys.readouterr().out.split())
     assert "made with other code" in message and "bump the agent's version" in message
     assert len(read_results(out)) == 3
+    # runs that are all in already add nothing, so they mix nothing: the command says so and succeeds
+    assert main([*args, "--seeds", "0"]) == 0
+    message = " ".join(capsys.readouterr().out.split())
+    assert "1 already in" in message and "0 to run" in message
+    assert "nothing to run; note that" in message and "made with other code" in message
+    assert len(read_results(out)) == 3
 
 
 def test_evaluate_adds_to_rows_that_the_records_equivalence_links_to_the_code_of_now(tmp_path, capsys,
