@@ -14,7 +14,8 @@
 #   bash scripts/figure4_campaign.sh status                                 # runs done, running, left; hours to go
 #   git log -1 --stat -- scripts/campaign_runs                              # what the last save holds
 #
-# start: (WORKERS=1 for one worker) puts the saved state back into results/ (never over newer files there), makes a
+# start: (WORKERS=1 for one worker) puts the saved state back into results/ (never over newer files there), refuses
+#        (FORCE=1 overrides) where a run's snapshot is of a commit that neither COMMIT nor a side queue runs, makes a
 #        worktree of COMMIT beside the checkout (its results/ and scripts/tuning_runs are the checkout's), and starts
 #        two workers on scripts/figure4_queue.txt in it: finished runs are skipped, and runs killed at the last
 #        session's end resume from their snapshots (they must run at the commit that wrote them: a snapshot of
@@ -42,6 +43,33 @@ from ifo_bench.snapshot import remove_snapshots, snapshot_path
 for csv in glob.glob("results/pixels-*.csv") + glob.glob("results/rerun-*.csv") + glob.glob("scripts/tuning_runs/*.csv"):
     for row in read_results(csv).query("status == 'ok'").to_dict("records"):
         remove_snapshots(snapshot_path(csv, curve_name(row).removesuffix(".csv")))
+EOF
+}
+
+stranded_snapshots() {  # stranded_snapshots COMMIT...: refuse (exit 2) if a run in progress has its newest
+  # snapshot from a commit none of these runs: a worker at another commit would start that run again from step 0
+  python - "$@" <<'EOF'
+import glob
+import sys
+from pathlib import Path
+
+from ifo_bench.snapshot import _split
+
+commits = set(sys.argv[1:])
+stranded = []
+for path in sorted(glob.glob("results/*-*.snapshots/*.snapshot") + glob.glob("scripts/tuning_runs/*.snapshots/*.snapshot")):
+    try:
+        header, _ = _split(Path(path))
+    except Exception:  # a damaged snapshot resumes nothing wherever it is run
+        continue
+    commit = str(header["identity"].get("git_commit", "")).removesuffix("-dirty")
+    if commit not in commits:
+        stranded.append(f"  {path}: {header['counters'].get('steps_used', 0):,} steps, written at {commit[:7]}")
+if stranded:
+    print("these runs resume only at the commit that wrote their snapshot, which no worker of this start runs:",
+          *stranded, "start at that commit (the last closing note names it), or, if those runs are abandoned,",
+          "remove their snapshots, or FORCE=1 to start them again from step 0", sep="\n", file=sys.stderr)
+    sys.exit(2)
 EOF
 }
 
@@ -98,6 +126,16 @@ case "${1:-}" in
       done
     fi
     prune_finished  # a saved snapshot of a run that has finished since must not come back
+    if [ "${FORCE:-0}" != 1 ]; then
+      side_commits=()
+      if [ "${SIDE_QUEUES:-1}" != 0 ] && [ -f "$side" ]; then
+        while read -r -a words; do
+          case "${words[0]:-#}" in \#*) continue ;; esac
+          for ((i = 1; i < ${#words[@]}; i += 3)); do side_commits+=("$(git rev-parse "${words[i]}")"); done
+        done < "$side"
+      fi
+      stranded_snapshots "$(git rev-parse "$commit")" "${side_commits[@]}"
+    fi
     tree=$(tree_of "$commit")
     claims=${CLAIMS:-/tmp/figure4-claims-$commit}  # workers started later share the claims
     for w in $(seq "${WORKERS:-2}"); do
