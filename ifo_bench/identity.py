@@ -27,7 +27,7 @@ import pandas as pd
 
 from ifo_bench.envs.registration import obs_type_of, task_of
 from ifo_bench.fileio import atomic_write_bytes
-from ifo_bench.results import ResultsError
+from ifo_bench.results import KEY, ResultsError
 
 #: The record's file of code changes shown to leave a task's computation as it was.
 EQUIVALENCES_NAME = "equivalences.csv"
@@ -166,6 +166,18 @@ def _distinct(ids: Iterable[Identity], computations: Computations, agent: str, e
     return kept
 
 
+def _superseded_unrecorded(new: pd.DataFrame, board: pd.DataFrame) -> pd.Series:
+    """Of ``board``'s rows (one agent and task), those whose identity was never recorded, if
+    ``new`` re-runs one of them (the same run key) to another return: all of them (a mask),
+    else none (without such a re-run they stay, the same computation as far as anyone knows)."""
+    unrecorded = board.apply(lambda row: Identity.of(row).unrecorded, axis=1).astype(bool)
+    returns = {tuple(row[k] for k in KEY): float(row["mean_return"]) for row in new.to_dict("records")}
+    rerun = any(abs(returns[key] - float(row["mean_return"])) > 1e-9
+                for row in board[unrecorded].to_dict("records")
+                if (key := tuple(row[k] for k in KEY)) in returns)
+    return unrecorded if rerun else pd.Series(False, index=board.index)
+
+
 def check_one_computation(new: pd.DataFrame, board: pd.DataFrame, computations: Computations, results: Path, *,
                           archive_old: bool) -> pd.Series:
     """Check that ``new`` rows keep the record at one computation per agent and task: the
@@ -204,6 +216,14 @@ def check_one_computation(new: pd.DataFrame, board: pd.DataFrame, computations: 
                 f"task's); if the change left the computation as it was, show it with ifo-bench replay-check "
                 f"{agent} --tasks {task_of(env_id)} --obs {obs_type_of(env_id)} --against COMMIT (the commit of the "
                 "record's rows) and submit again")
+        if archive_old and not ids[0].unrecorded:
+            # rows from before identities were recorded pass for any computation of their version; the new rows
+            # re-running one of their runs to another result shows them superseded: asked to, they go
+            superseded = _superseded_unrecorded(new[(new["agent"] == agent) & (new["env_id"] == env_id)],
+                                                board[mine])
+            if superseded.any():
+                retire |= mine & board.index.isin(superseded[superseded].index)
+                continue
         versions = sorted({b.version for b in theirs} - {ids[0].version})
         if versions:
             raise ResultsError(

@@ -194,6 +194,33 @@ def test_a_settings_change_re_runs_its_task_only(tmp_path, random_rows):
     assert (record["env_id"] == OTHER_TASK).sum() == 3
 
 
+def test_archive_old_retires_rows_without_an_identity_that_the_new_rows_re_ran_to_another_result(tmp_path,
+                                                                                                   random_rows):
+    """Rows from before identities were recorded pass for any computation of their version;
+    a submission that re-runs one of their runs to another return supersedes them, when asked."""
+    from ifo_bench.results import ResultsError
+
+    board = tmp_path / "leaderboard.csv"
+    legacy = random_rows.iloc[:2].assign(code_sha256="", settings_sha256="")  # seeds 0 and 1
+    submit(_file_of(legacy, tmp_path / "old.csv", "mine"), board)
+    more_seeds = random_rows.iloc[2:].assign(code_sha256="c" * 64, settings_sha256="2" * 64)  # seed 2
+    rerun = random_rows.iloc[:1].assign(code_sha256="c" * 64, settings_sha256="2" * 64,  # seed 0 again
+                                        mean_return=random_rows["mean_return"].iloc[:1] + 1.0)
+    rerun = rerun.assign(normalized_score=_on(rerun, TASK)["normalized_score"])
+    # without a clash the legacy rows stand, even with --archive-old: nothing shows them another computation
+    assert submit(_file_of(more_seeds, tmp_path / "more.csv", "mine"), board, archive_old=True) == (1, 0)
+    assert len(read_results(board)) == 3
+    with pytest.raises(ResultsError, match="this run is on the leaderboard with another result"):
+        submit(_file_of(rerun, tmp_path / "rerun.csv", "mine"), board)
+    said = []
+    assert submit(_file_of(rerun, tmp_path / "rerun.csv", "mine"), board, archive_old=True,
+                  on_archive=said.append) == (1, 0)
+    record, archive = read_results(board), read_results(tmp_path / "archive" / "leaderboard.csv")
+    assert len(archive) == 2 and set(archive["code_sha256"]) == {""}  # both legacy rows, not only the re-run one
+    assert sorted(record["seed"]) == [0, 2] and set(record["code_sha256"]) == {"c" * 64}
+    assert len(said) == 1 and "(2 rows)" in said[0]
+
+
 def test_an_equivalence_keeps_a_task_rows_under_new_code(tmp_path, random_rows):
     """A code change that a replay showed to leave the task's computation as it was
     (equivalences.csv) is the same computation: new rows of the task join the old ones."""
