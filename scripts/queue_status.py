@@ -69,17 +69,20 @@ class Run:
 
     @property
     def budget(self) -> int:
+        """The run's env-step budget under its protocol."""
         return get_protocol(self.protocol).budget(self.env_id)
 
 
 @dataclass
 class RunState:
+    """Where a run stands (one of :data:`STATES`) and the env steps behind it."""
     state: str
     steps_done: int = 0
 
 
 @dataclass
 class Group:
+    """One table row: its runs' states, the progress of those under way, and the hours left."""
     counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(STATES, 0))
     progress: list[str] = field(default_factory=list)
     hours_left: float = 0.0  # of the runs not held
