@@ -196,7 +196,11 @@ def _merge(results: Path, new: pd.DataFrame, leaderboard: Path, archive_old: boo
         key = tuple(row[k] for k in KEY)
         if key in known:
             if abs(float(known[key]) - float(row["mean_return"])) > 1e-9:
-                raise ResultsError(f"{results} row {i + 2}: this run is on the leaderboard with another result")
+                raise ResultsError(
+                    f"{results} row {i + 2}: this run is on the leaderboard with another result (mean return "
+                    f"{float(known[key]):.6g} there, {float(row['mean_return']):.6g} here): a run is recorded once; if "
+                    "these rows are the task's new computation (a settings or code change re-run), submit them with "
+                    "--archive-old, which moves the record's rows of that agent on that task to leaderboard/archive/")
             same += 1
             continue
         added.append(row)

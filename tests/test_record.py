@@ -210,7 +210,8 @@ def test_archive_old_retires_rows_without_an_identity_that_the_new_rows_re_ran_t
     # without a clash the legacy rows stand, even with --archive-old: nothing shows them another computation
     assert submit(_file_of(more_seeds, tmp_path / "more.csv", "mine"), board, archive_old=True) == (1, 0)
     assert len(read_results(board)) == 3
-    with pytest.raises(ResultsError, match="this run is on the leaderboard with another result"):
+    with pytest.raises(ResultsError, match=r"this run is on the leaderboard with another result \(mean return "
+                                           r".* there, .* here\).*submit them with --archive-old"):
         submit(_file_of(rerun, tmp_path / "rerun.csv", "mine"), board)
     said = []
     assert submit(_file_of(rerun, tmp_path / "rerun.csv", "mine"), board, archive_old=True,
