@@ -97,6 +97,14 @@ def training_seconds(frame: pd.DataFrame) -> pd.Series:
     return frame["train_wall_time_s"].fillna(frame["wall_time_s"])
 
 
+def training_rates(frame: pd.DataFrame) -> pd.DataFrame:
+    """The finished rows (status ok, with env steps and a training time) with ``train_s``, their
+    training seconds, and ``s_per_step``, those seconds per env step: what a run costs."""
+    done = frame[(frame["status"] == "ok") & (frame["env_steps"] > 0)]
+    done = done.assign(train_s=training_seconds(done))
+    return done.assign(s_per_step=done["train_s"] / done["env_steps"]).dropna(subset=["s_per_step"])
+
+
 def _check_lines(path: Path, n_fields: int) -> None:
     """Every line has the header's number of fields and the file ends with a line break (a
     write cut short leaves neither); our writers always produce both."""

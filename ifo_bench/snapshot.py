@@ -186,12 +186,18 @@ def read_snapshot(path: Path, identity: RunIdentity) -> tuple[dict, Any]:
     return header, payload
 
 
+def snapshot_header(path: Path) -> dict:
+    """The header (``identity``, ``counters``) of the valid snapshot at ``path``, whatever run it
+    is of (raises :class:`SnapshotError`): for listings and status, never for resuming a run."""
+    return _split(path)[0]
+
+
 def snapshot_steps(path: Path) -> int:
     """Env steps behind the newest valid snapshot at ``path`` (or the one before it), whatever
     run it is of; 0 where there is none (how far an unfinished run has got, for a status)."""
     for candidate in (Path(path), previous_path(Path(path))):
         try:
-            return int(_split(candidate)[0]["counters"]["steps_used"])
+            return int(snapshot_header(candidate)["counters"]["steps_used"])
         except (SnapshotError, KeyError, TypeError, ValueError):
             continue
     return 0

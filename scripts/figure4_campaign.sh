@@ -53,13 +53,13 @@ import glob
 import sys
 from pathlib import Path
 
-from ifo_bench.snapshot import _split
+from ifo_bench.snapshot import snapshot_header
 
 commits = set(sys.argv[1:])
 stranded = []
 for path in sorted(glob.glob("results/*-*.snapshots/*.snapshot") + glob.glob("scripts/tuning_runs/*.snapshots/*.snapshot")):
     try:
-        header, _ = _split(Path(path))
+        header = snapshot_header(Path(path))
     except Exception:  # a damaged snapshot resumes nothing wherever it is run
         continue
     commit = str(header["identity"].get("git_commit", "")).removesuffix("-dirty")
@@ -71,6 +71,24 @@ if stranded:
           "remove their snapshots, or FORCE=1 to start them again from step 0", sep="\n", file=sys.stderr)
     sys.exit(2)
 EOF
+}
+
+side_chains() {  # each well-formed line of scripts/side_queues.txt as QUEUE COMMIT [QUEUE COMMIT ...] (the
+  # `then`s dropped), one line each; a malformed line is named on stderr and left out
+  local words i pairs
+  [ -f "$side" ] || return 0
+  while read -r -a words; do
+    case "${words[0]:-#}" in \#*) continue ;; esac
+    pairs=()
+    for ((i = 0; i < ${#words[@]}; i += 3)); do  # QUEUE COMMIT [then QUEUE COMMIT ...]
+      if [ -z "${words[i + 1]:-}" ] || { [ -n "${words[i + 2]:-}" ] && [ "${words[i + 2]}" != then ]; }; then
+        echo "$side: '${words[*]}' is not QUEUE COMMIT [then QUEUE COMMIT ...]; that line is left out" >&2
+        continue 2
+      fi
+      pairs+=("${words[i]}" "${words[i + 1]}")
+    done
+    echo "${pairs[*]}"
+  done < "$side"
 }
 
 copy_snapshots() {  # copy_snapshots DEST FILE...: each snapshot into DEST/<the name of its folder>/
@@ -128,11 +146,10 @@ case "${1:-}" in
     prune_finished  # a saved snapshot of a run that has finished since must not come back
     if [ "${FORCE:-0}" != 1 ]; then
       side_commits=()
-      if [ "${SIDE_QUEUES:-1}" != 0 ] && [ -f "$side" ]; then
-        while read -r -a words; do
-          case "${words[0]:-#}" in \#*) continue ;; esac
-          for ((i = 1; i < ${#words[@]}; i += 3)); do side_commits+=("$(git rev-parse "${words[i]}")"); done
-        done < "$side"
+      if [ "${SIDE_QUEUES:-1}" != 0 ]; then
+        while read -r -a pairs; do
+          for ((i = 1; i < ${#pairs[@]}; i += 2)); do side_commits+=("$(git rev-parse "${pairs[i]}")"); done
+        done < <(side_chains 2>/dev/null)  # a malformed line is named below, where its worker is not started
       fi
       stranded_snapshots "$(git rev-parse "$commit")" "${side_commits[@]}"
     fi
@@ -143,26 +160,21 @@ case "${1:-}" in
     done
     echo "${WORKERS:-2} worker(s) on scripts/figure4_queue.txt in $tree (logs: /tmp/figure4-worker-$commit-*.log)"
     # the side queues (other issues' tuning runs), one worker each at its own commit, unless SIDE_QUEUES=0
-    if [ "${SIDE_QUEUES:-1}" != 0 ] && [ -f "$side" ]; then
-      while read -r -a words; do
-        case "${words[0]:-#}" in \#*) continue ;; esac
+    if [ "${SIDE_QUEUES:-1}" != 0 ]; then
+      while read -r -a pairs; do
         chain=() names=()
-        for ((i = 0; i < ${#words[@]}; i += 3)); do  # QUEUE COMMIT [then QUEUE COMMIT ...]
-          if [ -z "${words[i + 1]:-}" ] || { [ -n "${words[i + 2]:-}" ] && [ "${words[i + 2]}" != then ]; }; then
-            echo "$side: '${words[*]}' is not QUEUE COMMIT [then QUEUE COMMIT ...]; that line's worker not started" >&2
-            continue 2
-          fi
-          queue=${words[i]} side_commit=$(git rev-parse --short "${words[i + 1]}")
+        for ((i = 0; i < ${#pairs[@]}; i += 2)); do
+          queue=${pairs[i]} side_commit=$(git rev-parse --short "${pairs[i + 1]}")
           name=$(basename "$queue" .txt)-$side_commit
           chain+=("$(tree_of "$side_commit")" "$queue" "/tmp/side-claims-$name")
           names+=("$queue at $side_commit")
         done
-        log=/tmp/side-worker-$(basename "${words[0]}" .txt)-$(git rev-parse --short "${words[1]}").log
+        log=/tmp/side-worker-$(basename "${pairs[0]}" .txt)-$(git rev-parse --short "${pairs[1]}").log
         start_worker "$log" "${chain[@]}"
         then_part=""
         for n in "${names[@]:1}"; do then_part+=", then $n"; done
         echo "1 worker on ${names[0]}$then_part (log: $log)"
-      done < "$side"
+      done < <(side_chains)
     fi
     ;;
   save)
@@ -197,12 +209,9 @@ EOF
     ;;
   status)
     queues=(scripts/figure4_queue.txt)
-    if [ -f "$side" ]; then
-      while read -r -a words; do
-        case "${words[0]:-#}" in \#*) continue ;; esac
-        for ((i = 0; i < ${#words[@]}; i += 3)); do queues+=("${words[i]}"); done
-      done < "$side"
-    fi
+    while read -r -a pairs; do
+      for ((i = 0; i < ${#pairs[@]}; i += 2)); do queues+=("${pairs[i]}"); done
+    done < <(side_chains)
     python scripts/queue_status.py "${queues[@]}"
     ;;
   *)

@@ -43,7 +43,7 @@ from ifo_bench.agent import resolve_agent
 from ifo_bench.cli import build_parser, planned_runs
 from ifo_bench.curves import curve_name, partial_curve_path
 from ifo_bench.protocol import get_protocol
-from ifo_bench.results import claim_is_live, read_results, training_seconds
+from ifo_bench.results import claim_is_live, read_results, training_rates
 from ifo_bench.snapshot import snapshot_path, snapshot_steps
 from ifo_bench.text import plural
 
@@ -178,12 +178,10 @@ def group_of(run: Run, name: str) -> str:
 
 def seconds_per_step(frames: Iterable[pd.DataFrame]) -> dict[tuple[str, str], float]:
     """Median training seconds per env step of each (agent, env_id) over finished runs."""
-    rows = [f[f["status"] == "ok"] for f in frames if not f.empty]
+    rows = [training_rates(f) for f in frames if not f.empty]
     if not rows:
         return {}
-    done = pd.concat(rows, ignore_index=True)
-    done = done.assign(rate=training_seconds(done) / done["env_steps"]).dropna(subset=["rate"])
-    return done.groupby(["agent", "env_id"])["rate"].median().to_dict()
+    return pd.concat(rows, ignore_index=True).groupby(["agent", "env_id"])["s_per_step"].median().to_dict()
 
 
 def queue_status(queue: Path, tree: Path, rate_files: Iterable[Path] = ()) -> tuple[dict[str, Group], list[str]]:

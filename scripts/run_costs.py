@@ -20,15 +20,15 @@ from pathlib import Path
 import pandas as pd
 
 from ifo_bench.protocol import get_protocol
-from ifo_bench.results import read_results, training_seconds
+from ifo_bench.results import read_results, training_rates
 
 RECORD = [Path(__file__).parents[1] / "leaderboard" / name for name in ("leaderboard.csv", "diagnostics.csv")]
 
 
 def run_costs(frame: pd.DataFrame, protocol: str) -> pd.DataFrame:
     """Per agent and task of ``protocol``'s finished rows: runs, median training hours a run, env steps/s."""
-    done = frame[(frame["status"] == "ok") & (frame["protocol"] == protocol) & (frame["env_steps"] > 0)]
-    done = done.assign(hours=training_seconds(done) / 3600, rate=done["env_steps"] / training_seconds(done))
+    done = training_rates(frame[frame["protocol"] == protocol])
+    done = done.assign(hours=done["train_s"] / 3600, rate=1 / done["s_per_step"])
     return (done.groupby(["agent", "env_id"])
             .agg(runs=("hours", "size"), hours_per_run=("hours", "median"), env_steps_per_s=("rate", "median"))
             .reset_index())

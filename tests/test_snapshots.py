@@ -28,6 +28,8 @@ from ifo_bench.snapshot import (
     newest_snapshot,
     previous_path,
     read_snapshot,
+    snapshot_header,
+    snapshot_steps,
     wrapped_env_state,
     write_snapshot,
 )
@@ -163,6 +165,24 @@ def test_a_snapshot_of_other_code_or_another_run_is_refused(tmp_path, field, val
     _write(path)
     with pytest.raises(SnapshotError, match=f"its {field} is"):
         read_snapshot(path, replace(IDENTITY, **{field: value}))
+
+
+def test_a_status_reads_any_runs_valid_header_and_no_damaged_one(tmp_path):
+    """snapshot_header / snapshot_steps (status and the campaign's stranded-run check) need no
+    identity, but still check the digest: a forged or damaged snapshot reports nothing."""
+    path = tmp_path / "run.snapshot"
+    assert snapshot_steps(path) == 0
+    _write(path, 1000)
+    _write(path, 2000)
+    header = snapshot_header(path)
+    assert header["identity"]["git_commit"] == "abc123" and header["counters"]["steps_used"] == 2000
+    assert snapshot_steps(path) == 2000
+    path.write_bytes(_forge_steps(path.read_bytes()))
+    with pytest.raises(SnapshotError, match="is corrupt or was modified"):
+        snapshot_header(path)
+    assert snapshot_steps(path) == 1000  # the one before it
+    previous_path(path).write_bytes(b"junk")
+    assert snapshot_steps(path) == 0
 
 
 def test_a_bad_newest_snapshot_falls_back_to_the_previous_then_to_a_fresh_start(tmp_path):
