@@ -248,10 +248,12 @@ def code_change(output: Path, agent: AgentInfo, env_ids: Iterable[str] | None = 
     (``None``: they can): rows of another computation (:mod:`ifo_bench.identity`) under the
     same version, which a table would average with the new ones. ``computations``: the
     record's equivalences (``ifo-bench replay-check``); rows they link to the identity of
-    now are the same computation, and new runs may join them."""
+    now are the same computation, and new runs may join them. The claim of a run whose
+    process is gone holds no result, so it is no such row (its run starts again)."""
     computations = computations if computations is not None else Computations()
     frame = read_results(output)
-    mine = frame[(frame["agent"] == agent.name) & (frame["agent_version"] == str(agent.version))]
+    dead_claim = (frame["status"] == "running") & ~frame["error"].fillna("").map(claim_is_live).astype(bool)
+    mine = frame[(frame["agent"] == agent.name) & (frame["agent_version"] == str(agent.version)) & ~dead_claim]
     wanted = set(mine["env_id"]) if env_ids is None else set(env_ids)
     for env_id in sorted(wanted):
         now = Identity(str(agent.version), agent.code_sha256, settings_of(agent, env_id))

@@ -317,6 +317,38 @@ def test_evaluate_shows_one_version_and_refuses_changed_code(tmp_path, capsys):
     assert len(read_results(out)) == 3
 
 
+def test_a_dead_claim_of_other_code_holds_no_result_and_does_not_block_the_run(tmp_path, capsys):
+    """A run killed at a code change leaves its claim row with the old identity: the run starts
+    again under the new code. A live claim of other code (a worker at another commit running it
+    now) is left to its worker, and the command says that the file holds another computation."""
+    import platform
+    import subprocess
+    import sys
+
+    from ifo_bench.results import write_results
+
+    path, out = tmp_path / "mine.py", tmp_path / "r.csv"
+    args = ["evaluate", str(path), "--tasks", "InvertedDoublePendulum", "--seeds", "0", "--output", str(out)]
+    path.write_text(AGENT.format(version="0.1", comment="first"))
+    assert main(args) == 0
+    finished = read_results(out)
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    for pid, live in ((gone.pid, False), (os.getpid(), True)):
+        claim = finished.assign(status="running", error=f"claimed by pid {pid} on {platform.node()}")
+        write_results(out, claim)
+        path.write_text(AGENT.format(version="0.1", comment=f"edited, claim of pid {pid}"))
+        capsys.readouterr()
+        assert main(args) == 0
+        rows, message = read_results(out), " ".join(capsys.readouterr().out.split())
+        if live:
+            assert list(rows["status"]) == ["running"] and rows["error"].iloc[0] == claim["error"].iloc[0]
+            assert "0 to run" in message and "made with other code" in message
+        else:
+            assert list(rows["status"]) == ["ok"] and rows["code_sha256"].iloc[0] != finished["code_sha256"].iloc[0]
+            assert "made with other code" not in message
+
+
 def test_evaluate_adds_to_rows_that_the_records_equivalence_links_to_the_code_of_now(tmp_path, capsys,
                                                                                       monkeypatch):
     """A code change that ifo-bench replay-check showed to leave the task's computation as it
