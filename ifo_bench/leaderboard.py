@@ -49,7 +49,8 @@ def cell_grids(stats: pd.DataFrame, cell: Callable[[dict], str]) -> list[tuple[s
     for (obs_type, n_demos), group in stats.groupby(["obs_type", "n_demos"]):
         tasks = list(TASKS)
         cells = group.assign(cell=[cell(row) for row in group.to_dict("records")])
-        grid = cells.pivot(index="agent", columns="task", values="cell").reindex(columns=tasks).astype(object).fillna("-")
+        grid = cells.pivot(index="agent", columns="task", values="cell").reindex(columns=tasks)
+        grid = grid.astype(object).fillna("-")  # a task no agent has run is a float column of NaN
         grids.append((obs_type, n_demos, grid.sort_index()))
     return grids
 
