@@ -21,7 +21,9 @@
 #        session's end resume from their snapshots (they must run at the commit that wrote them: a snapshot of
 #        other code is refused and the run starts again). Then one worker for each line of scripts/side_queues.txt
 #        (QUEUE COMMIT: another issue's tuning queue, in a worktree of its own commit; `QUEUE COMMIT then QUEUE2
-#        COMMIT2`: the second queue once the first is done, in the same worker; SIDE_QUEUES=0 starts none).
+#        COMMIT2`: the second queue once the first is done, in the same worker; SIDE_QUEUES=0 starts none). A start
+#        while workers run tops up: a worker already running with the same queues, commits and claims is counted,
+#        not started again.
 # save:  copies results/{pixels,rerun}-*.csv (less the claims of runs in progress), their curves, the newest snapshot
 #        of each run in progress and the workers' logs into scripts/campaign_runs/, and commits that folder alone
 #        on the checkout's branch (main): other staged changes stay staged and uncommitted.
@@ -130,6 +132,17 @@ start_worker() {  # start_worker LOG TREE QUEUE CLAIMS [TREE QUEUE CLAIMS ...]: 
      done' chain "$root/scripts/tuning_worker.sh" "$root" "$@" < /dev/null >> "$log" 2>&1) &
 }
 
+live_workers() {  # live_workers TREE QUEUE CLAIMS [...]: how many workers start_worker started with exactly these
+  # arguments are alive (a second start tops up what is missing instead of doubling the workers)
+  local want n=0 f args
+  want=$(printf '%s\n' chain "$root/scripts/tuning_worker.sh" "$root" "$@")
+  for f in /proc/[0-9]*/cmdline; do
+    args=$(tr '\0' '\n' 2>/dev/null < "$f" | sed -n '/^chain$/,$p') || continue
+    [ "$args" = "$want" ] && n=$((n + 1))
+  done
+  echo "$n"
+}
+
 case "${1:-}" in
   start)
     commit=$(git rev-parse --short "${2:?give the commit the campaign runs at}")
@@ -155,10 +168,13 @@ case "${1:-}" in
     fi
     tree=$(tree_of "$commit")
     claims=${CLAIMS:-/tmp/figure4-claims-$commit}  # workers started later share the claims
-    for w in $(seq "${WORKERS:-2}"); do
+    live=$(live_workers "$tree" scripts/figure4_queue.txt "$claims")
+    for w in $(seq $((live + 1)) "${WORKERS:-2}"); do
       start_worker "/tmp/figure4-worker-$commit-$w.log" "$tree" scripts/figure4_queue.txt "$claims"
     done
-    echo "${WORKERS:-2} worker(s) on scripts/figure4_queue.txt in $tree (logs: /tmp/figure4-worker-$commit-*.log)"
+    started=$(( ${WORKERS:-2} > live ? ${WORKERS:-2} - live : 0 ))
+    echo "$started worker(s) started on scripts/figure4_queue.txt in $tree, $live already running" \
+      "(logs: /tmp/figure4-worker-$commit-*.log)"
     # the side queues (other issues' tuning runs), one worker each at its own commit, unless SIDE_QUEUES=0
     if [ "${SIDE_QUEUES:-1}" != 0 ]; then
       while read -r -a pairs; do
@@ -170,9 +186,13 @@ case "${1:-}" in
           names+=("$queue at $side_commit")
         done
         log=/tmp/side-worker-$(basename "${pairs[0]}" .txt)-$(git rev-parse --short "${pairs[1]}").log
-        start_worker "$log" "${chain[@]}"
         then_part=""
         for n in "${names[@]:1}"; do then_part+=", then $n"; done
+        if [ "$(live_workers "${chain[@]}")" -gt 0 ]; then
+          echo "a worker on ${names[0]}$then_part is already running (log: $log)"
+          continue
+        fi
+        start_worker "$log" "${chain[@]}"
         echo "1 worker on ${names[0]}$then_part (log: $log)"
       done < <(side_chains)
     fi
