@@ -194,8 +194,9 @@ def test_a_short_run_spends_its_budget_records_its_curve_and_is_reproducible():
     obs = load_demos(ENV_ID, n_demos=1)[0].observations[:20]
     actions = np.stack([policy(o) for o in obs])
     assert actions.shape == (20, 1) and np.abs(actions).max() <= 1.0
-    assert np.array_equal(actions, np.stack([run(3)[1](o) for o in obs]))
-    assert not np.array_equal(actions, np.stack([run(4)[1](o) for o in obs]))
+    again, other_seed = run(3)[1], run(4)[1]  # one run each (inside the comprehensions: one per observation)
+    assert np.array_equal(actions, np.stack([again(o) for o in obs]))
+    assert not np.array_equal(actions, np.stack([other_seed(o) for o in obs]))
 
 
 @needs_demos
