@@ -36,7 +36,7 @@ from ifo_bench.harness.core import BudgetExceeded, Harness, stripped
 from ifo_bench.harness.server import AgentFailed, AgentInfo, AgentProcess, declared_flags, describe_agent, reads_experts
 from ifo_bench.identity import Computations, Identity, settings_sha256
 from ifo_bench.protocol import get_protocol
-from ifo_bench.results import KEY, append_row, claim_is_live, claim_run, read_results
+from ifo_bench.results import KEY, append_row, claim_run, live_claims, read_results
 from ifo_bench.rollout import policy_returns
 from ifo_bench.run_digest import DIGEST_COLUMN, run_digest
 from ifo_bench.scoring import normalized_score
@@ -252,7 +252,7 @@ def code_change(output: Path, agent: AgentInfo, env_ids: Iterable[str] | None = 
     process is gone holds no result, so it is no such row (its run starts again)."""
     computations = computations if computations is not None else Computations()
     frame = read_results(output)
-    dead_claim = (frame["status"] == "running") & ~frame["error"].fillna("").map(claim_is_live).astype(bool)
+    dead_claim = (frame["status"] == "running") & ~live_claims(frame)
     mine = frame[(frame["agent"] == agent.name) & (frame["agent_version"] == str(agent.version)) & ~dead_claim]
     wanted = set(mine["env_id"]) if env_ids is None else set(env_ids)
     for env_id in sorted(wanted):
@@ -278,7 +278,7 @@ def pending_runs(output: Path, agent: AgentInfo, protocol_name: str, runs: list[
     taken = frame["status"] == "ok"
     if not retry_failed:
         taken |= frame["status"] == "failed"
-    taken |= (frame["status"] == "running") & frame["error"].map(claim_is_live).astype(bool)
+    taken |= live_claims(frame)
     done = {run_key(*(r[k] for k in KEY)) for r in frame[taken].to_dict("records")}
     return [r for r in runs if run_key(agent.name, agent.version, protocol_name, *r) not in done]
 

@@ -197,6 +197,13 @@ def claim_is_live(error: str) -> bool:
     return True
 
 
+def live_claims(frame: pd.DataFrame) -> pd.Series:
+    """Which of ``frame``'s rows are ``running`` claims that may still be running
+    (:func:`claim_is_live`); a ``running`` row outside this mask is a dead process's claim."""
+    running = frame["status"] == "running"
+    return running & frame["error"].fillna("").astype(str).map(claim_is_live).astype(bool)
+
+
 def claim_run(path: Path, row: dict) -> bool:
     """Claim a run before starting it, so that two ``ifo-bench evaluate`` processes sharing
     one results file never run it twice: under the file's lock, write a ``running`` row
@@ -209,7 +216,7 @@ def claim_run(path: Path, row: dict) -> bool:
         existing = frame[same]
         if (existing["status"] == "ok").any():
             return False
-        if any(claim_is_live(e) for e in existing.loc[existing["status"] == "running", "error"]):
+        if live_claims(existing).any():
             return False
         claim = {**row, "status": "running", "error": f"claimed by pid {os.getpid()} on {platform.node()}"}
         new = pd.DataFrame([{c: claim.get(c) for c in COLUMNS}])

@@ -43,7 +43,7 @@ from ifo_bench.agent import resolve_agent
 from ifo_bench.cli import build_parser, planned_runs
 from ifo_bench.curves import curve_name, partial_curve_path
 from ifo_bench.protocol import get_protocol
-from ifo_bench.results import claim_is_live, read_results, training_rates
+from ifo_bench.results import live_claims, read_results, training_rates
 from ifo_bench.snapshot import snapshot_path, snapshot_steps
 from ifo_bench.text import plural
 
@@ -159,7 +159,7 @@ def run_state(run: Run, frame: pd.DataFrame, name: str, version: str) -> RunStat
         if (mine["status"] == "failed").any():
             return RunState("failed")
         claims = mine[mine["status"] == "running"]
-        live = any(claim_is_live(str(e)) for e in claims["error"])
+        live = live_claims(claims).any()
         if not claims.empty:
             key["agent_version"] = str(claims["agent_version"].iloc[-1])
         if live:
