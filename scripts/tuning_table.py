@@ -9,6 +9,15 @@ comparisons show them: the scores per seed and their mean, the training score ov
 20 curve points per seed and its mean, and D's mean score of the imitator's batches over the
 last 10% of each curve (``d_imitator_before``; near 0.5: D no longer tells them apart).
 
+``--choose``: applies the rule that agents/configs/README.md writes down before an ablation's
+last seeds land, per task (the first label given of each task is its baseline, the shipped
+setting): the setting with the highest mean score over all ``--seeds`` tuning seeds, provided
+no more of its runs are below ``--below`` than the baseline's; the baseline stays where none
+passes (or ties it). A setting short of a seed cannot be chosen, and nothing is chosen while
+the baseline is; a choice whose mean training score is below the baseline's is said so.
+
+    python scripts/tuning_table.py --choose --labels gaifo-hopper-2.0-final gaifo-hopper-tailavg gaifo-hopper-klfinal
+
 Options are shown as they differ from the shipped files at the time of the run; the rows are
 sorted by task, agent and label. Nothing here reads a protocol seed.
 """
@@ -58,6 +67,60 @@ def setting_rows(frame: pd.DataFrame, labels: list[str]) -> list[str]:
     return lines
 
 
+def choose(frame: pd.DataFrame, labels: list[str], *, seeds: int = 5, below: float = 0.8) -> pd.DataFrame:
+    """The pre-registered choice among ``labels`` per task: one row per label with its
+    ``seeds_run``, ``mean``, ``train_mean``, runs ``below`` the threshold, ``verdict``
+    (``chosen``, ``baseline``, ``eligible``, or why not) and its task's ``baseline``.
+
+    The first label of each task is that task's baseline. A label must have run exactly the
+    baseline's tuning seeds, ``seeds`` of them, to be compared; it passes with no more runs
+    below ``below`` than the baseline; the passing label with the highest mean is chosen
+    (the baseline on a tie).
+
+    Raises:
+        SystemExit: a label has no finished tuning run.
+    """
+    rows = []
+    for label in labels:
+        runs = frame[frame["label"] == label]
+        if runs.empty:
+            raise SystemExit(f"no finished tuning run is labelled {label!r} in {TUNING_DIR}")
+        rows.append({"task": runs["task"].iloc[0], "label": label, "seed_set": tuple(sorted(runs["seed"])),
+                     "seeds_run": len(runs), "mean": runs["score"].mean(),
+                     "train_mean": runs["final_train_score"].mean(), "below": int((runs["score"] < below).sum())})
+    table = pd.DataFrame(rows)
+    table["baseline"] = table.groupby("task", sort=False)["label"].transform("first")
+    verdicts = []
+    for _, group in table.groupby("task", sort=False):
+        base = group.iloc[0]
+        base_complete = base["seeds_run"] == seeds
+        for row in group.itertuples():
+            if row.seeds_run != seeds:
+                verdicts.append((row.Index, f"incomplete: {row.seeds_run} of {seeds} seeds"))
+            elif not base_complete:
+                verdicts.append((row.Index, f"no choice: the baseline has {base['seeds_run']} of {seeds} seeds"))
+            elif row.seed_set != base["seed_set"]:
+                verdicts.append((row.Index, f"not comparable: seeds {', '.join(map(str, row.seed_set))}, the "
+                                 f"baseline's {', '.join(map(str, base['seed_set']))}"))
+            elif row.label == base["label"]:
+                verdicts.append((row.Index, "baseline"))
+            elif row.below > base["below"]:
+                verdicts.append((row.Index, f"fails: {row.below} runs below {below} (baseline {base['below']})"))
+            else:
+                verdicts.append((row.Index, "eligible"))
+    table["verdict"] = pd.Series(dict(verdicts))
+    for _, group in table.groupby("task", sort=False):
+        passing = group[group["verdict"].isin(["baseline", "eligible"])]
+        if passing.empty or "baseline" not in set(passing["verdict"]):
+            continue
+        best = passing["mean"].max()
+        winner = passing[passing["mean"] == best].index[0]  # the baseline comes first: it keeps a tie
+        table.loc[winner, "verdict"] = "chosen" + (" (the baseline)" if winner == group.index[0] else "")
+        if winner != group.index[0] and table.loc[winner, "train_mean"] < group.iloc[0]["train_mean"]:
+            table.loc[winner, "verdict"] += "; its mean training score is below the baseline's"
+    return table.drop(columns="seed_set")
+
+
 def options_text(options: dict) -> str:
     return ", ".join(f"{section}.{key}={value}" for section, values in sorted(options.items())
                      for key, value in sorted(values.items())) or "(shipped files)"
@@ -83,8 +146,23 @@ def tuning_rows() -> pd.DataFrame:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--labels", nargs="+", help="one row per setting (its tuning seeds side by side)")
+    parser.add_argument("--choose", action="store_true",
+                        help="apply the pre-registered choice to --labels (each task's first label is its baseline)")
+    parser.add_argument("--seeds", type=int, default=5, help="tuning seeds each setting needs for --choose (5)")
+    parser.add_argument("--below", type=float, default=0.8, help="--choose counts the runs below this score (0.8)")
     args = parser.parse_args(argv)
+    if args.choose and not args.labels:
+        parser.error("--choose needs --labels: each task's baseline first, then the settings it is compared with")
     frame = tuning_rows()
+    if args.choose:
+        table = choose(frame, args.labels, seeds=args.seeds, below=args.below)
+        print(f"| task | setting (label) | seeds | mean score | runs below {args.below} | mean training score "
+              "| verdict |")
+        print("|---|---|---:|---:|---:|---:|---|")
+        for r in table.itertuples():
+            print(f"| {r.task} | `{r.label}` | {r.seeds_run} | {r.mean:.2f} | {r.below} | {r.train_mean:.2f} "
+                  f"| {r.verdict} |")
+        return 0
     if args.labels:
         print("| setting (label, seeds) | scores | mean | training score, last 20 points | mean "
               "| D on the imitator at the end |")
