@@ -165,7 +165,7 @@ def _check_identity(path: Path, header: dict, identity: RunIdentity) -> None:
 
 def read_header(path: Path, identity: RunIdentity) -> dict:
     """The header of a valid snapshot of this run (raises :class:`SnapshotError`)."""
-    header, _ = _split(path)
+    header = snapshot_header(path)
     _check_identity(path, header, identity)
     return header
 
