@@ -384,9 +384,11 @@ def test_reference_agents_are_registered():
 
 
 #: BCO(alpha)'s rounds must fit: 5,000 steps of exploration, then rounds of 1,000 (it refuses a budget without);
-#: DACfO's warm-up of 10,000 steps would take the whole budget, and its updates at full size a minute
+#: DACfO's warm-up of 10,000 steps would take the whole budget, and its updates at full size a minute;
+#: TCN's embedding fit (3,000 triplet steps, most of the test's time) a tenth: its learning has tests of its own
 TINY_BUDGET_OPTIONS = {"bco-alpha": {"bco": {"pre_demo_steps": 5_000}},
-                       "dacfo": {"sac": {"learning_starts": 8_000, "hidden": [32, 32], "gradient_steps": 1}}}
+                       "dacfo": {"sac": {"learning_starts": 8_000, "hidden": [32, 32], "gradient_steps": 1}},
+                       "tcn": {"tcn": {"training_steps": 300}}}
 
 
 @needs_demos

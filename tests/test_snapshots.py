@@ -253,6 +253,10 @@ BCO_SHORT = {"pre_demo_steps": 2000, "inverse_epochs": 3, "policy_epochs": 3, "i
              "policy_refit_epochs": 1}
 
 
+#: TCN's embedding fit shrunk to a tenth: every segment of a resumed run fits it again (3,000 steps took most of
+#: the test's minutes), and how it learns is tested apart.
+TCN_SHORT = {"training_steps": 300}
+
 #: DACfO's settings shrunk likewise: a short warm-up, small networks, a snapshot every 250 steps.
 DACFO_SHORT = {"sac": {"learning_starts": 500, "record_every": 250, "hidden": [32, 32], "gradient_steps": 2,
                        "batch_size": 64},
@@ -275,7 +279,8 @@ DACFO_SHORT = {"sac": {"learning_starts": 500, "record_every": 250, "hidden": [3
 ])
 def test_a_run_killed_at_random_points_resumes_to_the_same_score(tmp_path, monkeypatch, agent, env_id, budget, kills):
     monkeypatch.setitem(protocol_module.STEP_BUDGETS, task_of(env_id), budget)
-    monkeypatch.setattr(config_module, "_OVERRIDES", {"bco": BCO_SHORT, **DACFO_SHORT})  # the forked sweeps inherit it
+    monkeypatch.setattr(config_module, "_OVERRIDES", {"bco": BCO_SHORT, "tcn": TCN_SHORT, **DACFO_SHORT})  # the forked
+    # sweeps inherit it
     straight = tmp_path / "straight.csv"
     process = _sweep_in_child(agent, env_id, straight)
     process.join(timeout=300)
