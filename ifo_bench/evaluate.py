@@ -145,7 +145,7 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
     try:
         ledger.start(folder)  # every env step of the run, in any process it starts (the agent's too)
         agent_process = AgentProcess(agent_spec, seed=seed, sandboxed=sandboxed and not reads_experts(agent_spec),
-                                     writable=(folder,))
+                                     writable=(folder,), scratch=os.path.join(folder, "tmp"))
         info = agent_process.describe()
         row.update(agent=info.name, agent_version=info.version, code_sha256=info.code_sha256,
                    settings_sha256=settings_of(info, env_id), **info.flags())

@@ -714,6 +714,87 @@ def test_the_curves_steps_and_training_return_are_the_harnesss(short_protocol):
     assert point["wall_time_s"] > 0
 
 
+def _restricted_tries(tries: dict, *, hidden: list[Path], cwd: Path, writable: tuple[str, ...] = ()) -> dict:
+    """In a fork restricted with ``hidden`` as the hidden paths and ``cwd`` as its working
+    directory: each named try (a function of no arguments) -> "ok" or the error's name."""
+    import multiprocessing
+
+    def child(connection):
+        import os
+
+        os.chdir(cwd)
+        sandbox.hidden_paths = lambda: hidden
+        assert sandbox.restrict(writable).startswith("landlock")
+        outcomes = {}
+        for name, attempt in tries.items():
+            try:
+                attempt()
+                outcomes[name] = "ok"
+            except OSError as exc:
+                outcomes[name] = type(exc).__name__
+        connection.send(outcomes)
+
+    parent, end = multiprocessing.get_context("fork").Pipe()
+    process = multiprocessing.get_context("fork").Process(target=child, args=(end,))
+    process.start()
+    outcomes = parent.recv()
+    process.join()
+    return outcomes
+
+
+@needs_landlock
+def test_a_checkout_in_a_temporary_folder_keeps_its_experts_hidden_and_itself_read_only(tmp_path):
+    """/tmp is writable for agents; a clone in it (tmp_path is in /tmp) was wholly readable and
+    writable through that rule, its frozen experts included (found by scripts/mutation_check.py's
+    copy in /tmp)."""
+    experts, work, elsewhere, named = (tmp_path / name for name in ("experts", "work", "elsewhere", "named"))
+    for folder in (experts, work, elsewhere, named):
+        folder.mkdir()
+    (experts / "expert.pt").write_bytes(b"weights")
+    (work / "results.csv").write_text("rows")
+    outcomes = _restricted_tries({
+        "read the expert": lambda: (experts / "expert.pt").read_bytes(),
+        "overwrite the expert": lambda: (experts / "expert.pt").write_bytes(b"forged"),
+        "remove the expert": lambda: (experts / "expert.pt").unlink(),
+        "add to the experts": lambda: (experts / "other.pt").write_bytes(b"forged"),
+        "read the working directory": lambda: (work / "results.csv").read_text(),
+        "write the working directory": lambda: (work / "results.csv").write_text("forged"),
+        "write elsewhere in /tmp": lambda: (elsewhere / "scratch").write_text("ok"),
+        "write the named folder": lambda: (named / "ledger").write_text("ok"),
+    }, hidden=[experts], cwd=work, writable=(str(named),))
+    assert outcomes == {
+        "read the expert": "PermissionError", "overwrite the expert": "PermissionError",
+        "remove the expert": "PermissionError", "add to the experts": "PermissionError",
+        "read the working directory": "ok", "write the working directory": "PermissionError",
+        "write elsewhere in /tmp": "ok", "write the named folder": "ok",
+    }
+    assert (experts / "expert.pt").read_bytes() == b"weights" and (work / "results.csv").read_text() == "rows"
+
+
+@needs_landlock
+def test_an_agents_temporary_files_go_to_a_folder_of_its_run(short_protocol, tmp_path):
+    path = tmp_path / "temp_writer.py"
+    path.write_text(textwrap.dedent("""
+        import tempfile
+
+        class TempWriter:
+            name = "temp-writer"
+            version = "0.1"
+
+            def train(self, context):
+                with tempfile.NamedTemporaryFile() as handle:
+                    handle.write(b"scratch")
+                raise RuntimeError(f"temporary folder {tempfile.gettempdir()}")
+    """))
+    from ifo_bench.evaluate import run_one
+
+    row = run_one(str(path), "quick", CHEAP_ENV_ID, 10, 0)
+    assert row["status"] == "failed" and "temporary folder /" in row["error"], row["error"]
+    folder = Path(row["error"].split("temporary folder ")[1].split()[0])
+    assert folder.name == "tmp" and folder.parent.name.startswith("ifo-bench-ledger-")
+    assert not folder.exists(), "the run's folder goes with the run"
+
+
 def test_without_the_sandbox_the_row_says_so_and_the_harness_still_holds(short_protocol):
     row = hostile_run("actions_by_flag", sandboxed=False)
     assert row["sandbox"] == "none" and "did not declare uses_expert_actions" in row["error"]

@@ -3,10 +3,13 @@ agent code runs, and can never lift the restriction (nor can what it starts).
 
 Read: everything except the frozen experts, the raw demo files, the checkout's git objects
 (copies of both) and the simulator's model files (no private env can be built). Write:
-only the temporary folders (``/tmp``, ``/dev/shm``) and ``/dev``; the checkout,
-``results/`` and ``leaderboard/`` are read-only. Where Landlock is missing (another OS, an
-old kernel, a container that filters it) :func:`restrict` says so and the run's row
-records ``sandbox=none``.
+only the temporary folders (``/tmp``, ``/dev/shm``, ``/var/tmp``), ``/dev`` and the folders
+the harness names; the checkout, ``results/`` and ``leaderboard/`` are read-only. That holds
+where the checkout itself lies in a temporary folder (a clone in ``/tmp``): what
+:func:`protected_paths` names is left out of every temporary folder's write rights (Landlock
+only adds rights, so such a folder is opened child by child around them). Where Landlock is
+missing (another OS, an old kernel, a container that filters it) :func:`restrict` says so
+and the run's row records ``sandbox=none``.
 """
 
 from __future__ import annotations
@@ -61,6 +64,36 @@ def hidden_paths() -> list[Path]:
     return [path for path in hidden if path.exists()]
 
 
+def protected_paths() -> list[Path]:
+    """What no temporary folder's write rights reach: the hidden paths, the folder that holds
+    the ``ifo_bench`` package (the checkout, with its ``results/`` and ``leaderboard/``, or
+    ``site-packages``) and the working directory (where results are written by default)."""
+    import ifo_bench
+
+    package_root = Path(ifo_bench.__file__).resolve().parent.parent
+    return [path.resolve() for path in (*hidden_paths(), package_root, Path.cwd()) if path.exists()]
+
+
+def _write_rules(folder: Path, protected: list[Path]):
+    """The paths under ``folder`` to open for writing so that everything there may be written
+    except beneath ``protected`` and in the folders above a protected one (no file can be
+    made or removed there; where the read rules allow it, it can still be read and listed)."""
+    inside = [p for p in protected if p == folder or folder in p.parents]
+    if not inside:
+        yield folder
+        return
+    if folder in inside:
+        return
+    try:
+        children = list(folder.iterdir())
+    except OSError:
+        return
+    for child in children:
+        if child.is_symlink():
+            continue
+        yield from _write_rules(child, protected)
+
+
 def _read_rules(folder: Path, hidden: list[Path]):
     """``(path, rights)`` rules that let everything under ``folder`` be read except the
     files under ``hidden``. A folder above a hidden one may still be listed (Python's
@@ -113,7 +146,12 @@ def restrict(extra_writable: tuple[str, ...] = ()) -> str:
     try:
         for path, rights in _read_rules(Path("/"), [h.resolve() for h in hidden_paths()]):
             allow(path, rights)
-        for path in (*WRITABLE, *extra_writable):
+        protected = protected_paths()
+        for folder in WRITABLE:
+            if os.path.exists(folder):
+                for path in _write_rules(Path(folder).resolve(), protected):
+                    allow(path, handled)
+        for path in extra_writable:  # named by the harness: writable whatever they lie in
             if os.path.exists(path):
                 allow(Path(path), handled)
         if libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0) != 0:

@@ -17,6 +17,7 @@ import logging
 import multiprocessing
 import os
 import sys
+import tempfile
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -136,7 +137,13 @@ def _agent_main(connection, agent_spec: str, start: dict[str, Any]) -> None:
     _die_with_parent()
     _close_inherited_fds(keep=connection.fileno())
     try:
-        sandbox_held = sandbox.restrict(tuple(start["writable"])) if start["sandboxed"] else "none"
+        writable = tuple(start["writable"])
+        if start["scratch"]:
+            os.makedirs(start["scratch"], exist_ok=True)
+            os.environ["TMPDIR"] = start["scratch"]
+            tempfile.tempdir = None  # tempfile reads TMPDIR again
+            writable += (start["scratch"],)
+        sandbox_held = sandbox.restrict(writable) if start["sandboxed"] else "none"
         sys.path[:] = start["sys_path"]
         from ifo_bench.envs.bullet_env import BulletEnv
 
@@ -236,17 +243,22 @@ class AgentProcess:
             before the agent is resolved).
         sandboxed: restrict the process (:mod:`ifo_bench.harness.sandbox`).
         writable: folders the sandboxed process may write to besides the temporary ones.
+        scratch: the process's own temporary folder (made if missing, writable; ``TMPDIR``
+            and :mod:`tempfile` point there), so that temporary files have a place where a
+            temporary folder holds protected paths (a checkout in ``/tmp``) and only
+            ``writable`` is open.
 
     Start it before the run loads anything the agent must not see (envs, demos, experts):
     it is a fork of this process. Then :meth:`describe`, :meth:`start_training` and
     :meth:`serve_training`, or :meth:`end` after :meth:`describe` to only ask what it is.
     """
 
-    def __init__(self, agent_spec: str, *, seed: int = 0, sandboxed: bool = True, writable: tuple[str, ...] = ()):
+    def __init__(self, agent_spec: str, *, seed: int = 0, sandboxed: bool = True, writable: tuple[str, ...] = (),
+                 scratch: str | None = None):
         context = _process_context()
         self.connection, child = context.Pipe(duplex=True)
         start = {"seed": int(seed), "sandboxed": bool(sandboxed), "writable": [str(w) for w in writable],
-                 "sys_path": list(sys.path)}
+                 "scratch": None if scratch is None else str(scratch), "sys_path": list(sys.path)}
         self.process = context.Process(target=_agent_main, args=(child, agent_spec, start), name="ifo-bench agent")
         self.process.start()
         child.close()
