@@ -74,37 +74,17 @@ def protected_paths() -> list[Path]:
     return [path.resolve() for path in (*hidden_paths(), package_root, Path.cwd()) if path.exists()]
 
 
-def _write_rules(folder: Path, protected: list[Path]):
-    """The paths under ``folder`` to open for writing so that everything there may be written
-    except beneath ``protected`` and in the folders above a protected one (no file can be
-    made or removed there; where the read rules allow it, it can still be read and listed)."""
-    inside = [p for p in protected if p == folder or folder in p.parents]
+def _around(folder: Path, excluded: list[Path]):
+    """Walk ``folder`` around ``excluded`` (Landlock's rights on a folder hold for all beneath
+    it, and can only be added): ``(path, True)`` for each largest part that holds none of them,
+    ``(path, False)`` for each folder above one; nothing from beneath an excluded path."""
+    inside = [p for p in excluded if p == folder or folder in p.parents]
     if not inside:
-        yield folder
+        yield folder, True
         return
     if folder in inside:
         return
-    try:
-        children = list(folder.iterdir())
-    except OSError:
-        return
-    for child in children:
-        if child.is_symlink():
-            continue
-        yield from _write_rules(child, protected)
-
-
-def _read_rules(folder: Path, hidden: list[Path]):
-    """``(path, rights)`` rules that let everything under ``folder`` be read except the
-    files under ``hidden``. A folder above a hidden one may still be listed (Python's
-    import system and package metadata list ``site-packages``; names are no secret)."""
-    inside = [h for h in hidden if h == folder or folder in h.parents]
-    if not inside:
-        yield folder, _READ
-        return
-    yield folder, _READ_DIR
-    if folder in inside:
-        return
+    yield folder, False
     try:
         children = list(folder.iterdir())
     except OSError:
@@ -112,7 +92,22 @@ def _read_rules(folder: Path, hidden: list[Path]):
     for child in children:
         if child.is_symlink():
             continue  # its target is covered where it lies
-        yield from _read_rules(child, hidden)
+        yield from _around(child, excluded)
+
+
+def _read_rules(folder: Path, hidden: list[Path]):
+    """``(path, rights)`` rules that let everything under ``folder`` be read except the
+    files under ``hidden``. A folder above a hidden one may still be listed (Python's
+    import system and package metadata list ``site-packages``; names are no secret)."""
+    for path, whole in _around(folder, hidden):
+        yield path, _READ if whole else _READ_DIR
+
+
+def _write_rules(folder: Path, protected: list[Path]):
+    """The paths under ``folder`` to open for writing so that everything there may be written
+    except beneath ``protected`` and in the folders above a protected one (no file can be
+    made or removed there; where the read rules allow it, it can still be read and listed)."""
+    return [path for path, whole in _around(folder, protected) if whole]
 
 
 def restrict(extra_writable: tuple[str, ...] = ()) -> str:
