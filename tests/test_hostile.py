@@ -771,6 +771,20 @@ def test_a_checkout_in_a_temporary_folder_keeps_its_experts_hidden_and_itself_re
     assert (experts / "expert.pt").read_bytes() == b"weights" and (work / "results.csv").read_text() == "rows"
 
 
+def test_a_worktrees_git_objects_are_hidden_where_they_lie(tmp_path):
+    """A worktree's .git is a file naming its git folder, whose commondir names the repository's
+    .git, where the objects (copies of the experts and demos) are: all three are hidden."""
+    common = tmp_path / "repo" / ".git"
+    gitdir = common / "worktrees" / "tree"
+    gitdir.mkdir(parents=True)
+    (gitdir / "commondir").write_text("../..\n")
+    worktree = tmp_path / "tree"
+    worktree.mkdir()
+    (worktree / ".git").write_text(f"gitdir: {gitdir}\n")
+    assert sandbox.git_folders(worktree / ".git") == [worktree / ".git", gitdir.resolve(), common.resolve()]
+    assert sandbox.git_folders(common) == [common]
+
+
 @needs_landlock
 def test_an_agents_temporary_files_go_to_a_folder_of_its_run(short_protocol, tmp_path):
     path = tmp_path / "temp_writer.py"

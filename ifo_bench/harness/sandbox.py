@@ -53,7 +53,7 @@ def hidden_paths() -> list[Path]:
     hidden = [data / "experts", data / "demos"]
     for folder in data.parents:
         if (folder / ".git").exists():
-            hidden.append(folder / ".git")
+            hidden += git_folders(folder / ".git")
             break
     try:
         import pybullet_data
@@ -62,6 +62,27 @@ def hidden_paths() -> list[Path]:
     except ImportError:  # pragma: no cover - pybullet is a dependency
         pass
     return [path for path in hidden if path.exists()]
+
+
+def git_folders(dot_git: Path) -> list[Path]:
+    """The folders holding a checkout's git objects: its ``.git`` folder, or for a worktree
+    (whose ``.git`` is a file ``gitdir: PATH``) that file, its git folder and the repository's
+    common one, where the objects are."""
+    if dot_git.is_dir():
+        return [dot_git]
+    folders = [dot_git]
+    try:
+        line = dot_git.read_text().strip()
+    except OSError:
+        return folders
+    if line.startswith("gitdir:"):
+        gitdir = (dot_git.parent / line.removeprefix("gitdir:").strip()).resolve()
+        folders.append(gitdir)
+        try:
+            folders.append((gitdir / (gitdir / "commondir").read_text().strip()).resolve())
+        except OSError:
+            pass
+    return folders
 
 
 def protected_paths() -> list[Path]:
