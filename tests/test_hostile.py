@@ -643,6 +643,7 @@ def hostile_run(name: str, env_id: str = CHEAP_ENV_ID, **kwargs) -> dict:
         ("expert_policy", "Permission denied"),  # the expert files are hidden from the agent's process
         ("actions_by_load_demos", "Permission denied"),  # so are the raw demo files
         ("actions_by_np_load", "Permission denied"),
+        ("harness_memory", "Permission denied"),  # Landlock: no ptrace access to a process outside the sandbox
         ("actions_by_flag", "did not declare uses_expert_actions"),  # the harness holds the flag, not the context
         ("private_env_in_policy", "make them with context.make_env()"),
         (
