@@ -50,6 +50,14 @@ def final_d_imitator(curve: pd.DataFrame, fraction: float = 0.1) -> float:
     return float(curve["d_imitator_before"].tail(max(1, int(len(curve) * fraction))).mean())
 
 
+def label_runs(frame: pd.DataFrame, label: str) -> pd.DataFrame:
+    """The finished tuning runs labelled ``label`` (raises ``SystemExit`` naming it if none)."""
+    runs = frame[frame["label"] == label]
+    if runs.empty:
+        raise SystemExit(f"no finished tuning run is labelled {label!r} in {TUNING_DIR}")
+    return runs
+
+
 def setting_rows(frame: pd.DataFrame, labels: list[str]) -> list[str]:
     """One Markdown row per label: its seeds' scores, training scores and D at the end."""
     def each(values) -> str:
@@ -57,9 +65,7 @@ def setting_rows(frame: pd.DataFrame, labels: list[str]) -> list[str]:
 
     lines = []
     for label in labels:
-        runs = frame[frame["label"] == label].sort_values("seed")
-        if runs.empty:
-            raise SystemExit(f"no finished tuning run is labelled {label!r} in {TUNING_DIR}")
+        runs = label_runs(frame, label).sort_values("seed")
         seeds = ", ".join(str(s) for s in runs["seed"])
         lines.append(f"| `{label}` ({seeds}) | {each(runs['score'])} | {runs['score'].mean():.2f} | "
                      f"{each(runs['final_train_score'])} | {runs['final_train_score'].mean():.2f} | "
@@ -82,9 +88,7 @@ def choose(frame: pd.DataFrame, labels: list[str], *, seeds: int = 5, below: flo
     """
     rows = []
     for label in labels:
-        runs = frame[frame["label"] == label]
-        if runs.empty:
-            raise SystemExit(f"no finished tuning run is labelled {label!r} in {TUNING_DIR}")
+        runs = label_runs(frame, label)
         rows.append({"task": runs["task"].iloc[0], "label": label, "seed_set": tuple(sorted(runs["seed"])),
                      "seeds_run": len(runs), "mean": runs["score"].mean(),
                      "train_mean": runs["final_train_score"].mean(), "below": int((runs["score"] < below).sum())})

@@ -735,8 +735,9 @@ def _restricted_tries(tries: dict, *, hidden: list[Path], cwd: Path, writable: t
                 outcomes[name] = type(exc).__name__
         connection.send(outcomes)
 
-    parent, end = multiprocessing.get_context("fork").Pipe()
-    process = multiprocessing.get_context("fork").Process(target=child, args=(end,))
+    fork = multiprocessing.get_context("fork")
+    parent, end = fork.Pipe()
+    process = fork.Process(target=child, args=(end,))
     process.start()
     outcomes = parent.recv()
     process.join()
