@@ -3,9 +3,11 @@
 Each task's file holds every hyperparameter of every reference agent, in sections:
 ``[rl]`` (the shared policy-optimization core), ``[adversarial]`` (the discriminator of
 GAIfO and GAIL), ``[bco]`` and ``[tcn]``; ``[pixels.<section>]``: the options the task's
-pixel variant sets over those sections (the paper's CNNs replace the MLPs there); and
-``[variants.<name>]``: named sets of options that an agent variant (e.g. ``gaifo-ppo``)
-applies over those sections. Comments there say where the values come from.
+pixel variant sets over those sections (the paper's CNNs replace the MLPs there);
+``[state.<section>]``: the options only its low-dim variant sets (values tuned on the
+low-dim task alone, which the pixel runs do not take); and ``[variants.<name>]``: named
+sets of options that an agent variant (e.g. ``gaifo-ppo``) applies over those sections.
+Comments there say where the values come from.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from typing import Any, TypeVar
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 T = TypeVar("T")
+OBS_TYPES = ("state", "pixels")  # a task's variants; each may set options over the shared sections
 _OVERRIDES: dict[str, dict[str, Any]] = {}  # section -> {key: value}, set only by ``overridden``
 
 
@@ -38,9 +41,9 @@ def overridden(options: dict[str, dict[str, Any]]) -> Iterator[None]:
 
 def task_config(task: str, obs_type: str = "state") -> dict[str, Any]:
     """The whole config of ``task``, for its low-dim (``"state"``) or pixel variant: the
-    pixel variant's is the low-dim one with the file's ``[pixels.<section>]`` options over
-    it."""
-    if obs_type not in ("state", "pixels"):
+    file's shared sections with its ``[state.<section>]`` or ``[pixels.<section>]`` options
+    over them."""
+    if obs_type not in OBS_TYPES:
         raise ValueError(f"obs_type must be 'state' or 'pixels', not {obs_type!r}")
     path = CONFIG_DIR / f"{task}.toml"
     if not path.exists():
@@ -48,15 +51,16 @@ def task_config(task: str, obs_type: str = "state") -> dict[str, Any]:
         raise FileNotFoundError(f"no agent config for task {task!r} ({path}); configured tasks: {known}")
     with path.open("rb") as handle:
         config = tomllib.load(handle)
-    pixel_options = config.pop("pixels", None)
-    if obs_type == "pixels":
-        if pixel_options is None:
-            raise ValueError(f"{path} has no [pixels.*] sections: the reference agents have no settings for "
-                             f"IfO/{task}-pixels-v0")
-        for name, options in pixel_options.items():
+    per_obs_type = {table: config.pop(table, None) for table in OBS_TYPES}
+    for table, options in per_obs_type.items():  # both checked, so that a typo fails whichever is built
+        for name in options or {}:
             if name not in config:
-                raise ValueError(f"{path}: [pixels.{name}] names no section of the file; sections: {sorted(config)}")
-            config[name] = {**config[name], **options}
+                raise ValueError(f"{path}: [{table}.{name}] names no section of the file; sections: {sorted(config)}")
+    if obs_type == "pixels" and per_obs_type["pixels"] is None:
+        raise ValueError(f"{path} has no [pixels.*] sections: the reference agents have no settings for "
+                         f"IfO/{task}-pixels-v0")
+    for name, options in (per_obs_type[obs_type] or {}).items():
+        config[name] = {**config[name], **options}
     for name, options in _OVERRIDES.items():
         if name not in config:
             raise ValueError(f"override of unknown config section [{name}]; sections: {sorted(config)}")

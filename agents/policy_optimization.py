@@ -356,6 +356,22 @@ class PolicyOptimizer:
         return float(loss.detach())
 
 
+def core_config(context, variant: str | None = None) -> RLConfig:
+    """The core's settings for ``context``'s task: its ``[rl]`` section (with the options of
+    ``[variants.<variant>]``)."""
+    return section(task_config(context.task, context.obs_type), "rl", RLConfig, variant)
+
+
+def require_one_iteration(context, config: RLConfig, name: str) -> None:
+    """Raise, with the numbers, unless the budget left holds one iteration of the core:
+    agents that learn a reward first (TCN's embedding) call it before that work."""
+    if context.steps_left < config.steps_per_iteration:
+        raise ValueError(
+            f"{name} needs at least one iteration of {config.steps_per_iteration:,} env steps "
+            f"(steps_per_iteration), but only {context.steps_left:,} of the budget are left"
+        )
+
+
 def train_on_learned_reward(context, reward_model: RewardModel, name: str, variant: str | None = None,
                             timer: PhaseTimer | None = None,
                             reward_phase: str = "reward_model") -> DeterministicPolicy:
@@ -368,7 +384,7 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
     ``timer`` carries phases the agent timed before (e.g. TCN's embedding) into the split
     that the final log line of ``name`` reports.
     """
-    config = section(task_config(context.task, context.obs_type), "rl", RLConfig, variant)
+    config = core_config(context, variant)
     timer = timer if timer is not None else PhaseTimer()
     torch.set_num_threads(1)  # networks this small only lose from intra-op threads
     torch.manual_seed(context.seed)  # network initialization: the run is a function of its seed
@@ -377,11 +393,7 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
     optimizer = PolicyOptimizer(obs_shape, act_dim, config)
     sampler = Sampler(envs, context.seed, timer)
     generator = torch.Generator().manual_seed(context.seed + 1)
-    if context.steps_left < config.steps_per_iteration:
-        raise ValueError(
-            f"{name} needs at least one iteration of {config.steps_per_iteration:,} env steps "
-            f"(steps_per_iteration), but only {context.steps_left:,} of the budget are left"
-        )
+    require_one_iteration(context, config, name)
     scaler = ReturnScaler(config.n_envs, config.gamma, config.reward_clip) if config.normalize_rewards else None
     steps_per_env = config.steps_per_iteration // config.n_envs
     iteration = 0

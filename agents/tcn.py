@@ -22,7 +22,7 @@ from torch.nn import functional as F
 
 from ifo_bench_agents.config import Configured, section, task_config
 from ifo_bench_agents.networks import Standardize, network_for
-from ifo_bench_agents.policy_optimization import train_on_learned_reward
+from ifo_bench_agents.policy_optimization import core_config, require_one_iteration, train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
 from ifo_bench_agents.timing import PhaseTimer
 from ifo_bench_agents.vision import is_pixels
@@ -153,6 +153,7 @@ class TCN(Configured):
 
     def train(self, context: TrainContext) -> Policy:
         cfg = section(task_config(context.task, context.obs_type), "tcn", TCNConfig)
+        require_one_iteration(context, core_config(context), self.name)  # before the embedding's minutes of fitting
         timer = PhaseTimer()
         with timer("embedding"):
             embedding, losses = fit_embedding(context.demos, cfg, context.seed)

@@ -15,6 +15,7 @@ from ifo_bench.agent import TrainContext, resolve_agent
 from ifo_bench.demos import load_demos
 from ifo_bench.envs.registration import task_of
 from ifo_bench.rollout import policy_returns
+from ifo_bench_agents import config as config_module
 from ifo_bench_agents.adversarial import AdversarialReward, Discriminator, DiscriminatorConfig, discriminator_loss
 from ifo_bench_agents.bco import BCOConfig, _Experience, _explore, infer_actions, transition_inputs
 from ifo_bench_agents.config import overridden, section, task_config
@@ -87,6 +88,23 @@ def test_config_errors_are_clear():
         rl_config(algorithm="sgd")
     with pytest.raises(ValueError, match=r"steps_per_iteration \(1001\) must be a multiple of n_envs \(5\)"):
         rl_config(steps_per_iteration=1001, n_envs=5)
+
+
+def test_state_and_pixel_options_apply_to_their_own_variant_only(tmp_path, monkeypatch):
+    monkeypatch.setattr(config_module, "CONFIG_DIR", tmp_path)
+    (tmp_path / "Toy.toml").write_text("[rl]\nmax_kl = 0.01\ngamma = 0.99\n[tcn]\nmargin = 1.0\n"
+                                       "[state.rl]\nmax_kl_final = 0.001\n[pixels.rl]\ngamma = 0.9\n")
+    assert task_config("Toy", "state") == {"rl": {"max_kl": 0.01, "gamma": 0.99, "max_kl_final": 0.001},
+                                           "tcn": {"margin": 1.0}}
+    assert task_config("Toy", "pixels") == {"rl": {"max_kl": 0.01, "gamma": 0.9}, "tcn": {"margin": 1.0}}
+    (tmp_path / "Toy.toml").write_text("[rl]\nmax_kl = 0.01\n[state.rll]\nmax_kl = 0.1\n[pixels.rl]\n")
+    for obs_type in ("state", "pixels"):  # a typo in either table fails whichever variant is built
+        with pytest.raises(ValueError, match=r"Toy.toml: \[state.rll\] names no section of the file; sections: \['rl"):
+            task_config("Toy", obs_type)
+    (tmp_path / "Toy.toml").write_text("[rl]\nmax_kl = 0.01\n[state.rl]\nmax_kl = 0.1\n")
+    with pytest.raises(ValueError, match=r"no \[pixels.\*\] sections"):
+        task_config("Toy", "pixels")
+    assert task_config("Toy")["rl"] == {"max_kl": 0.1}
 
 
 def test_config_overrides_apply_within_the_block_only():
