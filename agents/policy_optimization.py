@@ -70,7 +70,7 @@ class RLConfig:
     ppo_clip: float = 0.2
     ppo_max_grad_norm: float = 0.5  # gradient-norm clip of each PPO minibatch step
     # Late-training stability (issue 29; off by default, the paper's setting):
-    max_kl_final: float | None = None  # TRPO's max_kl decays linearly to this over the budget
+    max_kl_final: float | None = None  # TRPO's max_kl decays linearly to this over the budget (PPO: unused, as max_kl)
     returned_policy: str = "final"  # "final", "tail_average" or "best_ranked" (agents/iterates.py)
     tail_fraction: float = 0.25  # the share of the budget whose last iterates are averaged or ranked
     rank_window: int = 10  # best_ranked: iterations whose imitation gaps are averaged
@@ -87,9 +87,8 @@ class RLConfig:
         if not 0 < self.tail_fraction <= 1 or self.rank_window < 1:
             raise ValueError(f"tail_fraction must be in (0, 1] and rank_window >= 1, not {self.tail_fraction} and "
                              f"{self.rank_window}")
-        if self.max_kl_final is not None and (self.algorithm != "trpo" or not 0 < self.max_kl_final):
-            raise ValueError(f"max_kl_final ({self.max_kl_final}) is TRPO's and must be > 0 "
-                             f"(algorithm {self.algorithm!r})")
+        if self.max_kl_final is not None and not 0 < self.max_kl_final:
+            raise ValueError(f"max_kl_final must be > 0, not {self.max_kl_final}")
         if self.steps_per_iteration % self.n_envs:
             raise ValueError(f"steps_per_iteration ({self.steps_per_iteration}) must be a multiple of n_envs "
                              f"({self.n_envs})")
@@ -356,6 +355,15 @@ class PolicyOptimizer:
         return float(loss.detach())
 
 
+def trust_region(config: RLConfig, steps_before_batch: int, budget: int) -> float | None:
+    """TRPO's KL limit for a batch collected after ``steps_before_batch`` env steps, where
+    ``max_kl_final`` makes it decay linearly over ``budget``; ``None`` (the config's
+    constant ``max_kl``, or PPO, which has no trust region) otherwise."""
+    if config.max_kl_final is None or config.algorithm != "trpo":
+        return None
+    return config.max_kl + (config.max_kl_final - config.max_kl) * (steps_before_batch / budget)
+
+
 def core_config(context, variant: str | None = None) -> RLConfig:
     """The core's settings for ``context``'s task: its ``[rl]`` section (with the options of
     ``[variants.<variant>]``)."""
@@ -428,11 +436,8 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
         iterates.observe_collector(optimizer.policy, context.steps_used, reward_logs)
         if scaler is not None:
             rewards = scaler(rewards, batch.episode_ends)
-        kl_logs, max_kl = {}, None
-        if config.max_kl_final is not None:  # linear in the budget spent before the batch was collected
-            progress = (context.steps_used - config.steps_per_iteration) / context.budget
-            max_kl = config.max_kl + (config.max_kl_final - config.max_kl) * progress
-            kl_logs = {"max_kl": max_kl}
+        max_kl = trust_region(config, context.steps_used - config.steps_per_iteration, context.budget)
+        kl_logs = {} if max_kl is None else {"max_kl": max_kl}
         with timer("update"):  # "policy" is the sampler's forward passes
             policy_logs = optimizer.update(batch, rewards, generator, max_kl)
         iterates.observe_update(optimizer.policy, context.steps_used)

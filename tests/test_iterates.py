@@ -15,6 +15,7 @@ from ifo_bench_agents.adversarial import HOLDOUT_BLOCK, DiscriminatorConfig, spl
 from ifo_bench_agents.config import overridden
 from ifo_bench_agents.iterates import IterateChoice
 from ifo_bench_agents.networks import GaussianPolicy
+from ifo_bench_agents.policy_optimization import trust_region
 from test_agents import ENV_ID, context_for, needs_demos, rl_config
 
 
@@ -97,11 +98,21 @@ def test_the_holdout_is_whole_blocks_the_same_on_every_call():
         split_holdout(expert[:60], 0.1)
 
 
+def test_the_trust_region_decays_linearly_for_trpo_only():
+    trpo = rl_config(max_kl=0.03, max_kl_final=0.003)
+    assert trust_region(trpo, 0, 1000) == 0.03
+    assert trust_region(trpo, 500, 1000) == pytest.approx(0.0165)
+    assert trust_region(trpo, 1000, 1000) == pytest.approx(0.003)
+    assert trust_region(rl_config(max_kl=0.03), 500, 1000) is None  # the constant max_kl
+    # PPO has no trust region: a task's decay (a [state.rl] value) leaves the PPO variants as they were
+    assert trust_region(rl_config(max_kl_final=0.003, algorithm="ppo"), 500, 1000) is None
+
+
 def test_the_new_options_are_checked():
     with pytest.raises(ValueError, match="returned_policy must be one of"):
         rl_config(returned_policy="best")
-    with pytest.raises(ValueError, match="max_kl_final"):
-        rl_config(max_kl_final=0.001, algorithm="ppo")
+    with pytest.raises(ValueError, match="max_kl_final must be > 0, not 0.0"):
+        rl_config(max_kl_final=0.0)
     with pytest.raises(ValueError, match="tail_fraction"):
         rl_config(tail_fraction=0.0)
     with pytest.raises(ValueError, match="holdout_fraction"):
