@@ -14,7 +14,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import torch
@@ -27,6 +27,9 @@ from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, Polic
 from ifo_bench_agents.sampling import Batch, Sampler
 from ifo_bench_agents.timing import PhaseTimer
 from ifo_bench_agents.vision import scaled
+
+if TYPE_CHECKING:
+    from ifo_bench.agent import TrainContext
 
 
 @dataclass(frozen=True)
@@ -364,13 +367,13 @@ def trust_region(config: RLConfig, steps_before_batch: int, budget: int) -> floa
     return config.max_kl + (config.max_kl_final - config.max_kl) * (steps_before_batch / budget)
 
 
-def core_config(context, variant: str | None = None) -> RLConfig:
+def core_config(context: TrainContext, variant: str | None = None) -> RLConfig:
     """The core's settings for ``context``'s task: its ``[rl]`` section (with the options of
     ``[variants.<variant>]``)."""
     return section(task_config(context.task, context.obs_type), "rl", RLConfig, variant)
 
 
-def require_one_iteration(context, config: RLConfig, name: str) -> None:
+def require_one_iteration(context: TrainContext, config: RLConfig, name: str) -> None:
     """Raise, with the numbers, unless the budget left holds one iteration of the core:
     agents that learn a reward first (TCN's embedding) call it before that work."""
     if context.steps_left < config.steps_per_iteration:
@@ -380,7 +383,7 @@ def require_one_iteration(context, config: RLConfig, name: str) -> None:
         )
 
 
-def train_on_learned_reward(context, reward_model: RewardModel, name: str, variant: str | None = None,
+def train_on_learned_reward(context: TrainContext, reward_model: RewardModel, name: str, variant: str | None = None,
                             timer: PhaseTimer | None = None,
                             reward_phase: str = "reward_model") -> DeterministicPolicy:
     """Run the core, configured by the task's ``[rl]`` section (with the options of
@@ -397,7 +400,7 @@ def train_on_learned_reward(context, reward_model: RewardModel, name: str, varia
     torch.set_num_threads(1)  # networks this small only lose from intra-op threads
     torch.manual_seed(context.seed)  # network initialization: the run is a function of its seed
     envs = [context.make_env() for _ in range(config.n_envs)]
-    obs_shape, act_dim = envs[0].observation_space.shape, envs[0].action_space.shape[0]
+    obs_shape, act_dim = context.observation_space.shape, context.action_space.shape[0]
     optimizer = PolicyOptimizer(obs_shape, act_dim, config)
     sampler = Sampler(envs, context.seed, timer)
     generator = torch.Generator().manual_seed(context.seed + 1)
