@@ -63,6 +63,11 @@ def test_every_task_has_a_complete_config_for_every_agent():
         section(config, "sac", SACConfig)
         section(config, "dac", DiscriminatorConfig)
         section(config, "idm", InverseActionConfig)
+        pixels = task_config(task, "pixels")  # the pixel agents' sections, with the file's [pixels.*] options
+        section(pixels, "rl", RLConfig)
+        section(pixels, "adversarial", DiscriminatorConfig)
+        section(pixels, "bco", BCOConfig)
+        section(pixels, "tcn", TCNConfig)
 
 
 def test_variants_apply_their_options_over_the_paper_defaults():
