@@ -50,6 +50,8 @@ RELEVANT_TESTS = {
     "ifo_bench/aggregate.py": ["tests/test_leaderboard.py"],
     "ifo_bench/evaluate.py": ["tests/test_evaluate.py", "tests/test_hostile.py"],
     "agents/off_policy.py": ["tests/test_off_policy.py", "tests/test_method_definitions.py"],
+    "agents/policy_optimization.py": ["tests/test_iterates.py", "tests/test_method_definitions.py",
+                                      "tests/test_agents.py"],
     "agents/": ["tests/test_method_definitions.py", "tests/test_agents.py"],
 }
 
@@ -280,6 +282,19 @@ MUTANTS = [
         "actor_states = with_flag(states, 0.0) if self.model.absorbing else states",
         "actor_states = with_flag(next_states, 0.0) if self.model.absorbing else next_states",
         "DACfO's regularizer: the actor is pulled toward the inferred action at s' instead of s",
+    ),
+    # --- settings per variant and the walkers' late-collapse remedies (issue 29 D3)
+    Mutant(
+        "agents/config.py",
+        "for name, options in (per_obs_type[obs_type] or {}).items():",
+        'for name, options in (per_obs_type["state"] or {}).items():',
+        "the low-dim [state.*] options built into the pixel variant (and its [pixels.*] into none)",
+    ),
+    Mutant(
+        "agents/policy_optimization.py",
+        "(config.max_kl_final - config.max_kl) * (steps_before_batch / budget)",
+        "(config.max_kl_final - config.max_kl) * ((steps_before_batch + config.steps_per_iteration) / budget)",
+        "TRPO's decaying trust region a batch ahead of the budget spent",
     ),
 ]
 
