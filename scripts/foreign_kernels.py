@@ -1,0 +1,103 @@
+"""Run the test suite on float kernels this CPU does not pick by itself.
+
+The suite must pass on any x86-64 CPU (issue 24), but a session only gets the machine it
+gets. The float results that differ between CPU kinds come from the kernels the numeric
+libraries choose at run time from the CPU's instruction sets, and each library lets them be
+forced by an environment variable (:data:`FOREIGN_KERNELS`): MKL's (torch's matrix
+products), ATen's vectorized loops, OpenBLAS's (numpy's matrix products) and numpy's own
+SIMD loops. Under them the frozen experts round differently from this CPU's default, as
+another CPU kind's would (checked first; the run stops if they do not), so a test whose
+expected numbers hold only on the rounding of the machine they were written on fails here.
+
+It is evidence, not a proof: it cannot produce the AVX-512 kernels of a CPU that has them
+(MKL and ATen refuse instruction sets the CPU lacks), only other kernels than the default.
+
+Usage:
+    python scripts/foreign_kernels.py            # the README's test command (python -m pytest)
+    python scripts/foreign_kernels.py tests/test_demos.py -x   # pytest's arguments
+    python scripts/foreign_kernels.py --check    # only show that the rounding changes
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: Environment that makes each numeric library use kernels it would not choose on an
+#: AVX2 / AVX-512 machine: MKL's conditional-numerical-reproducibility "compatible" code
+#: path, ATen's scalar (non-vectorized) kernels, OpenBLAS's Sandy Bridge kernels (AVX
+#: without FMA) and numpy's baseline loops (no AVX2/FMA3 dispatch).
+FOREIGN_KERNELS: dict[str, str] = {
+    "MKL_CBWR": "COMPATIBLE",
+    "ATEN_CPU_CAPABILITY": "default",
+    "OPENBLAS_CORETYPE": "Sandybridge",
+    "NPY_DISABLE_CPU_FEATURES": "X86_V3",
+}
+
+_KERNEL_VARIABLES = tuple(FOREIGN_KERNELS)
+
+#: Run in a child: the sha256 of the frozen experts' float32 actions on the first 200 shipped
+#: observations of every task, the quantity whose last bits differ between CPU kinds.
+_EXPERT_DIGEST = """
+import hashlib, numpy as np
+from ifo_bench.demos import TASKS, verify_task
+from ifo_bench.envs.registration import get_env_id
+from ifo_bench.experts import load_expert
+digest = hashlib.sha256()
+for task in TASKS:
+    expert = load_expert(get_env_id(task))
+    for obs in verify_task(task)["observations"][:200]:
+        digest.update(np.asarray(expert(obs), dtype=np.float32).tobytes())
+print(digest.hexdigest())
+"""
+
+
+def default_environment() -> dict[str, str]:
+    """This process's environment without any kernel-forcing variable: the CPU's own choice."""
+    return {key: value for key, value in os.environ.items() if key not in _KERNEL_VARIABLES}
+
+
+def foreign_environment() -> dict[str, str]:
+    """This process's environment with :data:`FOREIGN_KERNELS` set."""
+    return {**default_environment(), **FOREIGN_KERNELS}
+
+
+def expert_digest(environment: dict[str, str]) -> str:
+    """The frozen experts' actions' digest computed in a child process with ``environment``."""
+    result = subprocess.run([sys.executable, "-c", _EXPERT_DIGEST], env=environment, cwd=ROOT,
+                            capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        raise RuntimeError(f"computing the experts' actions failed:\n{result.stderr.strip()}")
+    return result.stdout.strip()
+
+
+def rounding_changes() -> tuple[str, str]:
+    """The experts' digest on this CPU's own kernels and on the foreign ones."""
+    return expert_digest(default_environment()), expert_digest(foreign_environment())
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--check", action="store_true", help="only show that the experts' rounding changes")
+    args, pytest_args = parser.parse_known_args(argv)
+    own, foreign = rounding_changes()
+    settings = " ".join(f"{key}={value}" for key, value in FOREIGN_KERNELS.items())
+    print(f"experts' actions on this CPU's kernels: {own[:16]}; under {settings}: {foreign[:16]}")
+    if own == foreign:
+        print("the variables no longer change the experts' rounding (a library ignores them now?): "
+              "find another lever before trusting a pass here", file=sys.stderr)
+        return 2
+    if args.check:
+        return 0
+    return subprocess.run([sys.executable, "-m", "pytest", *pytest_args], env=foreign_environment(),
+                          cwd=ROOT, check=False).returncode
+
+
+if __name__ == "__main__":
+    sys.exit(main())
