@@ -39,7 +39,10 @@ FOREIGN_KERNELS: dict[str, str] = {
     "NPY_DISABLE_CPU_FEATURES": "X86_V3",
 }
 
-_KERNEL_VARIABLES = tuple(FOREIGN_KERNELS)
+#: Set by some machines themselves, where older OpenBLAS builds compute wrong results or crash
+#: on their processor: kept as the machine has it, never overridden.
+_MACHINE_SET = ("OPENBLAS_CORETYPE",)
+
 
 #: Run in a child: the sha256 of the frozen experts' float32 actions on the first 200 shipped
 #: observations of every task, the quantity whose last bits differ between CPU kinds.
@@ -57,14 +60,19 @@ print(digest.hexdigest())
 """
 
 
-def default_environment() -> dict[str, str]:
-    """This process's environment without any kernel-forcing variable: the CPU's own choice."""
-    return {key: value for key, value in os.environ.items() if key not in _KERNEL_VARIABLES}
+def own_environment() -> dict[str, str]:
+    """This process's environment as it is: the kernels this CPU (or its machine's setup) picks."""
+    return dict(os.environ)
 
 
 def foreign_environment() -> dict[str, str]:
-    """This process's environment with :data:`FOREIGN_KERNELS` set."""
-    return {**default_environment(), **FOREIGN_KERNELS}
+    """This process's environment with :data:`FOREIGN_KERNELS` set (a variable the machine
+    itself sets for OpenBLAS's sake is left as it is)."""
+    environment = {**os.environ, **FOREIGN_KERNELS}
+    for key in _MACHINE_SET:
+        if key in os.environ:
+            environment[key] = os.environ[key]
+    return environment
 
 
 def expert_digest(environment: dict[str, str]) -> str:
@@ -78,7 +86,7 @@ def expert_digest(environment: dict[str, str]) -> str:
 
 def rounding_changes() -> tuple[str, str]:
     """The experts' digest on this CPU's own kernels and on the foreign ones."""
-    return expert_digest(default_environment()), expert_digest(foreign_environment())
+    return expert_digest(own_environment()), expert_digest(foreign_environment())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -87,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="only show that the experts' rounding changes")
     args, pytest_args = parser.parse_known_args(argv)
     own, foreign = rounding_changes()
-    settings = " ".join(f"{key}={value}" for key, value in FOREIGN_KERNELS.items())
+    foreign_env = foreign_environment()
+    settings = " ".join(f"{key}={foreign_env[key]}" for key in FOREIGN_KERNELS)
     print(f"experts' actions on this CPU's kernels: {own[:16]}; under {settings}: {foreign[:16]}")
     if own == foreign:
         print("the variables no longer change the experts' rounding (a library ignores them now?): "
@@ -95,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.check:
         return 0
-    return subprocess.run([sys.executable, "-m", "pytest", *pytest_args], env=foreign_environment(),
+    return subprocess.run([sys.executable, "-m", "pytest", *pytest_args], env=foreign_env,
                           cwd=ROOT, check=False).returncode
 
 
