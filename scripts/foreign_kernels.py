@@ -16,6 +16,9 @@ Usage:
     python scripts/foreign_kernels.py            # the README's test command (python -m pytest)
     python scripts/foreign_kernels.py tests/test_demos.py -x   # pytest's arguments
     python scripts/foreign_kernels.py --check    # only show that the rounding changes
+
+Exit status: pytest's; 10 when the variables change no rounding on this machine (the suite
+is then not run).
 """
 
 from __future__ import annotations
@@ -42,6 +45,9 @@ FOREIGN_KERNELS: dict[str, str] = {
 #: Set by some machines themselves, where older OpenBLAS builds compute wrong results or crash
 #: on their processor: kept as the machine has it, never overridden.
 _MACHINE_SET = ("OPENBLAS_CORETYPE",)
+
+#: The exit status when the variables change no rounding here (none of pytest's own, 0-5).
+NOT_FOREIGN = 10
 
 
 #: Run in a child: the sha256 of the frozen experts' float32 actions on the first 200 shipped
@@ -101,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     if own == foreign:
         print("the variables no longer change the experts' rounding (a library ignores them now?): "
               "find another lever before trusting a pass here", file=sys.stderr)
-        return 2
+        return NOT_FOREIGN
     if args.check:
         return 0
     return subprocess.run([sys.executable, "-m", "pytest", *pytest_args], env=foreign_env,

@@ -39,7 +39,7 @@ def test_variables_that_change_no_rounding_stop_the_run(monkeypatch, capsys):
     monkeypatch.setattr(foreign_kernels, "rounding_changes", lambda: ("same", "same"))
     ran = []
     monkeypatch.setattr(foreign_kernels.subprocess, "run", lambda *args, **kwargs: ran.append(args))
-    assert foreign_kernels.main(["tests/test_demos.py"]) == 2
+    assert foreign_kernels.main(["tests/test_demos.py"]) == foreign_kernels.NOT_FOREIGN == 10
     assert not ran, "the suite must not run when the foreign kernels are not foreign"
     assert "no longer change the experts' rounding" in capsys.readouterr().err
 
