@@ -122,8 +122,13 @@ MUTANTS = [
     ),
     Mutant(
         "ifo_bench/aggregate.py",
-        "sizes = [len(s) for s in tasks]",
-        "sizes = [len(pooled)]",
+        "    indices = stratified_resamples(rng, [len(s) for s in tasks], reps)\n"
+        "    starts = np.cumsum([0] + [len(s) for s in tasks])\n"
+        "    return [s[indices[:, a:b]] for s, a, b in zip(tasks, starts[:-1], starts[1:], strict=True)]\n",
+        "    pooled = np.concatenate(tasks)\n"
+        "    indices = rng.integers(0, len(pooled), (reps, len(pooled)))\n"
+        "    starts = np.cumsum([0] + [len(s) for s in tasks])\n"
+        "    return [pooled[indices[:, a:b]] for a, b in zip(starts[:-1], starts[1:], strict=True)]\n",
         "bootstrap: pools all runs instead of resampling within tasks",
     ),
     Mutant(
@@ -135,8 +140,8 @@ MUTANTS = [
     # --- the protocol runner
     Mutant(
         "ifo_bench/evaluate.py",
-        "returns = policy_returns(env_id, policy, protocol.eval_seeds(seed))",
-        "returns = policy_returns(env_id, policy, protocol.eval_seeds(0))",
+        "returns = policy_returns(env_id, agent_process.act, protocol.eval_seeds(seed))",
+        "returns = policy_returns(env_id, agent_process.act, protocol.eval_seeds(0))",
         "evaluation: every run on seed 0's episodes",
     ),
     Mutant("ifo_bench/evaluate.py", "    if not retry_failed:\n", "    if retry_failed:\n", "--retry-failed inverted"),
@@ -161,7 +166,7 @@ MUTANTS = [
     ),
     Mutant(
         "agents/policy_optimization.py",
-        "if divergence <= 1.5 * cfg.max_kl and improvement > 0:",
+        "if divergence <= 1.5 * max_kl and improvement > 0:",
         "if improvement > 0:",
         "TRPO line search ignores the KL limit",
     ),
