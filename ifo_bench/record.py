@@ -116,7 +116,9 @@ def submit(results: Path, leaderboard: Path, *, finished_only: bool = False,
             :mod:`ifo_bench.identity`) move the record's rows of that agent on that task,
             and no other, to ``archive/``; without it, such a submission is refused (the
             board holds one computation per agent and task). The diagnostics record keeps
-            versions side by side (its table shows each apart), so neither applies there.
+            versions side by side (its table shows each apart): there it moves the rows of
+            the same agent, task and version only, and without it nothing is refused for
+            being another computation (a re-run of a row's run to another result still is).
         on_archive: called with a line saying what was archived.
 
     Returns:
@@ -145,8 +147,7 @@ def submit(results: Path, leaderboard: Path, *, finished_only: bool = False,
     if diagnostics:
         leaderboard = diagnostics_record(leaderboard)
     with exclusive(leaderboard):  # concurrent submits wait for each other; a killed one's temp file is removed
-        return _merge(results, new, leaderboard, archive_old and not diagnostics, on_archive,
-                      one_computation=not diagnostics)
+        return _merge(results, new, leaderboard, archive_old, on_archive, one_computation=not diagnostics)
 
 
 def refuse_retired_ids(frame: pd.DataFrame, results: Path) -> None:
@@ -175,15 +176,28 @@ def check_evidence(frame: pd.DataFrame, results: Path) -> None:
                                f"seed={row['seed']}): {problem}")
 
 
+def _same_version(board: pd.DataFrame, new: pd.DataFrame) -> pd.Series:
+    """Which rows of ``board`` are of an agent, task and version that ``new`` has rows of."""
+    columns = ["agent", "env_id", "agent_version"]
+    if board.empty:
+        return pd.Series(False, index=board.index, dtype=bool)
+    keys = set(map(tuple, new[columns].astype(str).to_numpy()))
+    return pd.Series([tuple(row) in keys for row in board[columns].astype(str).to_numpy()], index=board.index,
+                     dtype=bool)
+
+
 def _merge(results: Path, new: pd.DataFrame, leaderboard: Path, archive_old: bool,
            on_archive: Callable[[str], None] | None, one_computation: bool) -> tuple[int, int]:
     """Merge validated rows into the record (under its lock): see :func:`submit`. The
     diagnostics record (``one_computation=False``) keeps its versions side by side: its
     table shows each version apart."""
     board = read_record(leaderboard)
-    if one_computation and not new.empty:
+    if (one_computation or archive_old) and not new.empty:
         computations = Computations(read_equivalences(equivalences_path(leaderboard)))
-        retire = check_one_computation(new, board, computations, results, archive_old=archive_old)
+        retire = pd.Series(False, index=board.index)
+        # the diagnostics record keeps versions side by side: a re-run there replaces its own version's rows only
+        checked = board if one_computation else board[_same_version(board, new)]
+        retire[checked.index] = check_one_computation(new, checked, computations, results, archive_old=archive_old)
         if retire.any():
             stale = board[retire].groupby(["agent", "agent_version", "env_id"]).size()
             listing = ", ".join(f"{a} {v} on {e} ({n} rows)" for (a, v, e), n in stale.items())

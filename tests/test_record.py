@@ -413,6 +413,35 @@ def test_the_diagnostics_record_keeps_versions_side_by_side(tmp_path, random_row
     assert sorted(read_results(tmp_path / "diagnostics.csv")["agent_version"].unique()) == ["1.0", "2.0"]
 
 
+def test_archive_old_in_the_diagnostics_record_replaces_a_re_run_versions_rows_only(tmp_path, random_rows):
+    """A diagnostic re-run under new settings (same version, same seeds) replaces that
+    version's rows on that task when asked (--archive-old once did nothing there and the
+    refusal asked for the flag it had been given); other versions stay side by side."""
+    from ifo_bench.results import ResultsError
+
+    board = tmp_path / "leaderboard.csv"
+    line = random_rows.assign(agent="rl-line", uses_env_reward=True, code_sha256="c" * 64)
+    submit(_file_of(line.assign(agent_version="1.0", settings_sha256="0" * 64), tmp_path / "v1.csv", "rl-line"),
+           board, diagnostics=True)
+    submit(_file_of(line.assign(agent_version="2.0", settings_sha256="1" * 64), tmp_path / "old.csv", "rl-line"),
+           board, diagnostics=True)
+    from ifo_bench.scoring import normalized_score
+
+    returns = line["mean_return"] + 1.0
+    rerun = line.assign(agent_version="2.0", settings_sha256="2" * 64, mean_return=returns,
+                        normalized_score=[normalized_score(e, r) for e, r in zip(line["env_id"], returns, strict=True)])
+    with pytest.raises(ResultsError, match="with another result"):
+        submit(_file_of(rerun, tmp_path / "new.csv", "rl-line"), board, diagnostics=True)
+    lines = []
+    assert submit(tmp_path / "new.csv", board, diagnostics=True, archive_old=True, on_archive=lines.append) == (3, 0)
+    record = read_results(tmp_path / "diagnostics.csv")
+    assert set(record.loc[record["agent_version"] == "2.0", "settings_sha256"]) == {"2" * 64}
+    assert (record["agent_version"] == "1.0").sum() == 3, "another version's rows stay"
+    archived = read_results(tmp_path / "archive" / "diagnostics.csv")
+    assert set(archived["settings_sha256"]) == {"1" * 64} and len(archived) == 3
+    assert lines and "rl-line 2.0" in lines[0]
+
+
 def test_code_hashes_are_compared_per_version_when_the_record_holds_one_row(tmp_path, random_rows):
     from ifo_bench.results import ResultsError
 
