@@ -1,20 +1,16 @@
 """scripts/foreign_kernels.py: the suite on other float kernels than this CPU's, and its refusal
 to vouch for a run whose variables no longer change the experts' rounding."""
 
-import importlib.util
 from pathlib import Path
+
+from scripts_loader import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _load_script():
-    spec = importlib.util.spec_from_file_location("foreign_kernels", ROOT / "scripts" / "foreign_kernels.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
-foreign_kernels = _load_script()
+foreign_kernels = load_script("foreign_kernels")
 
 
 def test_the_foreign_environment_forces_every_librarys_kernels(monkeypatch):

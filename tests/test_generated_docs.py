@@ -1,24 +1,19 @@
 """The README's and docs/' generated tables are those the record gives now: a submission
 that lands without `python scripts/update_readme.py` fails here, not in a reader's hands."""
 
-import importlib.util
 from pathlib import Path
 
 import pytest
 
 from ifo_bench.record import read_record
+from scripts_loader import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _update_readme():
-    spec = importlib.util.spec_from_file_location("update_readme", ROOT / "scripts" / "update_readme.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
-update_readme = _update_readme()
+update_readme = load_script("update_readme")
 
 
 @pytest.mark.parametrize("page", list(update_readme.BLOCKS), ids=lambda p: str(p.relative_to(ROOT)))

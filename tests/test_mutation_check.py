@@ -2,24 +2,18 @@
 in its file, so a refactor that moves the code fails here and updates the mutant, instead of
 the check reporting it "stale" the next time someone runs it (three were, 18 Dec 2026)."""
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
 
+from scripts_loader import load_script
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _load_script():
-    spec = importlib.util.spec_from_file_location("mutation_check", ROOT / "scripts" / "mutation_check.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
 
 
-mutation_check = _load_script()
+mutation_check = load_script("mutation_check")
 
 
 @pytest.mark.parametrize("number, mutant", list(enumerate(mutation_check.MUTANTS, 1)),
