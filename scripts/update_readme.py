@@ -10,6 +10,8 @@
 - ``efficiency`` (docs/results.md): leaderboard/efficiency.csv (env steps and seconds to 0.9 of expert), made
   by ``ifo-bench leaderboard`` from the runs' learning curves;
 - ``targets`` (docs/results.md): the state tasks' targets (docs/results.md), met or missed, from the record;
+- ``targets_2_1`` (docs/results.md): reference agents 2.1's stricter targets (issue 29) on the same rows, and
+  whether each task's rows ran with the shipped settings or older ones;
 - ``per_seed`` (docs/results.md): GAIfO's and GAIL's score per seed at 10 demos;
 - ``failure_modes`` (docs/results.md): the same runs split at a score of 0.8, with where their learning
   curves ended (D's scores, the policy's std, the best training score), from leaderboard/curves;
@@ -150,43 +152,105 @@ def diagnostics_table() -> str:
     return "\n".join(lines)
 
 
+def _verdict(ok: bool | None) -> str:
+    """A target's cell: ``met``, ``**missed**`` or ``not run`` (``None``)."""
+    return "not run" if ok is None else ("met" if ok else "**missed**")
+
+
+def _state_cells():
+    """``cell(agent, task, n_demos)``: the mean over the record's finished low-dim runs and its
+    ``mean ± std (seeds)`` text (``None, "not run"`` where the record has none)."""
+    ok = _finished_state_runs()
+    cells = ok.groupby(["agent", "task", "n_demos"])["normalized_score"].agg(["mean", "std", "count"])
+
+    def cell(agent: str, task: str, n_demos: int) -> tuple[float | None, str]:
+        if (agent, task, n_demos) not in cells.index:
+            return None, "not run"
+        r = cells.loc[(agent, task, n_demos)]
+        return r["mean"], _counted_cell(r["mean"], r["std"], int(r["count"]))
+
+    return cell
+
+
+def _axis(cell, task: str) -> tuple[list[float | None], str]:
+    """GAIfO's means at 1, 5 and 25 demos on ``task`` and their ``a / b / c`` text."""
+    means = [cell("gaifo", task, n)[0] for n in (1, 5, 25)]
+    return means, " / ".join("-" if m is None else f"{m:.2f}" for m in means)
+
+
 def targets_table() -> str:
     """The targets on the state tasks, from the record: GAIfO >= 0.9 (mean over the
     seeds at 10 demos) and within 0.1 of GAIL, GAIL >= 0.9, GAIfO >= 0.8 at 1, 5 and 25 demos,
     BCO and TCN below GAIfO."""
-    ok = _finished_state_runs()
-    cells = ok.groupby(["agent", "task", "n_demos"])["normalized_score"].agg(["mean", "std", "count"])
-
-    def cell(agent, task, n):
-        if (agent, task, n) not in cells.index:
-            return None, "not run"
-        r = cells.loc[(agent, task, n)]
-        return r["mean"], _counted_cell(r["mean"], r["std"], int(r["count"]))
-
-    def verdict(ok_: bool | None) -> str:
-        return "not run" if ok_ is None else ("met" if ok_ else "**missed**")
-
+    cell = _state_cells()
     lines = ["| task | GAIfO, 10 demos (seeds) | GAIL, 10 demos | GAIfO ≥ 0.9 | GAIL ≥ 0.9 | GAIfO within 0.1 of GAIL "
              "| GAIfO at 1 / 5 / 25 demos | GAIfO ≥ 0.8 at 1, 5, 25 | BCO, TCN below GAIfO |",
              "|---|---|---|---|---|---|---|---|---|"]
     for task in ifo_bench.TASKS:
         gaifo, gaifo_text = cell("gaifo", task, 10)
         gail, gail_text = cell("gail", task, 10)
-        axis = [cell("gaifo", task, n) for n in (1, 5, 25)]
-        axis_ok = None if any(m is None for m, _ in axis) else all(m >= 0.8 for m, _ in axis)
+        axis, axis_text = _axis(cell, task)
+        axis_ok = None if None in axis else all(m >= 0.8 for m in axis)
         below = [cell(a, task, 10)[0] for a in ("bco", "tcn")]
         below_ok = None if gaifo is None or None in below else all(b < gaifo for b in below)
         lines.append(
-            f"| {task} | {gaifo_text} | {gail_text} | {verdict(None if gaifo is None else gaifo >= 0.9)} | "
-            f"{verdict(None if gail is None else gail >= 0.9)} | "
-            f"{verdict(None if None in (gaifo, gail) else gaifo >= gail - 0.1)} | "
-            f"{' / '.join('-' if m is None else f'{m:.2f}' for m, _ in axis)} | {verdict(axis_ok)} | "
-            f"{verdict(below_ok)}{'' if None in below else ' (' + ', '.join(f'{b:.2f}' for b in below) + ')'} |"
+            f"| {task} | {gaifo_text} | {gail_text} | {_verdict(None if gaifo is None else gaifo >= 0.9)} | "
+            f"{_verdict(None if gail is None else gail >= 0.9)} | "
+            f"{_verdict(None if None in (gaifo, gail) else gaifo >= gail - 0.1)} | "
+            f"{axis_text} | {_verdict(axis_ok)} | "
+            f"{_verdict(below_ok)}{'' if None in below else ' (' + ', '.join(f'{b:.2f}' for b in below) + ')'} |"
         )
     return (
         "\n".join(lines)
         + "\n\nMade by `python scripts/update_readme.py` from `leaderboard/leaderboard.csv`: "
         "means over every seed on the board (the count in brackets)."
+    )
+
+
+def _settings_kind(agent: str, task: str) -> str:
+    """Whether the record's low-dim rows of ``agent`` on ``task`` ran with the settings that
+    agents/configs ships (``shipped``), with other ones (``older``: rows from before the
+    settings changed, or from before rows recorded a settings hash) or both (``mixed``)."""
+    from ifo_bench.agent import resolve_agent
+    from ifo_bench.identity import settings_sha256
+
+    runs = _finished_state_runs()
+    hashes = runs.loc[(runs["agent"] == agent) & (runs["task"] == task), "settings_sha256"].fillna("")
+    if hashes.empty:
+        return "not run"
+    shipped = hashes == settings_sha256(resolve_agent(agent).settings(ifo_bench.get_env_id(task)))
+    return "shipped" if shipped.all() else ("older" if not shipped.any() else f"mixed ({shipped.sum()} shipped)")
+
+
+def targets_2_1_table() -> str:
+    """Reference agents 2.1's targets on the state tasks (issue 29), from the record: GAIfO >= 0.9
+    at 10 demos with at most one seed below 0.8, GAIL >= 0.9, GAIfO within 0.05 of GAIL, GAIfO
+    >= 0.85 at 1, 5 and 25 demos; and which settings the rows ran with."""
+    cell, runs = _state_cells(), _finished_state_runs(n_demos=10)
+    lines = ["| task | GAIfO / GAIL settings | GAIfO, 10 demos (seeds) | GAIfO seeds below 0.8 | GAIL, 10 demos "
+             "| GAIfO ≥ 0.9, ≤ 1 seed below 0.8 | GAIL ≥ 0.9 | GAIfO within 0.05 of GAIL | GAIfO at 1 / 5 / 25 demos "
+             "| GAIfO ≥ 0.85 at 1, 5, 25 |",
+             "|---|---|---|---:|---|---|---|---|---|---|"]
+    for task in ifo_bench.TASKS:
+        gaifo, gaifo_text = cell("gaifo", task, 10)
+        gail, gail_text = cell("gail", task, 10)
+        scores = runs.loc[(runs["agent"] == "gaifo") & (runs["task"] == task), "normalized_score"]
+        below = int((scores < 0.8).sum())
+        axis, axis_text = _axis(cell, task)
+        lines.append(
+            f"| {task} | {_settings_kind('gaifo', task)} / {_settings_kind('gail', task)} | {gaifo_text} | "
+            f"{below if gaifo is not None else '-'} | {gail_text} | "
+            f"{_verdict(None if gaifo is None else gaifo >= 0.9 and below <= 1)} | "
+            f"{_verdict(None if gail is None else gail >= 0.9)} | "
+            f"{_verdict(None if None in (gaifo, gail) else gaifo >= gail - 0.05)} | "
+            f"{axis_text} | {_verdict(None if None in axis else all(m >= 0.85 for m in axis))} |"
+        )
+    return (
+        "\n".join(lines)
+        + "\n\nMade by `python scripts/update_readme.py` from `leaderboard/leaderboard.csv`, as the table above; "
+        "settings: `shipped` where a task's rows ran with the settings of `agents/configs` (2.1's), `older` where "
+        "they are 2.0's (their re-runs are queued: scripts/figure4_queue.txt for the pendulums, "
+        "scripts/rerun_queue_walkers_2.1.txt for the walkers)."
     )
 
 
@@ -290,9 +354,6 @@ def figure4_table() -> str:
         std = float(scores.std()) if len(scores) > 1 else 0.0
         return float(scores.mean()), std, f"{_seeds_cell(scores)}: {_per_seed(scores)}"
 
-    def verdict(ok_: bool | None) -> str:
-        return "not run" if ok_ is None else ("met" if ok_ else "**missed**")
-
     lines = ["| task | pixel-RL line (seeds) | GAIfO, 10 demos | BCO | TCN | line ≥ 0.3 | GAIfO ≥ line − std "
              "| GAIfO above BCO and TCN |", "|---|---|---|---|---|---|---|---|"]
     for task in ifo_bench.TASKS:
@@ -301,8 +362,8 @@ def figure4_table() -> str:
         below = [cell(board[board["agent"] == agent], task) for agent in ("bco", "tcn")]
         above_ok = None if gaifo is None or any(b[0] is None for b in below) else all(gaifo > b[0] for b in below)
         lines.append(f"| {task} | {rl_text} | {gaifo_text} | {below[0][2]} | {below[1][2]} | "
-                     f"{verdict(None if rl is None else rl >= 0.3)} | "
-                     f"{verdict(None if None in (rl, gaifo) else gaifo >= rl - rl_std)} | {verdict(above_ok)} |")
+                     f"{_verdict(None if rl is None else rl >= 0.3)} | "
+                     f"{_verdict(None if None in (rl, gaifo) else gaifo >= rl - rl_std)} | {_verdict(above_ok)} |")
     return (
         "\n".join(lines) + "\n\nMade by `python scripts/update_readme.py` from `leaderboard/leaderboard.csv` (GAIfO, "
         "BCO, TCN on the `pixels` protocol) and `leaderboard/diagnostics.csv` (the line): mean ± std (seeds): per "
@@ -316,6 +377,7 @@ BLOCKS = {
     ROOT / "docs" / "experts-and-demos.md": (("references", references_table),),
     ROOT / "docs" / "results.md": (
         ("targets", targets_table),
+        ("targets_2_1", targets_2_1_table),
         ("per_seed", per_seed_table),
         ("failure_modes", failure_modes_table),
         ("variants", variants_table),
