@@ -11,7 +11,7 @@ explains why: D would have to mix actions with images).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, cast
 
@@ -21,7 +21,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from ifo_bench_agents.config import Configured, section, task_config
-from ifo_bench_agents.networks import RunningNorm, mlp
+from ifo_bench_agents.networks import DeterministicPolicy, RunningNorm, mlp
 from ifo_bench_agents.policy_optimization import train_on_learned_reward
 from ifo_bench_agents.sampling import Batch
 from ifo_bench_agents.vision import TransitionCNN, as_network_input, as_shape, is_pixels, scaled
@@ -29,6 +29,10 @@ from ifo_bench_agents.vision import TransitionCNN, as_network_input, as_shape, i
 if TYPE_CHECKING:
     from ifo_bench.agent import TrainContext
     from ifo_bench.rollout import Policy
+
+#: What D sees of the imitator's batch: a function of it, ``[T * n, *in_shape]`` (GAIfO's
+#: transitions, GAIL's state-action pairs).
+Features = Callable[[Batch], np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -118,7 +122,7 @@ def discriminator_loss(model: Discriminator, expert: torch.Tensor, imitator: tor
 class AdversarialReward:
     """The reward model: one discriminator, its optimizer and its expert data."""
 
-    def __init__(self, expert_inputs: np.ndarray, features, config: DiscriminatorConfig, seed: int):
+    def __init__(self, expert_inputs: np.ndarray, features: Features, config: DiscriminatorConfig, seed: int):
         self.features = features  # Batch -> [T * n, *in_shape] array
         self.config = config
         trained_on, held_out = split_holdout(expert_inputs, config.holdout_fraction)
@@ -197,7 +201,10 @@ def state_actions(batch: Batch) -> np.ndarray:
     return np.hstack([batch.flat("obs"), np.clip(batch.flat("actions"), -1.0, 1.0)])
 
 
-def train_adversarial(context, expert_inputs: np.ndarray, features, name: str, variant: str | None = None):
+def train_adversarial(context: TrainContext, expert_inputs: np.ndarray, features: Features, name: str,
+                      variant: str | None = None) -> DeterministicPolicy:
+    """The core on the reward of a discriminator between ``expert_inputs`` and ``features``
+    of the imitator's batches (``[adversarial]``, with the variant's options)."""
     config = section(task_config(context.task, context.obs_type), "adversarial", DiscriminatorConfig, variant)
     torch.manual_seed(context.seed)  # the discriminator's initialization
     reward = AdversarialReward(expert_inputs, features, config, context.seed)

@@ -440,7 +440,7 @@ class InverseActionRegularizer:
         return penalty
 
 
-def expert_transitions(context, absorbing: bool) -> np.ndarray:
+def expert_transitions(context: TrainContext, absorbing: bool) -> np.ndarray:
     """The demos' ``(s, s')`` pairs, flagged as non-absorbing (the demos never terminate)."""
     states, next_states = expert_state_pairs(context)
     if absorbing:
@@ -448,13 +448,13 @@ def expert_transitions(context, absorbing: bool) -> np.ndarray:
     return transition_features(states, next_states)
 
 
-def expert_state_pairs(context) -> tuple[np.ndarray, np.ndarray]:
+def expert_state_pairs(context: TrainContext) -> tuple[np.ndarray, np.ndarray]:
     """The demos' states ``s`` and their successors ``s'``, each demo's transitions in order."""
     observations = [demo.observations.astype(np.float32) for demo in context.demos]
     return np.concatenate([obs[:-1] for obs in observations]), np.concatenate([obs[1:] for obs in observations])
 
 
-def train_dacfo(context, name: str) -> DeterministicPolicy:
+def train_dacfo(context: TrainContext, name: str) -> DeterministicPolicy:
     """Rounds until the budget is spent: collect ``train_freq`` steps; every ``update_every``
     rounds (``[dac]``) ``updates_per_iteration`` steps of D; with the inverse-action
     regularizer (``[idm] weight > 0``) I's training every ``update_every`` env steps; then
@@ -472,15 +472,14 @@ def train_dacfo(context, name: str) -> DeterministicPolicy:
     torch.manual_seed(context.seed)
     timer = PhaseTimer()
     env = context.make_env()
-    obs_dim = env.observation_space.shape[0] + int(cfg.absorbing_states)
-    act_dim = env.action_space.shape[0]
+    state_dim, act_dim = context.observation_space.shape[0], context.action_space.shape[0]
+    obs_dim = state_dim + int(cfg.absorbing_states)
     agent = SoftActorCritic(obs_dim, act_dim, cfg)
     discriminator = TransitionDiscriminator(expert_transitions(context, cfg.absorbing_states), d_config, context.seed)
     replay = ReplayBuffer(cfg.buffer_size, obs_dim, act_dim)
     regularizer = None
     if idm_config.weight > 0:
-        inverse = InverseActionModel(env.observation_space.shape[0], act_dim, idm_config, cfg.absorbing_states,
-                                     context.seed)
+        inverse = InverseActionModel(state_dim, act_dim, idm_config, cfg.absorbing_states, context.seed)
         regularizer = InverseActionRegularizer(inverse, *expert_state_pairs(context))
     sampler = Sampler([env], context.seed, timer)
     generator = torch.Generator().manual_seed(context.seed + 1)

@@ -396,6 +396,7 @@ def train_on_learned_reward(context: TrainContext, reward_model: RewardModel, na
     that the final log line of ``name`` reports.
     """
     config = core_config(context, variant)
+    require_one_iteration(context, config, name)  # before the envs are built
     timer = timer if timer is not None else PhaseTimer()
     torch.set_num_threads(1)  # networks this small only lose from intra-op threads
     torch.manual_seed(context.seed)  # network initialization: the run is a function of its seed
@@ -404,7 +405,6 @@ def train_on_learned_reward(context: TrainContext, reward_model: RewardModel, na
     optimizer = PolicyOptimizer(obs_shape, act_dim, config)
     sampler = Sampler(envs, context.seed, timer)
     generator = torch.Generator().manual_seed(context.seed + 1)
-    require_one_iteration(context, config, name)
     scaler = ReturnScaler(config.n_envs, config.gamma, config.reward_clip) if config.normalize_rewards else None
     steps_per_env = config.steps_per_iteration // config.n_envs
     iteration = 0

@@ -482,6 +482,17 @@ def test_the_core_refuses_a_budget_below_one_iteration_with_the_numbers(name):
         resolve_agent(name).train(context_for(ENV_ID, budget=steps - 1))
 
 
+@pytest.mark.parametrize("name", ["gaifo", "gail"])
+def test_the_core_refuses_a_small_budget_before_it_builds_an_env(name, monkeypatch):
+    context = context_for(ENV_ID, budget=10, expert_actions=name == "gail")
+    built = []
+    make_env = context.make_env
+    monkeypatch.setattr(context, "make_env", lambda **kwargs: built.append(kwargs) or make_env(**kwargs))
+    with pytest.raises(ValueError, match="at least one iteration"):
+        resolve_agent(name).train(context)
+    assert built == []
+
+
 def test_bco_refuses_a_budget_too_small_to_explore():
     with pytest.raises(ValueError, match="BCO needs env steps to explore"):
         resolve_agent("bco").train(context_for(ENV_ID, budget=10))
