@@ -27,7 +27,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
 
-from ifo_bench.demos import Trajectory
+from ifo_bench.demos import Trajectory, cpu_kind_label
 from ifo_bench.harness.core import BudgetExceeded as BudgetExceeded  # an agent's step past its budget raises it
 from ifo_bench.harness.core import Harness, box_of, trajectory_of
 from ifo_bench.harness.proxy import HarnessEnv
@@ -219,11 +219,11 @@ class TrainContext:
         set_global_rng_states(saved["rng"])
         self._steps_used, self.resumes = int(restored["steps_used"]), int(restored["resumes"])
         written_on = restored.get("cpu")
-        if written_on and written_on != _cpu_model():
+        if written_on and written_on != cpu_kind_label():
             self.logger.warning(
                 "resumed on another CPU (%s; the snapshot's: %s): the run is valid, but it will not repeat "
                 "bit for bit on either machine",
-                _cpu_model(),
+                cpu_kind_label(),
                 written_on,
             )
         return saved["agent"]
@@ -237,7 +237,7 @@ class TrainContext:
         harness's: the step count, curve and wall time always come from the harness."""
         if not self._link.checkpoint_due():
             return False
-        self._link.save_checkpoint(agent_state_bytes({"agent": state(), "rng": global_rng_states()}), _cpu_model())
+        self._link.save_checkpoint(agent_state_bytes({"agent": state(), "rng": global_rng_states()}), cpu_kind_label())
         return True
 
     def demos_with_actions(self) -> list[Trajectory]:
@@ -249,13 +249,6 @@ class TrainContext:
                 "this agent did not declare uses_expert_actions = True; IfO agents get state-only demos"
             )
         return [trajectory_of(d) for d in self._link.demos_with_actions(len(self.demos))]
-
-
-def _cpu_model() -> str:
-    from ifo_bench.demos import cpu_kind
-
-    kind = cpu_kind()
-    return f"{kind['model'] or kind['vendor']} ({kind['torch_cpu_capability']})"
 
 
 @runtime_checkable

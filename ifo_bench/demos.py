@@ -272,6 +272,17 @@ def cpu_kind() -> dict[str, str]:
             "torch_cpu_capability": torch.backends.cpu.get_cpu_capability()}
 
 
+def cpu_kind_label() -> str:
+    """:func:`cpu_kind` in one line, ``MODEL (CAPABILITY)``, e.g. ``AMD EPYC (AVX512)``: what
+    a run records of the CPU it ran on, in its snapshots and its row's ``machine``. The model
+    name alone is not enough: a VM may name processors whose kernels round differently (a Zen
+    3 with AVX2, a Zen 5 with AVX-512) ``AMD EPYC`` alike, and a training run repeats bit for
+    bit only under the same kernels."""
+    kind = cpu_kind()
+    model = " ".join((kind["model"] or kind["vendor"]).replace(",", " ").split()) or "unknown CPU"
+    return f"{model} ({kind['torch_cpu_capability']})"
+
+
 def available_tasks(directory: Path | None = None) -> list[str]:
     """The tasks whose demos are shipped (a manifest exists), in :data:`TASKS` order."""
     return [task for task in TASKS if manifest_path(task, directory).exists()]

@@ -18,7 +18,7 @@ import subprocess
 import tempfile
 import time
 import traceback
-from collections.abc import Callable, Iterable, Set
+from collections.abc import Callable, Iterable, Sequence, Set
 from pathlib import Path
 
 import numpy as np
@@ -69,13 +69,15 @@ def _git_commit() -> str:
         return ""
 
 
-def _machine() -> str:
-    """``host (Linux x86_64, CPU MODEL, N CPUs)``: the CPU model tells whether a re-run can
-    repeat a row bit for bit (``ifo-bench reproduce``)."""
-    from ifo_bench.demos import cpu_kind
+def _machine(cpu_kinds: Sequence[str] = ()) -> str:
+    """``host (Linux x86_64, CPU, N CPUs)``: CPU is the kind a run trained on
+    (:func:`~ifo_bench.demos.cpu_kind_label`: ``AMD EPYC (AVX512)``), or the kinds joined by
+    `` then `` where it resumed on another; whether a re-run can repeat a row bit for bit
+    (``ifo-bench reproduce``). Without ``cpu_kinds``: this machine's."""
+    from ifo_bench.demos import cpu_kind_label
 
-    model = " ".join(cpu_kind()["model"].replace(",", " ").split()) or "unknown CPU"
-    return f"{platform.node()} ({platform.system()} {platform.machine()}, {model}, {os.cpu_count()} CPUs)"
+    kinds = " then ".join(cpu_kinds) if cpu_kinds else cpu_kind_label()
+    return f"{platform.node()} ({platform.system()} {platform.machine()}, {kinds}, {os.cpu_count()} CPUs)"
 
 
 def _base_row(agent: str, version: str, protocol_name: str, env_id: str, n_demos: int, seed: int) -> dict:
@@ -210,6 +212,7 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
     row["wall_time_s"] = round(earlier + time.perf_counter() - start, 2)
     if harness is not None:
         row["resumes"] = harness.resumes
+        row["machine"] = _machine(harness.cpu_kinds())
         if harness.snapshots is not None and harness.snapshots.written:
             snaps = harness.snapshots
             harness.logger.info("%d snapshots in this segment, %.2f s in all, the last %.1f MB", snaps.written,

@@ -3,15 +3,19 @@
 ``ifo-bench reproduce FILE`` takes rows of a results file or the record (all, some agents',
 or a random sample), and re-runs each in a clean checkout of the commit it records (a git
 worktree, removed afterwards), with its agent, protocol, task, demo count and seed, through
-``ifo-bench evaluate`` there. Each new score is compared with the recorded one: on the same
-CPU kind (the row's ``machine`` names it) a run must repeat bit for bit; on another, float
-rounding differs (docs/experts-and-demos.md, "What is exact where") and the difference is
-judged against the seed-to-seed spread of the same agent, task and demo count.
+``ifo-bench evaluate`` there. Each new score is compared with the recorded one. A run
+repeats bit for bit on the same CPU kind: the same CPU model under the same kernels of
+torch (the row's ``machine`` names both, e.g. ``AMD EPYC (AVX512)``), so a row of this CPU's
+model made under kernels it also has (an AVX2 row on an AVX-512 machine) is re-run under
+them (``ATEN_CPU_CAPABILITY``) and must be exact too. Elsewhere float rounding differs
+(docs/experts-and-demos.md, "What is exact where") and the difference is judged against
+the seed-to-seed spread of the same agent, task and demo count.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -59,12 +63,18 @@ def seed_spread(frame: pd.DataFrame, row: dict) -> float:
 
 
 def cpu_kind_of(machine: str) -> str:
-    """The CPU model in a row's ``machine`` (``host (Linux x86_64, MODEL, N CPUs)``; '' for
-    rows from before it was recorded there)."""
+    """The CPU kind in a row's ``machine`` (``host (Linux x86_64, KIND, N CPUs)``): ``MODEL
+    (CAPABILITY)``, several joined by `` then `` for a run resumed on other kinds, the model
+    alone in rows from before the capability was recorded, '' in rows from before the model
+    was."""
     if " (" not in machine or not machine.endswith(" CPUs)"):
         return ""
     inner = machine[machine.index(" (") + 2: -1].rsplit(", ", 1)[0]  # less ", N CPUs"
     return inner.split(", ", 1)[1] if ", " in inner else ""
+
+
+#: A CPU kind recorded in full: the model and, in brackets, the instruction set of torch's kernels.
+FULL_KIND = re.compile(r".+ \([A-Za-z0-9_]+\)")
 
 
 def checkout_commit(repo: Path, commit: str, folder: Path) -> Path:
@@ -76,6 +86,32 @@ def checkout_commit(repo: Path, commit: str, folder: Path) -> Path:
                        capture_output=True, text=True)
         (tree / "ifo_bench_agents").symlink_to("agents")  # the reference agents' package name
     return tree
+
+
+#: torch's CPU capabilities (``ATEN_CPU_CAPABILITY``), lowest first: a CPU runs its own and every one below.
+CAPABILITIES = ("DEFAULT", "AVX2", "AVX512")
+
+
+def _model_and_capability(kind: str) -> tuple[str, str]:
+    """``("AMD EPYC", "AVX512")`` of ``AMD EPYC (AVX512)``; ``(kind, "")`` where the kind
+    names the model only."""
+    return (kind[: kind.rindex(" (")], kind[kind.rindex(" (") + 2: -1]) if FULL_KIND.fullmatch(kind) else (kind, "")
+
+
+def kernels_to_try(row_kind: str, here: str) -> list[str | None]:
+    """Which of torch's kernels to re-run a row under, in order (``None``: this CPU's own), so
+    that a row made on this CPU model under kernels it can run repeats bit for bit: a row of
+    another capability that this CPU has (an AVX2 row on an AVX-512 machine) under the row's;
+    a row that names its model only, under this CPU's own, then each lower capability (the
+    row's are one of them); any other row once, under this CPU's own."""
+    model, capability = _model_and_capability(row_kind)
+    here_model, here_capability = _model_and_capability(here)
+    if " then " in row_kind or not model or model != here_model or here_capability not in CAPABILITIES:
+        return [None]
+    below = list(CAPABILITIES[: CAPABILITIES.index(here_capability)])
+    if not capability:
+        return [None, *reversed(below)]
+    return [capability] if capability in below else [None]
 
 
 def reproduce(
@@ -102,26 +138,17 @@ def reproduce(
                         Reproduction(row, None, f"could not run: git worktree failed ({exc.stderr.strip()[:120]})")
                     )
                     continue
-                results = folder / f"{len(out)}.csv"
-                command = [sys.executable, "-m", "ifo_bench", "evaluate", row["agent"], "--protocol", row["protocol"],
-                           "--tasks", row["task"], "--obs", row["obs_type"], "--demos", str(row["n_demos"]),
-                           "--seeds", str(row["seed"]), "--output", str(results)]  # options every commit's CLI has
-                env = {**os.environ, "PYTHONPATH": str(tree)}
-                try:
-                    done = subprocess.run(command, cwd=tree, env=env, capture_output=True, text=True, timeout=timeout_s)
-                except subprocess.TimeoutExpired:
-                    out.append(Reproduction(row, None, f"could not run: over {timeout_s:.0f} s"))
-                    continue
-                new = read_results(results) if results.exists() else pd.DataFrame()
-                key = tuple(str(row[k]) for k in KEY)
-                match = new[[tuple(str(r[k]) for k in KEY) == key for r in new.to_dict("records")]] if len(new) else new
-                if match.empty or match.iloc[0]["status"] != "ok":
-                    last = (done.stdout + done.stderr).strip().splitlines()[-1:] or ["no output"]
-                    why = match.iloc[0]["error"] if len(match) else f"the run wrote no row ({last[0][:120]})"
-                    out.append(Reproduction(row, None, f"could not run: {str(why)[:160]}"))
-                    continue
-                score = float(match.iloc[0]["normalized_score"])
-                out.append(Reproduction(row, score, _verdict(row, score, seed_spread(frame, row), here)))
+                recorded, tried = float(row["normalized_score"]), []
+                for kernels in kernels_to_try(cpu_kind_of(str(row["machine"])), here):
+                    score = _rerun(row, tree, folder / f"{len(out)}-{kernels}.csv", kernels, timeout_s)
+                    tried.append(kernels or _model_and_capability(here)[1])
+                    if isinstance(score, str) or score == recorded:
+                        break
+                if isinstance(score, str):
+                    out.append(Reproduction(row, None, score))
+                else:
+                    verdict = _verdict(row, score, seed_spread(frame, row), here, kernels, tried)
+                    out.append(Reproduction(row, score, verdict))
         finally:
             for tree in folder.glob("checkout-*"):
                 subprocess.run(
@@ -131,16 +158,50 @@ def reproduce(
     return out
 
 
-def _verdict(row: dict, score: float, spread: float, here: str) -> str:
+def _rerun(row: dict, tree: Path, results: Path, kernels: str | None, timeout_s: float | None) -> float | str:
+    """The row's run again through ``tree``'s ``ifo-bench evaluate`` (under torch's
+    ``kernels`` where given): its new score, or why it could not run."""
+    command = [sys.executable, "-m", "ifo_bench", "evaluate", row["agent"], "--protocol", row["protocol"],
+               "--tasks", row["task"], "--obs", row["obs_type"], "--demos", str(row["n_demos"]),
+               "--seeds", str(row["seed"]), "--output", str(results)]  # options every commit's CLI has
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    if kernels is not None:
+        env["ATEN_CPU_CAPABILITY"] = kernels.lower()
+    try:
+        done = subprocess.run(command, cwd=tree, env=env, capture_output=True, text=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        return f"could not run: over {timeout_s:.0f} s"
+    new = read_results(results) if results.exists() else pd.DataFrame()
+    key = tuple(str(row[k]) for k in KEY)
+    match = new[[tuple(str(r[k]) for k in KEY) == key for r in new.to_dict("records")]] if len(new) else new
+    if match.empty or match.iloc[0]["status"] != "ok":
+        last = (done.stdout + done.stderr).strip().splitlines()[-1:] or ["no output"]
+        why = match.iloc[0]["error"] if len(match) else f"the run wrote no row ({last[0][:120]})"
+        return f"could not run: {str(why)[:160]}"
+    return float(match.iloc[0]["normalized_score"])
+
+
+def _verdict(row: dict, score: float, spread: float, here: str, kernels: str | None = None,
+             tried: list[str] | None = None) -> str:
+    """``exact`` (saying under which kernels where they were not this CPU's own); ``DIFFERENT``
+    where the row ran wholly on this CPU model under kernels it was re-run with (it must repeat
+    bit for bit); otherwise the difference against the seed spread, saying why it may differ."""
     recorded = float(row["normalized_score"])
     if score == recorded:
-        return "exact"
-    same_cpu = bool(here) and cpu_kind_of(str(row["machine"])) == here
-    if same_cpu:
+        return "exact" if kernels is None else f"exact (under ATEN_CPU_CAPABILITY={kernels.lower()}, the row's kernels)"
+    kind = cpu_kind_of(str(row["machine"]))
+    if " then " in kind:
+        why = "the run resumed on another CPU kind"
+    elif not FULL_KIND.fullmatch(kind):
+        # VMs name a Zen 3 and a Zen 5 alike
+        why = "the row does not record its kernels' instruction set" + (
+            f"; not exact under {', '.join(tried)} either" if tried and len(tried) > 1 else "")
+    elif kind == here or (kernels is not None and _model_and_capability(kind)[1] == kernels):
         return f"DIFFERENT on the same CPU kind ({score - recorded:+.4f}): should repeat bit for bit"
+    else:
+        why = "another CPU kind"
     inside = abs(score - recorded) <= max(spread, 1e-9)
-    return (f"{'within' if inside else 'OUTSIDE'} the seed spread ({score - recorded:+.3f} against "
-            f"{spread:.3f}; another CPU kind)")
+    return f"{'within' if inside else 'OUTSIDE'} the seed spread ({score - recorded:+.3f} against {spread:.3f}; {why})"
 
 
 def load_rows(path: Path) -> pd.DataFrame:

@@ -365,11 +365,14 @@ def test_the_time_limit_counts_every_segment(tmp_path, monkeypatch):
 
 
 def test_a_resume_on_another_cpu_says_so(tmp_path, monkeypatch, caplog):
-    """A snapshot records the CPU that wrote it; resuming elsewhere is allowed but logged."""
+    """A snapshot records the CPUs the run trained on; resuming elsewhere is allowed, logged, and
+    the run's CPU kinds say so."""
     import logging
 
     from ifo_bench import agent as agent_module
     from ifo_bench.agent import TrainContext
+    from ifo_bench.demos import cpu_kind_label
+    from ifo_bench.harness import core as harness_module
     from ifo_bench.snapshot import RunSnapshots
 
     env_id = "IfO/InvertedDoublePendulum-v0"
@@ -378,7 +381,10 @@ def test_a_resume_on_another_cpu_says_so(tmp_path, monkeypatch, caplog):
                            budget=100, logger=logging.getLogger("test"), snapshots=snapshots)
     context.make_env().reset(seed=0)
     assert context.checkpoint(lambda: {"x": 1})
-    monkeypatch.setattr(agent_module, "_cpu_model", lambda: "Another CPU (AVX512)")
+    here = cpu_kind_label()
+    assert context._link.cpu_kinds() == [here]
+    monkeypatch.setattr(agent_module, "cpu_kind_label", lambda: "Another CPU (AVX512)")
+    monkeypatch.setattr(harness_module, "cpu_kind_label", lambda: "Another CPU (AVX512)")
     again = TrainContext(env_id=env_id, demos=[], seed=0, budget=100,
                          logger=logging.getLogger("test"),
                          snapshots=RunSnapshots(tmp_path / "r.snapshot", IDENTITY, every_s=0.0))
@@ -386,6 +392,14 @@ def test_a_resume_on_another_cpu_says_so(tmp_path, monkeypatch, caplog):
     with caplog.at_level(logging.WARNING, logger="test"):
         assert again.restore_snapshot() == {"x": 1}
     assert "resumed on another CPU (Another CPU (AVX512)" in caplog.text
+    # the row will say so: no machine repeats a run that trained on two kinds of CPU
+    assert again._link.cpu_kinds() == [here, "Another CPU (AVX512)"]
+    assert again.checkpoint(lambda: {"x": 2})
+    third = TrainContext(env_id=env_id, demos=[], seed=0, budget=100, logger=logging.getLogger("test"),
+                         snapshots=RunSnapshots(tmp_path / "r.snapshot", IDENTITY, every_s=0.0))
+    third.make_env()
+    assert third.restore_snapshot() == {"x": 2}
+    assert third._link.cpu_kinds() == [here, "Another CPU (AVX512)"]  # the snapshot carries the list
 
 
 def test_removing_a_runs_snapshots_removes_a_killed_writes_temp_file_and_the_folder(tmp_path):

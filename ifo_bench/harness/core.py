@@ -18,7 +18,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ifo_bench.demos import Trajectory, load_demos
+from ifo_bench.demos import Trajectory, cpu_kind_label, load_demos
 from ifo_bench.snapshot import RunSnapshots, SnapshotError, load_wrapped_env_state, wrapped_env_state
 
 #: What an IfO agent's env returns as the reward of every step: a constant carries no
@@ -89,6 +89,7 @@ class Harness:
         self.finished: list[float] = []  # true returns of the training episodes ended since the last point
         self.points: list[dict[str, float]] = []
         self.resumes, self.steps_at_resume = 0, 0
+        self.earlier_cpu_kinds: list[str] = []  # what the run's segments before its snapshot trained on
         self.wall_before, self.start = 0.0, time.perf_counter()
         self.last_snapshot = time.perf_counter()
         self._spaces: dict | None = None
@@ -199,7 +200,8 @@ class Harness:
         envs = [None if getattr(env.unwrapped, "_closed", False) else wrapped_env_state(env) for env in self.envs]
         wall = self.train_wall_time_s()
         harness = {"envs": envs, "steps_used": self.used, "train_wall_time_s": wall, "progress": self.progress(),
-                   "resumes": self.resumes, "running": list(self.running), "finished": list(self.finished)}
+                   "resumes": self.resumes, "running": list(self.running), "finished": list(self.finished),
+                   "cpu_kinds": self.cpu_kinds()}
         counters = {"steps_used": self.used, "train_wall_time_s": round(wall, 3), "resumes": self.resumes,
                     "points": len(self.points), "cpu": cpu}
         if self.snapshots is None:
@@ -225,14 +227,23 @@ class Harness:
         self.wall_before, self.start = float(harness["train_wall_time_s"]), time.perf_counter()
         self.resumes = int(harness["resumes"]) + 1
         self.running, self.finished = list(harness["running"]), list(harness["finished"])
+        written_on = (snapshots.header or {}).get("counters", {}).get("cpu")
+        # snapshots from before the harness kept the list name the CPU of their last segment only
+        self.earlier_cpu_kinds = list(harness.get("cpu_kinds") or ([written_on] if written_on else []))
         self.points = [dict(point) for point in harness["progress"]]
         if self.on_progress is not None:  # the streamed partial curve starts again from these
             for point in self.points:
                 self.on_progress(point)
         self.last_snapshot = time.perf_counter()
         self.logger.info("resumed from %s at %d env steps (resume %d)", snapshots.path.name, self.used, self.resumes)
-        return {"agent": agent_state, "steps_used": self.used, "resumes": self.resumes,
-                "cpu": (snapshots.header or {}).get("counters", {}).get("cpu")}
+        return {"agent": agent_state, "steps_used": self.used, "resumes": self.resumes, "cpu": written_on}
+
+    def cpu_kinds(self) -> list[str]:
+        """The kinds of CPU the run has trained on, in order
+        (:func:`~ifo_bench.demos.cpu_kind_label`): more than one where it resumed on another
+        kind, and then no machine repeats it bit for bit."""
+        here = cpu_kind_label()
+        return self.earlier_cpu_kinds if self.earlier_cpu_kinds[-1:] == [here] else [*self.earlier_cpu_kinds, here]
 
     # ------------------------------------------------------------ data
     def demos_with_actions(self, n: int) -> list[dict[str, Any]]:
