@@ -202,8 +202,10 @@ case "${1:-}" in
     rm -rf "$saved"
     mkdir -p "$saved"
     shopt -s nullglob
-    for path in results/{pixels,rerun}-*.curves; do cp -r "$path" "$saved"/; done
-    # the newest snapshot of each run (the one before it stays here), in a folder named as its own
+    # Snapshots, then rows, then curves, while the workers go on: a run writes its curve before its row and
+    # removes its snapshots after it, so every saved row has its saved curve (curves copied first lost the curve of
+    # a run that ended in between, 18 Dec 2026), and a run that ends in between leaves its row and a snapshot that
+    # the next start prunes. The newest snapshot of each run (the one before it stays here), in a folder of its name:
     copy_snapshots "$saved" results/{pixels,rerun}-*.snapshots/*.snapshot
     copy_snapshots "$saved/tuning" scripts/tuning_runs/*.snapshots/*.snapshot  # tuning runs in progress (tune.py)
     for csv in results/{pixels,rerun}-*.csv; do
@@ -216,6 +218,7 @@ frame = read_results(sys.argv[1])
 write_results(sys.argv[2], frame[frame["status"] != "running"])  # a claim's pid means nothing in another session
 EOF
     done
+    for path in results/{pixels,rerun}-*.curves; do cp -r "$path" "$saved"/; done
     mkdir -p "$saved/logs"
     for log in /tmp/figure4-worker-*.log /tmp/side-worker-*.log; do cp "$log" "$saved/logs/"; done
     # a commit of the folder alone (a pathspec commit: whatever else is staged stays staged)
