@@ -26,26 +26,20 @@ import torch
 
 import ifo_bench
 from ifo_bench.protocol import TUNING_SEEDS
-from ifo_bench_agents.bco import BCOConfig, transition_inputs
+from ifo_bench_agents.bco import BCOConfig, _Experience, _explore, transition_inputs  # BCO's own exploration
 from ifo_bench_agents.config import section, task_config
 from ifo_bench_agents.supervised import Regressor
+from ifo_bench_agents.timing import PhaseTimer
 
 
 def explore(env_id: str, steps: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``steps`` transitions under uniform random actions, as BCO explores: states, actions, next states."""
+    """``steps`` transitions under uniform random actions, by BCO's own exploration: states,
+    actions, next states."""
     env = gym.make(env_id)
-    rng = np.random.default_rng(seed)
-    states, actions, next_states = [], [], []
-    obs, _ = env.reset(seed=seed)
-    for _ in range(steps):
-        action = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
-        next_obs, _, terminated, truncated, _ = env.step(action)
-        states.append(obs)
-        actions.append(action)
-        next_states.append(next_obs)
-        obs = env.reset()[0] if terminated or truncated else next_obs
+    rng, act_dim, experience = np.random.default_rng(seed), env.action_space.shape[0], _Experience()
+    _explore(env, lambda obs: rng.uniform(-1, 1, act_dim).astype(np.float32), steps, seed, experience, PhaseTimer())
     env.close()
-    return np.asarray(states), np.asarray(actions), np.asarray(next_states)
+    return experience.arrays()
 
 
 def action_footprint(env_id: str, seed: int, starts: int = 5, warm_up: int = 20) -> list[tuple[int, int]]:
