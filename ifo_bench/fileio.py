@@ -25,9 +25,10 @@ def sha256_of(path: Path) -> str:
     return digest.hexdigest()
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename. A
-    symlink is followed (its target is rewritten), never replaced by a regular file."""
+def atomic_write_bytes(path: Path, data: bytes | memoryview, *more: bytes | memoryview) -> None:
+    """Write ``data`` (and ``more`` after it, without joining them in memory first) to
+    ``path`` via a temporary file in the same folder and a rename. A symlink is followed
+    (its target is rewritten), never replaced by a regular file."""
     path = Path(os.path.realpath(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
@@ -36,7 +37,8 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     try:
         os.fchmod(fd, 0o666 & ~umask)  # mkstemp's 0600 would make shipped data unreadable to others
         with os.fdopen(fd, "wb") as f:
-            f.write(data)
+            for chunk in (data, *more):
+                f.write(chunk)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)

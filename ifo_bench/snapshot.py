@@ -11,7 +11,9 @@ One file per run, ``results/<file>.snapshots/<run>.snapshot``::
 
     ifo-bench snapshot 1\\n
     {JSON header: the run's identity, the harness's counters, the payload's size, a sha256 of it all}\\n
-    payload (torch.save of {"harness": ..., "agent": ...})
+    payload: torch.save of {"harness": ..., "agent": None}, then the agent's part as the bytes that
+    crossed from its process (the header's ``agent_bytes``: their size), never pickled again; in
+    snapshots without ``agent_bytes``, torch.save of {"harness": ..., "agent": ...}
 
 written atomically (temporary file, fsync, rename) after the previous snapshot is kept as
 ``<run>.snapshot.prev``; the run's row replaces both. A snapshot is read only if its magic
@@ -38,6 +40,10 @@ import numpy as np
 from ifo_bench.fileio import atomic_write_bytes
 
 MAGIC = b"ifo-bench snapshot 1\n"
+#: pickle's protocol for snapshots (both parts): 5 writes bytes and arrays as they are. torch.save's
+#: default, 2, writes them as latin-1 text, ~1.5x their size and ~6x at its peak: the 1.6 GB of frames
+#: in a pixel BCO run's snapshot took ~16 GB, and two such runs side by side were killed for memory.
+PICKLE_PROTOCOL = 5
 #: Gymnasium wrapper attributes that are episode state (``gym.make`` adds these wrappers).
 _WRAPPER_STATE = ("_elapsed_steps", "_has_reset")
 
@@ -112,33 +118,48 @@ def set_global_rng_states(states: dict[str, Any]) -> None:
 
 
 # ---------------------------------------------------------------- the file
-def write_snapshot(path: Path, identity: RunIdentity, counters: dict[str, Any], payload: Any) -> int:
-    """Write a snapshot atomically, keeping the one before it; returns its size in bytes."""
+def serialized(obj: Any) -> io.BytesIO:
+    """``torch.save`` of ``obj`` (at :data:`PICKLE_PROTOCOL`) into a fresh buffer."""
     import torch
 
     buffer = io.BytesIO()
-    torch.save(payload, buffer)
-    data = buffer.getvalue()
-    header = {"identity": asdict(identity), "counters": counters, "payload_bytes": len(data)}
-    header["sha256"] = _digest(header, data)
-    blob = MAGIC + json.dumps(header, sort_keys=True).encode() + b"\n" + data
+    torch.save(obj, buffer, pickle_protocol=PICKLE_PROTOCOL)
+    return buffer
+
+
+def write_snapshot(path: Path, identity: RunIdentity, counters: dict[str, Any], payload: dict[str, Any]) -> int:
+    """Write a snapshot of ``payload`` (``{"harness": ..., "agent": ...}``) atomically,
+    keeping the one before it; returns its size in bytes. An agent part that is bytes (as it
+    crossed from the agent's process) is written as it is after the pickled harness part,
+    never pickled again; the parts are written and hashed where they lie, never joined."""
+    agent = payload["agent"]
+    raw = isinstance(agent, (bytes, bytearray, memoryview))
+    parts = [serialized({**payload, "agent": None} if raw else payload).getbuffer()]
+    header: dict[str, Any] = {"identity": asdict(identity), "counters": counters}
+    if raw:
+        parts.append(memoryview(agent))
+        header["agent_bytes"] = parts[1].nbytes
+    header["payload_bytes"] = sum(part.nbytes for part in parts)
+    header["sha256"] = _digest(header, *parts)
+    head = MAGIC + json.dumps(header, sort_keys=True).encode() + b"\n"
     path = Path(path)
     if path.exists():
         os.replace(path, previous_path(path))  # a kill now leaves the previous one to resume from
-    atomic_write_bytes(path, blob)
-    return len(blob)
+    atomic_write_bytes(path, head, *parts)
+    return len(head) + header["payload_bytes"]
 
 
-def _split(path: Path) -> tuple[dict, bytes]:
+def _split(path: Path) -> tuple[dict, memoryview]:
     try:
         blob = Path(path).read_bytes()
     except OSError as exc:
         raise SnapshotError(f"snapshot {path} cannot be read ({exc.strerror})") from None
     if not blob.startswith(MAGIC):
         raise SnapshotError(f"{path} is not an ifo-bench snapshot (no '{MAGIC.decode().strip()}' line)")
-    line, newline, data = blob[len(MAGIC):].partition(b"\n")
+    end = blob.find(b"\n", len(MAGIC))
+    data = memoryview(blob)[end + 1:]  # the payload stays where it was read, uncopied
     try:
-        header = json.loads(line) if newline else None
+        header = json.loads(blob[len(MAGIC):end]) if end >= 0 else None
     except (json.JSONDecodeError, UnicodeDecodeError):
         header = None
     if not isinstance(header, dict) or not {"identity", "counters", "sha256", "payload_bytes"} <= set(header):
@@ -150,9 +171,12 @@ def _split(path: Path) -> tuple[dict, bytes]:
     return header, data
 
 
-def _digest(header: dict, payload: bytes) -> str:
-    """The sha256 over the header (less the digest itself) and the payload."""
-    return hashlib.sha256(json.dumps(header, sort_keys=True).encode() + b"\n" + payload).hexdigest()
+def _digest(header: dict, *payload: bytes | memoryview) -> str:
+    """The sha256 over the header (less the digest itself) and the payload's parts."""
+    digest = hashlib.sha256(json.dumps(header, sort_keys=True).encode() + b"\n")
+    for part in payload:
+        digest.update(part)
+    return digest.hexdigest()
 
 
 def _check_identity(path: Path, header: dict, identity: RunIdentity) -> None:
@@ -177,12 +201,18 @@ def read_snapshot(path: Path, identity: RunIdentity) -> tuple[dict, Any]:
 
     header, data = _split(path)
     _check_identity(path, header, identity)
+    agent_bytes = header.get("agent_bytes")  # the agent's part, as it is, after the pickled rest
+    if agent_bytes is not None and not (isinstance(agent_bytes, int) and 0 <= agent_bytes <= len(data)):
+        raise SnapshotError(f"snapshot {path} has a corrupt header")
+    pickled = data if agent_bytes is None else data[:len(data) - agent_bytes]
     try:
-        payload = torch.load(io.BytesIO(data), map_location="cpu", weights_only=False)
+        payload = torch.load(io.BytesIO(pickled), map_location="cpu", weights_only=False)
     except Exception as exc:  # a payload that passed its digest but does not load: another torch, say
         raise SnapshotError(f"snapshot {path} does not load ({type(exc).__name__}: {exc})") from None
     if not isinstance(payload, dict) or set(payload) != {"harness", "agent"}:
         raise SnapshotError(f"snapshot {path} does not hold a harness and an agent part")
+    if agent_bytes is not None:
+        payload["agent"] = bytes(data[len(data) - agent_bytes:])
     return header, payload
 
 

@@ -9,6 +9,7 @@ import os
 import random
 import signal
 import time
+import tracemalloc
 from pathlib import Path
 
 import gymnasium as gym
@@ -19,6 +20,7 @@ import ifo_bench
 from ifo_bench import protocol as protocol_module
 from ifo_bench.envs.registration import task_of
 from ifo_bench.evaluate import sweep
+from ifo_bench.harness.server import agent_state_bytes, agent_state_of
 from ifo_bench.results import read_results
 from ifo_bench.snapshot import (
     MAGIC,
@@ -114,6 +116,31 @@ def test_a_snapshot_round_trips_and_keeps_the_one_before(tmp_path):
     assert header["counters"]["steps_used"] == 2000 and payload["harness"]["steps_used"] == 2000
     assert np.array_equal(payload["agent"]["weights"], np.arange(5.0))
     assert read_snapshot(previous_path(path), IDENTITY)[0]["counters"]["steps_used"] == 1000
+
+
+def test_a_snapshot_of_frames_costs_their_size_on_disk_and_little_more_in_memory(tmp_path):
+    """The agent's part crosses as the bytes of its torch.save, and the harness writes them as they are: with
+    torch.save's default pickle protocol, and the harness pickling those bytes again, the 1.6 GB of frames in a
+    pixel BCO run's snapshot took ~16 GB of memory to write and ~4 GB on disk; two such runs were killed."""
+    frames = np.random.default_rng(0).integers(0, 256, (1000, 4, 64, 64), dtype=np.uint8)  # 16 MB of frame stacks
+    path = tmp_path / "run.snapshot"
+    agent_state_bytes({"warm-up": np.zeros(3)})  # torch's first save allocates for itself
+    tracemalloc.start()
+    try:
+        agent_part = agent_state_bytes({"experience": frames})
+        agent_peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.reset_peak()
+        size = write_snapshot(path, IDENTITY, {"steps_used": 10, "train_wall_time_s": 1.0},
+                              {"harness": {"steps_used": 10}, "agent": agent_part})
+        held, write_peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert size == path.stat().st_size < 1.01 * frames.nbytes
+    assert agent_peak < 2.5 * frames.nbytes  # the frames pickled, and the pickle in the saved zip
+    assert write_peak - held < 0.05 * frames.nbytes  # the agent's bytes are written where they lie
+    _, payload = read_snapshot(path, IDENTITY)
+    assert payload["harness"] == {"steps_used": 10}
+    assert np.array_equal(agent_state_of(payload["agent"])["experience"], frames)
 
 
 def _truncate(data: bytes) -> bytes:

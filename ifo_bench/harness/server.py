@@ -411,11 +411,9 @@ def reads_experts(agent_spec: str) -> bool:
 
 def agent_state_bytes(state: Any) -> bytes:
     """The agent's part of a snapshot as the bytes that cross the boundary (``torch.save``)."""
-    import torch
+    from ifo_bench.snapshot import serialized
 
-    buffer = io.BytesIO()
-    torch.save(state, buffer)
-    return buffer.getvalue()
+    return serialized(state).getvalue()
 
 
 def agent_state_of(data: bytes) -> Any:
