@@ -291,14 +291,19 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ifo_bench.reproduce import choose_rows, load_rows, reproduce, summary
+    from ifo_bench.record import find_leaderboard
+    from ifo_bench.reproduce import choose_rows, load_rows, reproduce, spread_rows, summary
     from ifo_bench.results import ResultsError
 
     source = Path(args.results) if args.results else _leaderboard_file(None)
     if source is None:
         return 2
+    record_path = find_leaderboard()
     try:
         frame = load_rows(source)
+        # the seeds that judge a difference: the file's and the checkout's record's
+        record = load_rows(record_path) if record_path is not None and record_path.resolve() != source.resolve() \
+            else None
     except ResultsError as exc:
         console.print(f"[red]{escape(str(exc))}[/red]")
         return 2
@@ -310,7 +315,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     table = Table(title=f"ifo-bench reproduce {source}")
     for column in ("agent", "version", "task", "obs", "demos", "seed", "commit", "recorded", "now", "verdict"):
         table.add_column(column)
-    results = reproduce(frame, rows, repo, timeout_s=args.timeout)
+    results = reproduce(spread_rows(frame, record), rows, repo, timeout_s=args.timeout)
     for r in results:
         row = r.row
         table.add_row(row["agent"], str(row["agent_version"]), row["task"], row["obs_type"], str(row["n_demos"]),

@@ -53,6 +53,15 @@ def choose_rows(frame: pd.DataFrame, agents: list[str] | None = None, sample: in
     return rows
 
 
+def spread_rows(frame: pd.DataFrame, record: pd.DataFrame | None) -> pd.DataFrame:
+    """The rows that give each re-run row its seed spread: ``frame``'s and, where given, the
+    record's, each run once. A sample file or a fresh results file often holds one seed of a
+    cell, whose spread alone would be 0 and call any difference outside it."""
+    if record is None or record.empty:
+        return frame
+    return pd.concat([frame, record], ignore_index=True).drop_duplicates(subset=KEY)
+
+
 def seed_spread(frame: pd.DataFrame, row: dict) -> float:
     """The std of the normalized score over the seeds of the row's agent, version, task and
     demo count in ``frame`` (0 with fewer than two seeds)."""

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from ifo_bench.evaluate import run_one
-from ifo_bench.reproduce import cpu_kind_of, reproduce, summary
+from ifo_bench.reproduce import cpu_kind_of, reproduce, seed_spread, spread_rows, summary
 from shipped import CHEAP_ENV_ID
 
 REPO = Path(__file__).resolve().parents[1]
@@ -129,3 +129,19 @@ def test_the_cli_reports_and_exits_non_zero_for_a_row_it_cannot_repeat(tmp_path,
     write_results(path, pd.DataFrame([row]))
     assert main(["reproduce", str(path)]) == 1
     assert "could not run: git worktree failed" in " ".join(capsys.readouterr().out.split())
+
+
+def test_a_sampled_row_is_judged_against_the_spread_of_the_records_seeds():
+    """A file holding one seed of a cell (a sample of the record, a fresh run) gives it no spread of its own:
+    the record's other seeds of that agent, version, task and demo count do."""
+    cell = {"agent": "gaifo", "agent_version": "2.0", "protocol": "full", "env_id": CHEAP_ENV_ID, "n_demos": 5,
+            "status": "ok"}
+    record = pd.DataFrame([{**cell, "seed": seed, "normalized_score": score}
+                           for seed, score in ((0, 0.97), (1, 0.82), (2, 0.80))])
+    sample = record.iloc[[2]].copy()
+    row = sample.iloc[0].to_dict()
+    assert seed_spread(sample, row) == 0.0
+    spread = seed_spread(spread_rows(sample, record), row)
+    assert spread == pytest.approx(record["normalized_score"].std())
+    assert len(spread_rows(sample, record)) == 3  # the sampled row counted once
+    assert spread_rows(sample, None) is sample
