@@ -118,5 +118,6 @@ def main(argv: list[str] | None = None) -> None:
             print(f"{args.task} pixels ridge on the frames' second difference, held-out MSE by penalty: "
                   f"{' '.join(f'{p:g}: {e:.4f}' for p, e in ridge.items())}")
 
+
 if __name__ == "__main__":
     main()
