@@ -85,10 +85,9 @@ def sample_triplets(lengths: np.ndarray, cfg: TCNConfig, rng: np.random.Generato
     return demo, anchor, positive, np.clip(negative, 0, frames - 1)
 
 
-def fit_embedding(demos, cfg: TCNConfig, seed: int) -> tuple[Embedding, list[float]]:
-    """Train phi with the triplet loss on the demos; returns it and the loss curve."""
-    torch.manual_seed(seed)
-    rng = np.random.default_rng(seed)
+def unfitted_embedding(demos, cfg: TCNConfig) -> tuple[Embedding, np.ndarray, np.ndarray]:
+    """phi as it starts (its weights from torch's global RNG), with the demos it learns from:
+    their frames padded to one length ``[demos, T, *obs]`` and each one's length."""
     usable = [d.observations for d in demos if len(d.observations) > cfg.negative_gap]
     if not usable:
         raise ValueError(f"TCN needs demos longer than negative_gap={cfg.negative_gap} frames")
@@ -97,6 +96,14 @@ def fit_embedding(demos, cfg: TCNConfig, seed: int) -> tuple[Embedding, list[flo
         padded[i, : len(obs)] = obs
     lengths = np.array([len(o) for o in usable])
     model = Embedding(padded.shape[2:], cfg, None if is_pixels(padded.shape[2:]) else np.concatenate(usable))
+    return model, padded, lengths
+
+
+def fit_embedding(demos, cfg: TCNConfig, seed: int) -> tuple[Embedding, list[float]]:
+    """Train phi with the triplet loss on the demos; returns it and the loss curve."""
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    model, padded, lengths = unfitted_embedding(demos, cfg)
     optimizer = torch.optim.Adam(model.parameters(), lr=cfg.learning_rate)
     states, losses = torch.as_tensor(padded), []
     for _ in range(cfg.training_steps):
@@ -155,8 +162,11 @@ class TCN(Configured):
         cfg = section(task_config(context.task, context.obs_type), "tcn", TCNConfig)
         require_one_iteration(context, core_config(context), self.name)  # before the embedding's minutes of fitting
         timer = PhaseTimer()
-        with timer("embedding"):
-            embedding, losses = fit_embedding(context.demos, cfg, context.seed)
-        context.logger.info("TCN triplet loss %.4f -> %.4f", np.mean(losses[:50]), np.mean(losses[-50:]))
+        if context.resuming:  # the snapshot holds the fitted embedding: a fit now would be thrown away
+            embedding = unfitted_embedding(context.demos, cfg)[0].eval()
+        else:
+            with timer("embedding"):
+                embedding, losses = fit_embedding(context.demos, cfg, context.seed)
+            context.logger.info("TCN triplet loss %.4f -> %.4f", np.mean(losses[:50]), np.mean(losses[-50:]))
         reward = TimeAlignedReward(embedding, context.demos, cfg)
         return train_on_learned_reward(context, reward, self.name, timer=timer, reward_phase="embedding")

@@ -202,6 +202,14 @@ class TrainContext:
         self._link.record_progress({k: float(v) for k, v in metrics.items()})
 
     # ------------------------------------------------------------ snapshots
+    @property
+    def resuming(self) -> bool:
+        """Whether :meth:`restore_snapshot` will resume this run from a snapshot (``False`` on a
+        fresh run, and once it has): an agent may skip work whose result its snapshot holds, such
+        as a fit it made before its first snapshot (TCN's embedding). The fresh run's computation
+        must not depend on it: the two paths meet at :meth:`restore_snapshot`."""
+        return bool(self._link.resuming())
+
     def restore_snapshot(self) -> Any | None:
         """Resume an interrupted run: call it once, after making the run's envs (the same
         number, in the same order, as before) and building the agent from scratch. Returns

@@ -280,8 +280,7 @@ BCO_SHORT = {"pre_demo_steps": 2000, "inverse_epochs": 3, "policy_epochs": 3, "i
              "policy_refit_epochs": 1}
 
 
-#: TCN's embedding fit shrunk to a tenth: every segment of a resumed run fits it again (3,000 steps took most of
-#: the test's minutes), and how it learns is tested apart.
+#: TCN's embedding fit shrunk to a tenth (3,000 steps took most of the test's minutes); how it learns is tested apart.
 TCN_SHORT = {"training_steps": 300}
 
 #: DACfO's settings shrunk likewise: a short warm-up, small networks, a snapshot every 250 steps.
@@ -297,7 +296,7 @@ DACFO_SHORT = {"sac": {"learning_starts": 500, "record_every": 250, "hidden": [3
     ("gaifo", "IfO/InvertedDoublePendulum-v0", 15_000, 2),
     ("gaifo", "IfO/Hopper-v0", 6_144, 2),
     ("gaifo-ppo", "IfO/Hopper-v0", 6_144, 2),
-    ("tcn", "IfO/InvertedDoublePendulum-v0", 10_000, 1),  # each segment fits the embedding again
+    ("tcn", "IfO/InvertedDoublePendulum-v0", 10_000, 1),  # the resumed segment restores its embedding, no fit
     ("ifo_bench_agents.reinforcement:EnvRewardRL", "IfO/InvertedPendulumSwingup-v0", 15_000, 2),
     ("bco-alpha", "IfO/InvertedDoublePendulum-v0", 4_400, 2),  # with BCO_SHORT: exploration, then 6 rounds
     ("dacfo", "IfO/InvertedDoublePendulum-v0", 3_000, 2),  # with DACFO_SHORT: its replay buffer in each snapshot
@@ -427,6 +426,76 @@ def test_a_resume_on_another_cpu_says_so(tmp_path, monkeypatch, caplog):
     third.make_env()
     assert third.restore_snapshot() == {"x": 2}
     assert third._link.cpu_kinds() == [here, "Another CPU (AVX512)"]  # the snapshot carries the list
+
+
+def _context(tmp_path, env_id: str = "IfO/InvertedDoublePendulum-v0", demos=(), budget: int = 100):
+    """A hand-made context on the run's snapshot file ``tmp_path / "r.snapshot"``, one every call."""
+    import logging
+
+    from ifo_bench.agent import TrainContext
+    from ifo_bench.snapshot import RunSnapshots
+
+    return TrainContext(env_id=env_id, demos=list(demos), seed=0, budget=budget, logger=logging.getLogger("test"),
+                        snapshots=RunSnapshots(tmp_path / "r.snapshot", IDENTITY, every_s=0.0))
+
+
+def test_a_context_says_before_any_env_whether_it_will_resume(tmp_path):
+    fresh = _context(tmp_path)
+    assert not fresh.resuming
+    fresh.make_env().reset(seed=0)
+    assert fresh.checkpoint(lambda: {"x": 1})
+    again = _context(tmp_path)
+    assert again.resuming  # before its envs are made: an agent can skip work its snapshot holds
+    again.make_env()
+    assert again.restore_snapshot() == {"x": 1}
+    assert not again.resuming  # resumed once; a second restore_snapshot() has nothing to give
+
+
+def test_a_resumed_segment_counts_the_time_it_spent_before_restoring(tmp_path):
+    """What an agent does before it restores (building networks, making envs, work it repeats) is
+    training time of the run: the clock runs from the segment's start, not from the restore."""
+    first = _context(tmp_path)
+    first.make_env().reset(seed=0)
+    assert first.checkpoint(lambda: {})
+    before = snapshot_header(tmp_path / "r.snapshot")["counters"]["train_wall_time_s"]
+    again = _context(tmp_path)
+    time.sleep(0.3)
+    again.make_env()
+    again.restore_snapshot()
+    assert again.train_wall_time_s >= before + 0.3
+
+
+def test_a_resumed_tcn_run_does_not_fit_its_embedding_again(tmp_path, monkeypatch):
+    """The snapshot holds TCN's fitted embedding: a resumed segment goes straight to its RL (a
+    pixel fit is ~20 minutes of a run), and the run still ends as an uncut one (the kill test)."""
+    from ifo_bench.agent import TrainContext
+    from ifo_bench_agents import tcn as tcn_module
+
+    class Cut(Exception):
+        pass
+
+    def cut_after_the_first_snapshot(self, state):
+        if original(self, state):
+            raise Cut
+        return False
+
+    env_id = "IfO/InvertedDoublePendulum-v0"
+    demos = ifo_bench.load_demos(env_id, n_demos=2)
+    monkeypatch.setattr(config_module, "_OVERRIDES", {"tcn": TCN_SHORT})
+    fits = []
+    fit = tcn_module.fit_embedding
+    monkeypatch.setattr(tcn_module, "fit_embedding", lambda *args: fits.append(1) or fit(*args))
+    original = TrainContext.checkpoint
+    monkeypatch.setattr(TrainContext, "checkpoint", cut_after_the_first_snapshot)
+    with pytest.raises(Cut):
+        tcn_module.TCN().train(_context(tmp_path, env_id, demos, budget=10_000))
+    assert fits == [1]
+    monkeypatch.setattr(TrainContext, "checkpoint", original)
+    resumed = _context(tmp_path, env_id, demos, budget=10_000)
+    policy = tcn_module.TCN().train(resumed)
+    assert fits == [1], "the resumed segment fitted the embedding again"
+    assert resumed.resumes == 1 and resumed.steps_used == 10_000
+    assert np.all(np.isfinite(policy(demos[0].observations[0])))
 
 
 def test_removing_a_runs_snapshots_removes_a_killed_writes_temp_file_and_the_folder(tmp_path):

@@ -32,7 +32,7 @@ ALLOWED_ENV_KWARGS = {"render_mode": (None, "rgb_array")}
 HARNESS_METRICS = ("env_steps", "wall_time_s", "train_return")
 #: The harness methods an agent may call (the agent process's requests).
 LINK_METHODS = ("make_env", "reset", "step", "step_many", "close", "render", "spaces", "record_progress", "progress",
-                "train_wall_time_s", "checkpoint_due", "save_checkpoint", "restore", "demos_with_actions")
+                "train_wall_time_s", "checkpoint_due", "save_checkpoint", "resuming", "restore", "demos_with_actions")
 
 
 class BudgetExceeded(RuntimeError):
@@ -209,6 +209,11 @@ class Harness:
         self.snapshots.save(counters, harness, agent_state)
         self.last_snapshot = time.perf_counter()
 
+    def resuming(self) -> bool:
+        """Whether this run goes on from a snapshot: a valid one waits for :meth:`restore` (known
+        before any env is made, so that an agent can skip work whose result the snapshot holds)."""
+        return self.snapshots is not None and self.snapshots.payload is not None
+
     def restore(self) -> dict[str, Any] | None:
         """Put back the harness's part of the newest valid snapshot (once); returns the
         agent's part and the counters, or ``None`` on a fresh run."""
@@ -224,7 +229,9 @@ class Harness:
             if state is not None:
                 load_wrapped_env_state(env, state)
         self.used = self.steps_at_resume = int(harness["steps_used"])
-        self.wall_before, self.start = float(harness["train_wall_time_s"]), time.perf_counter()
+        # this segment's clock runs on from its start: what the agent did before restoring (building
+        # its networks, making its envs, any work it repeats) is part of the run's training time
+        self.wall_before = float(harness["train_wall_time_s"])
         self.resumes = int(harness["resumes"]) + 1
         self.running, self.finished = list(harness["running"]), list(harness["finished"])
         written_on = (snapshots.header or {}).get("counters", {}).get("cpu")
