@@ -465,7 +465,9 @@ def test_a_resumed_segment_counts_the_time_it_spent_before_restoring(tmp_path):
     assert again.train_wall_time_s >= before + 0.3
 
 
-def test_a_resumed_tcn_run_does_not_fit_its_embedding_again(tmp_path, monkeypatch):
+@pytest.mark.parametrize("env_id", ["IfO/InvertedDoublePendulum-v0",
+                                    pytest.param("IfO/InvertedPendulumSwingup-pixels-v0", marks=pytest.mark.slow)])
+def test_a_resumed_tcn_run_does_not_fit_its_embedding_again(tmp_path, monkeypatch, env_id):
     """The snapshot holds TCN's fitted embedding: a resumed segment goes straight to its RL (a
     pixel fit is ~20 minutes of a run), and the run still ends as an uncut one (the kill test)."""
     from ifo_bench.agent import TrainContext
@@ -479,7 +481,6 @@ def test_a_resumed_tcn_run_does_not_fit_its_embedding_again(tmp_path, monkeypatc
             raise Cut
         return False
 
-    env_id = "IfO/InvertedDoublePendulum-v0"
     demos = ifo_bench.load_demos(env_id, n_demos=2)
     monkeypatch.setattr(config_module, "_OVERRIDES", {"tcn": TCN_SHORT})
     fits = []
