@@ -390,46 +390,8 @@ def test_the_time_limit_counts_every_segment(tmp_path, monkeypatch):
     assert time.monotonic() - started < 4.5 - 0.5
 
 
-def test_a_resume_on_another_cpu_says_so(tmp_path, monkeypatch, caplog):
-    """A snapshot records the CPUs the run trained on; resuming elsewhere is allowed, logged, and
-    the run's CPU kinds say so."""
-    import logging
-
-    from ifo_bench import agent as agent_module
-    from ifo_bench.agent import TrainContext
-    from ifo_bench.demos import cpu_kind_label
-    from ifo_bench.harness import core as harness_module
-    from ifo_bench.snapshot import RunSnapshots
-
-    env_id = "IfO/InvertedDoublePendulum-v0"
-    snapshots = RunSnapshots(tmp_path / "r.snapshot", IDENTITY, every_s=0.0)
-    context = TrainContext(env_id=env_id, demos=[], seed=0,
-                           budget=100, logger=logging.getLogger("test"), snapshots=snapshots)
-    context.make_env().reset(seed=0)
-    assert context.checkpoint(lambda: {"x": 1})
-    here = cpu_kind_label()
-    assert context._link.cpu_kinds() == [here]
-    monkeypatch.setattr(agent_module, "cpu_kind_label", lambda: "Another CPU (AVX512)")
-    monkeypatch.setattr(harness_module, "cpu_kind_label", lambda: "Another CPU (AVX512)")
-    again = TrainContext(env_id=env_id, demos=[], seed=0, budget=100,
-                         logger=logging.getLogger("test"),
-                         snapshots=RunSnapshots(tmp_path / "r.snapshot", IDENTITY, every_s=0.0))
-    again.make_env()
-    with caplog.at_level(logging.WARNING, logger="test"):
-        assert again.restore_snapshot() == {"x": 1}
-    assert "resumed on another CPU (Another CPU (AVX512)" in caplog.text
-    # the row will say so: no machine repeats a run that trained on two kinds of CPU
-    assert again._link.cpu_kinds() == [here, "Another CPU (AVX512)"]
-    assert again.checkpoint(lambda: {"x": 2})
-    third = TrainContext(env_id=env_id, demos=[], seed=0, budget=100, logger=logging.getLogger("test"),
-                         snapshots=RunSnapshots(tmp_path / "r.snapshot", IDENTITY, every_s=0.0))
-    third.make_env()
-    assert third.restore_snapshot() == {"x": 2}
-    assert third._link.cpu_kinds() == [here, "Another CPU (AVX512)"]  # the snapshot carries the list
-
-
 def _context(tmp_path, env_id: str = "IfO/InvertedDoublePendulum-v0", demos=(), budget: int = 100):
-    """A hand-made context on the run's snapshot file ``tmp_path / "r.snapshot"``, one every call."""
+    """A new hand-made context at each call, on the run's snapshot file ``tmp_path / "r.snapshot"``."""
     import logging
 
     from ifo_bench.agent import TrainContext
@@ -437,6 +399,36 @@ def _context(tmp_path, env_id: str = "IfO/InvertedDoublePendulum-v0", demos=(), 
 
     return TrainContext(env_id=env_id, demos=list(demos), seed=0, budget=budget, logger=logging.getLogger("test"),
                         snapshots=RunSnapshots(tmp_path / "r.snapshot", IDENTITY, every_s=0.0))
+
+
+def test_a_resume_on_another_cpu_says_so(tmp_path, monkeypatch, caplog):
+    """A snapshot records the CPUs the run trained on; resuming elsewhere is allowed, logged, and
+    the run's CPU kinds say so."""
+    import logging
+
+    from ifo_bench import agent as agent_module
+    from ifo_bench.demos import cpu_kind_label
+    from ifo_bench.harness import core as harness_module
+
+    context = _context(tmp_path)
+    context.make_env().reset(seed=0)
+    assert context.checkpoint(lambda: {"x": 1})
+    here = cpu_kind_label()
+    assert context._link.cpu_kinds() == [here]
+    monkeypatch.setattr(agent_module, "cpu_kind_label", lambda: "Another CPU (AVX512)")
+    monkeypatch.setattr(harness_module, "cpu_kind_label", lambda: "Another CPU (AVX512)")
+    again = _context(tmp_path)
+    again.make_env()
+    with caplog.at_level(logging.WARNING, logger="test"):
+        assert again.restore_snapshot() == {"x": 1}
+    assert "resumed on another CPU (Another CPU (AVX512)" in caplog.text
+    # the row will say so: no machine repeats a run that trained on two kinds of CPU
+    assert again._link.cpu_kinds() == [here, "Another CPU (AVX512)"]
+    assert again.checkpoint(lambda: {"x": 2})
+    third = _context(tmp_path)
+    third.make_env()
+    assert third.restore_snapshot() == {"x": 2}
+    assert third._link.cpu_kinds() == [here, "Another CPU (AVX512)"]  # the snapshot carries the list
 
 
 def test_a_context_says_before_any_env_whether_it_will_resume(tmp_path):
