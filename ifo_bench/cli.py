@@ -224,7 +224,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ifo_bench.cli_views import RunProgress, sweep_summary
-    from ifo_bench.evaluate import pending_runs, sweep
+    from ifo_bench.evaluate import plan_runs, sweep
     from ifo_bench.harness.server import AgentFailed, describe_agent
     from ifo_bench.protocol import get_protocol
 
@@ -247,12 +247,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if refusal:
         console.print(f"[red]{escape(refusal)}[/red]")
         return 2
-    todo = pending_runs(output, agent, protocol.name, runs, retry_failed=args.retry_failed)
+    plan = plan_runs(output, agent, protocol.name, runs, retry_failed=args.retry_failed)
+    todo = plan.pending
     changed = code_change(output, agent, {env_id for env_id, _, _ in runs}, record_computations())
     if changed and todo:  # new rows would join rows of another computation
         console.print(f"[red]{escape(changed)}[/red]")
         return 2
-    recorded_failed = len(pending_runs(output, agent, protocol.name, runs, retry_failed=True)) - len(todo)
+    recorded_failed = len(plan.failed)
     console.print(
         f"{agent.name} {agent.version}: {plural(len(runs), 'run')} of the {protocol.name} protocol, "
         f"{len(runs) - len(todo)} already in {output}, {len(todo)} to run "

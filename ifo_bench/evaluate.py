@@ -19,6 +19,7 @@ import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence, Set
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -273,17 +274,35 @@ def code_change(output: Path, agent: AgentInfo, env_ids: Iterable[str] | None = 
     return None
 
 
-def pending_runs(output: Path, agent: AgentInfo, protocol_name: str, runs: list[tuple[str, int, int]], *,
-                 retry_failed: bool = False) -> list[tuple[str, int, int]]:
-    """The runs of ``runs`` that still need running: not finished (``failed`` counts as
-    finished unless ``retry_failed``) and not claimed by a live process."""
+@dataclass(frozen=True)
+class RunPlan:
+    """What an ``ifo-bench evaluate`` command line has left to do, from one read of its output
+    (two reads could disagree: another process sharing the output claims and finishes runs
+    in between)."""
+
+    pending: list[tuple[str, int, int]]  #: to run: not finished and not claimed by a live process
+    failed: list[tuple[str, int, int]]  #: recorded as failed and not re-run (no ``retry_failed``)
+
+
+def plan_runs(output: Path, agent: AgentInfo, protocol_name: str, runs: list[tuple[str, int, int]], *,
+              retry_failed: bool = False) -> RunPlan:
+    """Which of ``runs`` still need running, and which failed runs are left as recorded:
+    a ``failed`` run counts as finished unless ``retry_failed``; a run claimed by a live
+    process is that process's."""
     frame = read_results(output)
-    taken = frame["status"] == "ok"
-    if not retry_failed:
-        taken |= frame["status"] == "failed"
-    taken |= live_claims(frame)
-    done = {run_key(*(r[k] for k in KEY)) for r in frame[taken].to_dict("records")}
-    return [r for r in runs if run_key(agent.name, agent.version, protocol_name, *r) not in done]
+
+    def keys(mask: pd.Series) -> set[tuple]:
+        return {run_key(*(r[k] for k in KEY)) for r in frame[mask].to_dict("records")}
+
+    claimed, finished = live_claims(frame), frame["status"] == "ok"
+    failed = keys((frame["status"] == "failed") & ~claimed) - keys(finished | claimed)
+    taken = keys(finished | claimed) | (set() if retry_failed else failed)
+
+    def key(run: tuple[str, int, int]) -> tuple:
+        return run_key(agent.name, agent.version, protocol_name, *run)
+
+    return RunPlan(pending=[r for r in runs if key(r) not in taken],
+                   failed=[] if retry_failed else [r for r in runs if key(r) in failed])
 
 
 def sweep(

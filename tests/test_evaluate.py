@@ -287,11 +287,40 @@ def test_two_evaluate_processes_sharing_an_output_split_the_runs(tmp_path):
     out = tmp_path / "shared.csv"
     cmd = [sys.executable, "-m", "ifo_bench", "evaluate", str(slow), "--protocol", "full", "--tasks", CHEAP_TASK,
            "--demos", "10", "--seeds", "0", "1", "2", "3", "4", "5", "--output", str(out)]
-    procs = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for _ in range(2)]
-    assert [p.wait(timeout=120) for p in procs] == [0, 0]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for _ in range(2)]
+    printed = [p.communicate(timeout=120)[0] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], "\n\n".join(text[-3000:] for text in printed)
     final = read_results(out)
     assert sorted(final["seed"]) == [0, 1, 2, 3, 4, 5], "every run once: none repeated, none lost"
     assert (final["status"] == "ok").all()
+
+
+def test_a_run_claimed_by_another_process_while_evaluate_plans_is_no_failure(tmp_path, monkeypatch, capsys):
+    """Another process sharing the output claims a run just after this one read which runs are
+    pending (as two workers started together do): the run is skipped, and nothing failed."""
+    import platform
+
+    import ifo_bench.evaluate as evaluate
+    from ifo_bench.results import claim_run
+
+    out = tmp_path / "shared.csv"
+    plan = evaluate.plan_runs
+
+    def plan_then_the_other_process_claims(output, agent, protocol_name, runs, **kwargs):
+        pending = plan(output, agent, protocol_name, runs, **kwargs)
+        if not out.exists():  # the other process: this test's, alive for the whole sweep
+            row = {"agent": agent.name, "agent_version": str(agent.version), "protocol": protocol_name,
+                   "env_id": runs[0][0], "n_demos": runs[0][1], "seed": runs[0][2]}
+            assert claim_run(out, row)
+        return pending
+
+    monkeypatch.setattr(evaluate, "plan_runs", plan_then_the_other_process_claims)
+    assert main(["evaluate", "random", "--tasks", CHEAP_TASK, "--seeds", "0", "1", "--output", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "failed" not in printed, printed
+    final = read_results(out).set_index("seed")
+    assert final["status"].to_dict() == {0: "running", 1: "ok"}, "the claimed run is left to its claimer"
+    assert final.loc[0, "error"] == f"claimed by pid {os.getpid()} on {platform.node()}"
 
 
 def test_workers_give_the_same_results(tmp_path):
