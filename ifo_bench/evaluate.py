@@ -9,6 +9,7 @@ ones included, are skipped; ``retry_failed`` re-runs the failed ones).
 from __future__ import annotations
 
 import datetime as dt
+import glob
 import itertools
 import logging
 import os
@@ -37,7 +38,7 @@ from ifo_bench.harness.core import BudgetExceeded, Harness, stripped
 from ifo_bench.harness.server import AgentFailed, AgentInfo, AgentProcess, declared_flags, describe_agent, reads_experts
 from ifo_bench.identity import Computations, Identity, settings_sha256
 from ifo_bench.protocol import get_protocol
-from ifo_bench.results import KEY, append_row, claim_run, live_claims, read_results
+from ifo_bench.results import KEY, append_row, claim_run, live_claims, process_exists, read_results
 from ifo_bench.rollout import policy_returns
 from ifo_bench.run_digest import DIGEST_COLUMN, run_digest
 from ifo_bench.scoring import normalized_score
@@ -144,7 +145,7 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
     row = _base_row(agent_spec, "", protocol_name, env_id, n_demos, seed)
     start = time.perf_counter()
     harness = agent_process = None
-    folder = tempfile.mkdtemp(prefix="ifo-bench-ledger-")  # the agent process may write here (the ledger)
+    folder = tempfile.mkdtemp(prefix=run_folder_prefix(os.getpid()))  # the agent may write here (the ledger)
     try:
         ledger.start(folder)  # every env step of the run, in any process it starts (the agent's too)
         agent_process = AgentProcess(agent_spec, seed=seed, sandboxed=sandboxed and not reads_experts(agent_spec),
@@ -226,6 +227,28 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
 #: The most characters of an error message that a results row keeps (the full traceback
 #: goes to a file beside the results).
 MAX_ERROR = 500
+
+
+RUN_FOLDER_PREFIX = "ifo-bench-ledger-"
+
+
+def run_folder_prefix(pid: int) -> str:
+    """How the temporary folder of a run (its step ledger and the agent's ``TMPDIR``) whose
+    process is ``pid`` on this host is named: the prefix, then a random part."""
+    return f"{RUN_FOLDER_PREFIX}{pid}-{platform.node()}-"
+
+
+def remove_run_folders(pid: int | None = None) -> None:
+    """Remove the temporary folders of this host's runs whose process is gone: ``pid``'s (a
+    run's process that was killed or stopped, and so could not remove its folder itself), or
+    with no ``pid`` every one whose process no longer exists (a sweep killed with its runs).
+    An agent may have left gigabytes there."""
+    for folder in Path(tempfile.gettempdir()).glob(f"{glob.escape(RUN_FOLDER_PREFIX)}*"):
+        owner = folder.name.removeprefix(RUN_FOLDER_PREFIX).split("-", 1)[0]
+        if not owner.isdigit() or not folder.name.startswith(run_folder_prefix(int(owner))):
+            continue  # another host's (a shared temporary folder), or not named so
+        if int(owner) == pid if pid is not None else not process_exists(int(owner)):
+            shutil.rmtree(folder, ignore_errors=True)
 
 
 def one_line(text: str, limit: int = MAX_ERROR) -> str:
@@ -362,6 +385,7 @@ def sweep(
     """
     agent = agent_info or describe_agent(agent_spec, sandboxed=sandboxed)
     code, commit = agent.code_sha256, _git_commit()  # once per sweep, not per run started
+    remove_run_folders()  # those of runs killed with an earlier sweep
     log = logging.getLogger("ifo_bench.evaluate")
 
     def claimed(queue):
@@ -577,6 +601,7 @@ def _run_isolated(queue, workers: int, limit_of, record, failed, on_point=None) 
             process.kill()
             process.join()
             receive.close()
+            remove_run_folders(process.pid)
         raise
 
 
@@ -619,6 +644,7 @@ def _drain(queue, running: dict, start, record, failed, on_point) -> None:
             else:
                 continue
             receive.close()
+            remove_run_folders(process.pid)  # a process killed or stopped could not remove it itself
             del running[sentinel]
             record(row)
             for args in itertools.islice(queue, 1):

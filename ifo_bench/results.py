@@ -186,8 +186,11 @@ def claim_is_live(error: str) -> bool:
     if match is None:
         return False
     pid, host = int(match.group(1)), match.group(2)
-    if host != platform.node():
-        return True
+    return host != platform.node() or process_exists(pid)
+
+
+def process_exists(pid: int) -> bool:
+    """Whether a process ``pid`` exists on this host (another user's too)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:

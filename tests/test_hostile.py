@@ -19,6 +19,11 @@
 
 from __future__ import annotations
 
+import os
+import platform
+import subprocess
+import sys
+import tempfile
 import textwrap
 from pathlib import Path
 
@@ -246,6 +251,45 @@ def test_a_run_that_hangs_is_stopped_at_its_time_limit(tmp_path):
     assert frame.loc[0, "status"] == "failed" and "timed out after 3 s" in frame.loc[0, "error"]
     assert 3 <= frame.loc[0, "wall_time_s"] < 30
     assert frame.loc[1, "status"] == "ok"
+
+
+@pytest.mark.parametrize("body", ["os.kill(os.getppid(), 9)", "time.sleep(3600)"])
+def test_a_run_killed_or_stopped_leaves_no_folder_in_the_temporary_folder(tmp_path, monkeypatch, body):
+    """A run's own temporary folder (its step ledger and the agent's TMPDIR, where an agent may
+    leave gigabytes) goes with the run, also when its process was killed or stopped at its
+    time limit and could not remove it itself."""
+    from ifo_bench.evaluate import sweep
+
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temporary))  # the runs' processes are forks: they use it too
+    frame = sweep(_agent_module(tmp_path, body), "quick", [(CHEAP_ENV_ID, 10, 0), (CHEAP_ENV_ID, 10, 1)],
+                  tmp_path / "r.csv", time_limit_s=5).set_index("seed")
+    assert list(frame["status"]) == ["failed", "ok"]
+    assert not list(temporary.iterdir()), "left behind: " + ", ".join(p.name for p in temporary.iterdir())
+
+
+def test_a_sweep_removes_the_folders_of_runs_killed_with_an_earlier_sweep(tmp_path, monkeypatch):
+    from ifo_bench.evaluate import sweep
+
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temporary))
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    host = platform.node()
+    killed = temporary / f"ifo-bench-ledger-{gone.pid}-{host}-abc123"  # a run's, killed with its sweep
+    (killed / "tmp").mkdir(parents=True)
+    (killed / "tmp" / "agent-data.bin").write_bytes(b"x" * 1000)
+    running = temporary / f"ifo-bench-ledger-{os.getpid()}-{host}-def456"  # a live process's run
+    running.mkdir()
+    elsewhere = temporary / f"ifo-bench-ledger-{gone.pid}-another-host-ghi789"  # a temporary folder shared by hosts
+    elsewhere.mkdir()
+    unknown = temporary / "ifo-bench-ledger-old_name"  # named before the pid was in the name: whose, unknown
+    unknown.mkdir()
+    frame = sweep("random", "quick", [(CHEAP_ENV_ID, 10, 0)], tmp_path / "r.csv")
+    assert list(frame["status"]) == ["ok"]
+    assert sorted(p.name for p in temporary.iterdir()) == sorted([running.name, elsewhere.name, unknown.name])
 
 
 def test_every_protocol_gives_each_run_a_generous_time_limit():
