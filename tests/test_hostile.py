@@ -601,10 +601,7 @@ def test_a_rerun_that_still_finds_failed_runs_exits_non_zero(tmp_path, capsys):
 
 
 def test_ctrl_c_is_one_line_that_says_how_to_resume(tmp_path):
-    import os
     import signal
-    import subprocess
-    import sys
     import time
 
     agent = _agent_module(tmp_path, "time.sleep(3600)")
@@ -629,9 +626,6 @@ def test_ctrl_c_is_one_line_that_says_how_to_resume(tmp_path):
 def test_a_run_ends_with_its_threads_and_every_process_it_started(tmp_path):
     """A train that left 200 non-daemon threads made evaluate never exit; a child started with
     start_new_session=True outlived the sweep."""
-    import os
-    import subprocess
-    import sys
     import time
 
     pid_file = tmp_path / "child.pid"
@@ -734,7 +728,6 @@ def test_the_evaluation_is_out_of_the_agents_reach(short_protocol, tmp_path, nam
 def test_the_cli_never_imports_an_agent(short_protocol, tmp_path):
     """Code that runs when the agent's module is imported is the agent's code too: ``evaluate``
     resolves the agent in a process of its own (its name, version and flags come back as data)."""
-    import sys
 
     import ifo_bench.evaluate
     import ifo_bench.rollout
