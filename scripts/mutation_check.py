@@ -144,7 +144,8 @@ MUTANTS = [
         "returns = policy_returns(env_id, agent_process.act, protocol.eval_seeds(0))",
         "evaluation: every run on seed 0's episodes",
     ),
-    Mutant("ifo_bench/evaluate.py", "    if not retry_failed:\n", "    if retry_failed:\n", "--retry-failed inverted"),
+    Mutant("ifo_bench/evaluate.py", "(set() if retry_failed else failed)", "(failed if retry_failed else set())",
+           "--retry-failed inverted"),
     Mutant(
         "ifo_bench/evaluate.py",
         "if unaccounted > 0:",
