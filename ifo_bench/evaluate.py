@@ -318,7 +318,7 @@ def plan_runs(output: Path, agent: AgentInfo, protocol_name: str, runs: list[tup
         return {run_key(*(r[k] for k in KEY)) for r in frame[mask].to_dict("records")}
 
     claimed, finished = live_claims(frame), frame["status"] == "ok"
-    failed = keys((frame["status"] == "failed") & ~claimed) - keys(finished | claimed)
+    failed = keys(frame["status"] == "failed") - keys(finished | claimed)
     taken = keys(finished | claimed) | (set() if retry_failed else failed)
 
     def key(run: tuple[str, int, int]) -> tuple:
