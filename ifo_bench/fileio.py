@@ -25,13 +25,26 @@ def sha256_of(path: Path) -> str:
     return digest.hexdigest()
 
 
+def _temporary_file_beside(path: Path, tries: int = 3) -> tuple[int, str]:
+    """A new temporary file in ``path``'s folder (made if missing). Made again if another
+    process removes the folder in between: a run that ends removes its snapshot and the
+    snapshots folder if that left it empty, while another run sharing it writes its first."""
+    while True:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            return tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+        except FileNotFoundError:
+            tries -= 1
+            if tries == 0:
+                raise
+
+
 def atomic_write_bytes(path: Path, data: bytes | memoryview, *more: bytes | memoryview) -> None:
     """Write ``data`` (and ``more`` after it, without joining them in memory first) to
     ``path`` via a temporary file in the same folder and a rename. A symlink is followed
     (its target is rewritten), never replaced by a regular file."""
     path = Path(os.path.realpath(path))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    fd, tmp = _temporary_file_beside(path)
     umask = os.umask(0)
     os.umask(umask)
     try:

@@ -118,6 +118,32 @@ def test_a_snapshot_round_trips_and_keeps_the_one_before(tmp_path):
     assert read_snapshot(previous_path(path), IDENTITY)[0]["counters"]["steps_used"] == 1000
 
 
+def test_a_first_snapshot_lands_while_another_runs_end_removes_the_emptied_folder(tmp_path, monkeypatch):
+    """Two workers share a results file's snapshots folder; one's finished run removes its snapshot
+    and the folder it emptied (remove_snapshots) just as the other's run writes its first snapshot
+    there: between that write making the folder and making its temporary file in it. The write
+    lands (before: FileNotFoundError, which the run's checkpoint call raised)."""
+    import tempfile
+
+    from ifo_bench.snapshot import remove_snapshots
+
+    folder = tmp_path / "results.snapshots"
+    make_temporary = tempfile.mkstemp
+    calls = []
+
+    def the_other_run_ends_first(*args, **kwargs):
+        calls.append(kwargs.get("dir"))
+        if len(calls) == 1:
+            remove_snapshots(folder / "finished-run.snapshot")  # its folder is empty: removed
+            assert not folder.exists()
+        return make_temporary(*args, **kwargs)
+
+    monkeypatch.setattr(tempfile, "mkstemp", the_other_run_ends_first)
+    _write(folder / "run.snapshot", 1000)
+    assert read_snapshot(folder / "run.snapshot", IDENTITY)[0]["counters"]["steps_used"] == 1000
+    assert len(calls) == 2 and not list(folder.glob("*.tmp"))
+
+
 def test_a_snapshot_of_frames_costs_their_size_on_disk_and_little_more_in_memory(tmp_path):
     """The agent's part crosses as the bytes of its torch.save, and the harness writes them as they are: with
     torch.save's default pickle protocol, and the harness pickling those bytes again, the 1.6 GB of frames in a
