@@ -15,7 +15,8 @@
 #   git log -1 --stat -- scripts/campaign_runs                              # what the last save holds
 #
 # start: (WORKERS=1 for one worker) puts the saved state back into results/ (never over newer files there), refuses
-#        (FORCE=1 overrides) where a run's snapshot is of a commit that neither COMMIT nor a side queue runs, makes a
+#        (FORCE=1 overrides) where a run's snapshot is of a commit that neither COMMIT nor a side queue runs, marks
+#        each queue line whose runs have all finished `# done:` (scripts/queue_status.py --mark-done), makes a
 #        worktree of COMMIT beside the checkout (its results/ and scripts/tuning_runs are the checkout's), and starts
 #        two workers on scripts/figure4_queue.txt in it: finished runs are skipped, and runs killed at the last
 #        session's end resume from their snapshots (they must run at the commit that wrote them: a snapshot of
@@ -132,6 +133,14 @@ start_worker() {  # start_worker LOG TREE QUEUE CLAIMS [TREE QUEUE CLAIMS ...]: 
      done' chain "$root/scripts/tuning_worker.sh" "$root" "$@" < /dev/null >> "$log" 2>&1) &
 }
 
+campaign_queues() {  # the campaign's queue and each side queue, a line each
+  local pairs i
+  echo scripts/figure4_queue.txt
+  while read -r -a pairs; do
+    for ((i = 0; i < ${#pairs[@]}; i += 2)); do echo "${pairs[i]}"; done
+  done < <(side_chains 2>/dev/null)
+}
+
 live_workers() {  # live_workers TREE QUEUE CLAIMS [...]: how many workers start_worker started with exactly these
   # arguments are alive (a second start tops up what is missing instead of doubling the workers)
   local want n=0 f args
@@ -166,6 +175,11 @@ case "${1:-}" in
       fi
       stranded_snapshots "$(git rev-parse "$commit")" "${side_commits[@]}"
     fi
+    # lines whose runs have all finished become `# done:` lines, which the workers pass over (each would cost a
+    # worker a command's start, ~7 s; the queue's ~200 took both workers ~12 minutes at every start)
+    mapfile -t queues < <(campaign_queues)
+    python scripts/queue_status.py --mark-done "${queues[@]}" \
+      || echo "the finished lines could not be marked: the workers pass over each by running it" >&2
     tree=$(tree_of "$commit")
     claims=${CLAIMS:-/tmp/figure4-claims-$commit}  # workers started later share the claims
     live=$(live_workers "$tree" scripts/figure4_queue.txt "$claims")
@@ -231,10 +245,7 @@ EOF
     fi
     ;;
   status)
-    queues=(scripts/figure4_queue.txt)
-    while read -r -a pairs; do
-      for ((i = 0; i < ${#pairs[@]}; i += 2)); do queues+=("${pairs[i]}"); done
-    done < <(side_chains)
+    mapfile -t queues < <(campaign_queues)
     python scripts/queue_status.py "${queues[@]}"
     ;;
   *)

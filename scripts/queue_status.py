@@ -5,7 +5,11 @@ and the hours of one worker left at the rates its finished runs were measured at
     bash scripts/figure4_campaign.sh status     # the campaign's queue and its side queues
 
 A queue (``scripts/tuning_worker.sh``'s) holds one ``ifo-bench evaluate ...`` or ``python
-scripts/tune.py ...`` command a line; ``# held: COMMAND`` marks a run that waits for a decision.
+scripts/tune.py ...`` command a line; ``# held: COMMAND`` marks a run that waits for a decision,
+``# done: COMMAND`` a line whose runs have all finished (``--mark-done``): the workers pass over
+both as comments (a finished line costs a worker a command's start, some seconds, at every
+start: ~200 of them took ~12 minutes of both cores), and the status counts their runs as any
+other's (a ``# done:`` line with a run not done is named: its mark is wrong).
 Each command is read with its own parser (``ifo-bench evaluate``'s, ``tune.py``'s) and expanded
 into its runs; a run's state comes from the results file it writes (``--output`` under
 ``--tree``, the worktree the workers run in; a tuning run's ``scripts/tuning_runs/<label>.csv``):
@@ -42,6 +46,7 @@ from rich.table import Table
 from ifo_bench.agent import resolve_agent
 from ifo_bench.cli import build_parser, planned_runs
 from ifo_bench.curves import curve_name, partial_curve_path
+from ifo_bench.fileio import atomic_write_bytes
 from ifo_bench.protocol import get_protocol
 from ifo_bench.results import live_claims, read_results, training_rates
 from ifo_bench.snapshot import snapshot_path, snapshot_steps
@@ -51,6 +56,7 @@ sys.path.insert(0, str(Path(__file__).parent))  # tune.py, this script's neighbo
 import tune  # noqa: E402
 
 HELD = "# held:"
+DONE = "# done:"
 RECORD = [Path(__file__).parents[1] / "leaderboard" / name for name in ("leaderboard.csv", "diagnostics.csv")]
 STATES = ("done", "failed", "running", "interrupted", "waiting", "held")
 
@@ -90,23 +96,41 @@ class Group:
     unmeasured: int = 0
 
 
-def queue_runs(queue: Path, tree: Path) -> tuple[list[Run], list[str]]:
-    """The runs of a queue file (and the lines that are neither comments nor known commands)."""
-    runs, unknown = [], []
+@dataclass(frozen=True)
+class QueueLine:
+    """One command line of a queue: its number, the command, its mark and its runs."""
+    number: int
+    command: str
+    mark: str  # "" (a worker runs it), HELD or DONE
+    runs: tuple[Run, ...]
+
+
+def queue_lines(queue: Path, tree: Path) -> tuple[list[QueueLine], list[str]]:
+    """The command lines of a queue file (and the lines that are neither comments nor known commands)."""
+    lines, unknown = [], []
     for number, raw in enumerate(queue.read_text().splitlines(), 1):
-        line, held = raw.strip(), False
-        if line.startswith(HELD):
-            line, held = line.removeprefix(HELD).strip(), True
+        line, mark = raw.strip(), ""
+        for prefix in (HELD, DONE):
+            if line.startswith(prefix):
+                line, mark = line.removeprefix(prefix).strip(), prefix
         if not line or line.startswith("#"):
             continue
         errors = io.StringIO()
         try:
             with contextlib.redirect_stderr(errors):  # argparse prints its usage and exits on what it cannot read
-                runs += list(_runs_of(shlex.split(line), tree, held))
+                runs = tuple(_runs_of(shlex.split(line), tree, mark == HELD))
         except (SystemExit, ValueError) as exc:
             reason = errors.getvalue().strip().splitlines()[-1:] or [str(exc)]
             unknown.append(f"line {number}: {line} ({reason[0]})")
-    return runs, unknown
+            continue
+        lines.append(QueueLine(number, line, mark, runs))
+    return lines, unknown
+
+
+def queue_runs(queue: Path, tree: Path) -> tuple[list[Run], list[str]]:
+    """The runs of a queue file (and the lines that are neither comments nor known commands)."""
+    lines, unknown = queue_lines(queue, tree)
+    return [run for line in lines for run in line.runs], unknown
 
 
 def _runs_of(words: list[str], tree: Path, held: bool) -> Iterable[Run]:
@@ -170,6 +194,36 @@ def run_state(run: Run, frame: pd.DataFrame, name: str, version: str) -> RunStat
     return RunState("interrupted" if steps else "waiting", steps)
 
 
+def run_finished(run: Run, frame: pd.DataFrame, name: str, version: str) -> bool:
+    """Whether the command of ``run`` would pass over it as finished: an ``ok`` row of the same
+    run (for ``ifo-bench evaluate``, of the agent's version as this checkout resolves it; for
+    ``tune.py``, of the label's task and seed, as tune.py checks)."""
+    if frame.empty:
+        return False
+    same = (frame["env_id"] == run.env_id) & (frame["seed"] == run.seed) & (frame["status"] == "ok")
+    if not run.label:
+        same &= ((frame["agent"] == name) & (frame["agent_version"] == version) & (frame["protocol"] == run.protocol)
+                 & (frame["n_demos"] == run.n_demos))
+    return bool(same.any())
+
+
+def mark_done(queue: Path, tree: Path) -> list[int]:
+    """Mark each line of ``queue`` whose runs have all finished as ``# done:`` (rewriting the file
+    atomically: a worker reading it goes on reading the old one) and return the lines' numbers.
+    Held lines stay as they are; a line with a failed, running or unrun run is left for a worker."""
+    lines, _ = queue_lines(queue, tree)
+    frames = {output: read_results(output) for output in dict.fromkeys(r.output for ln in lines for r in ln.runs)}
+    identities = {spec: agent_identity(spec) for spec in dict.fromkeys(r.agent_spec for ln in lines for r in ln.runs)}
+    finished = [line.number for line in lines if not line.mark and line.runs and all(
+        run_finished(run, frames[run.output], *identities[run.agent_spec]) for run in line.runs)]
+    if finished:
+        text = queue.read_text().splitlines(keepends=True)
+        for number in finished:
+            text[number - 1] = f"{DONE} {text[number - 1].lstrip()}"
+        atomic_write_bytes(queue, "".join(text).encode())
+    return finished
+
+
 def group_of(run: Run, name: str) -> str:
     """The table row a run is counted in: its agent, protocol, task and results file, or its tuning label."""
     task = run.env_id.removeprefix("IfO/")
@@ -184,13 +238,18 @@ def seconds_per_step(frames: Iterable[pd.DataFrame]) -> dict[tuple[str, str], fl
     return pd.concat(rows, ignore_index=True).groupby(["agent", "env_id"])["s_per_step"].median().to_dict()
 
 
-def queue_status(queue: Path, tree: Path, rate_files: Iterable[Path] = ()) -> tuple[dict[str, Group], list[str]]:
-    """Each table group's counts, progress and hours left; and the lines not understood.
+def queue_status(queue: Path, tree: Path, rate_files: Iterable[Path] = ()
+                 ) -> tuple[dict[str, Group], list[str], list[str]]:
+    """Each table group's counts, progress and hours left; the lines not understood; and the
+    ``# done:`` lines with a run that has not finished (no worker runs them while so marked).
     Rates come from the queue's own files first, then from ``rate_files`` (e.g. the record)."""
-    runs, unknown = queue_runs(queue, tree)
+    lines, unknown = queue_lines(queue, tree)
+    runs = [run for line in lines for run in line.runs]
     frames = {output: read_results(output) for output in dict.fromkeys(r.output for r in runs)}
     rates = {**seconds_per_step(read_results(f) for f in rate_files), **seconds_per_step(frames.values())}
     identities = {spec: agent_identity(spec) for spec in dict.fromkeys(r.agent_spec for r in runs)}
+    wrong_marks = [f"line {line.number}: {line.command}" for line in lines if line.mark == DONE and not all(
+        run_finished(run, frames[run.output], *identities[run.agent_spec]) for run in line.runs)]
     groups: dict[str, Group] = {}
     for run in runs:
         name, version = identities[run.agent_spec]
@@ -209,10 +268,11 @@ def queue_status(queue: Path, tree: Path, rate_files: Iterable[Path] = ()) -> tu
             group.hours_held += rate * max(0, run.budget - state.steps_done) / 3600
         else:
             group.hours_left += rate * max(0, run.budget - state.steps_done) / 3600
-    return groups, unknown
+    return groups, unknown, wrong_marks
 
 
-def render(queue: Path, groups: dict[str, Group], unknown: list[str], console: Console) -> None:
+def render(queue: Path, groups: dict[str, Group], unknown: list[str], wrong_marks: list[str],
+           console: Console) -> None:
     """The queue's table (one row per agent, protocol and task, or tuning label) and its totals."""
     table = Table(title=str(queue))
     table.add_column("runs")
@@ -239,6 +299,9 @@ def render(queue: Path, groups: dict[str, Group], unknown: list[str], console: C
                   soft_wrap=True)
     for line in unknown:
         console.print(f"[yellow]not counted: {escape(line)}[/yellow]", soft_wrap=True)
+    for line in wrong_marks:
+        console.print(f"[red]marked done, but a run of it has not finished (no worker runs it until its "
+                      f"'{DONE}' is removed): {escape(line)}[/red]", soft_wrap=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -249,13 +312,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rates-from", nargs="*", type=Path, default=RECORD, metavar="CSV",
                         help="results files whose finished runs give rates where the queue's own have none "
                              "(default: the leaderboard's record and diagnostics)")
+    parser.add_argument("--mark-done", action="store_true",
+                        help=f"mark each line whose runs have all finished '{DONE} COMMAND' (the workers pass "
+                             "over it) instead of printing the table")
     args = parser.parse_args(argv)
     console = Console(width=None if sys.stdout.isatty() else 160)
     for queue in args.queues:
         if not queue.is_file():
             raise SystemExit(f"no queue file {queue}")
-        groups, unknown = queue_status(queue, args.tree, args.rates_from)
-        render(queue, groups, unknown, console)
+        if args.mark_done:
+            marked = mark_done(queue, args.tree)
+            console.print(f"{queue}: {plural(len(marked), 'line')} marked done"
+                          + (f" (lines {', '.join(map(str, marked))})" if marked else ""), soft_wrap=True)
+            continue
+        render(queue, *queue_status(queue, args.tree, args.rates_from), console)
     return 0
 
 

@@ -74,7 +74,7 @@ def test_each_run_of_a_queue_has_its_state_and_the_hours_left_follow_the_measure
     queue.write_text(queue.read_text() + command.replace("--tasks", "--seeds 5 --tasks").replace(
         "--output results/random.csv", "--output results/random.csv --protocol full --demos 10") + "\n")
 
-    groups, unknown = status.queue_status(queue, tmp_path, rate_files=())
+    groups, unknown, _ = status.queue_status(queue, tmp_path, rate_files=())
 
     quick = groups["random quick InvertedPendulumSwingup-v0 (random.csv)"]
     full = groups["random full InvertedPendulumSwingup-v0 (random.csv)"]
@@ -125,7 +125,7 @@ def test_a_tuning_line_is_read_with_tune_py_own_parser(tmp_path, status):
                      "python scripts/tune.py random --task InvertedPendulumSwingup --seed 101 --label swingup-x\n"
                      "python scripts/tune.py random --task InvertedPendulumSwingup --seed 7 --label swingup-x\n")
 
-    groups, unknown = status.queue_status(queue, tmp_path, rate_files=())
+    groups, unknown, _ = status.queue_status(queue, tmp_path, rate_files=())
 
     group = groups["swingup-x (InvertedPendulumSwingup-v0)"]
     assert group.counts["done"] == 1 and group.counts["waiting"] == 1
@@ -178,3 +178,71 @@ def test_run_costs_take_each_tasks_median_and_count_the_protocols_runs(monkeypat
     (total,) = run_costs.protocol_hours(costs, "pixels").to_dict("records")
     assert total["hours"] == pytest.approx(3 * 2.0) and total["runs"] == 3  # three seeds of the one measured task
     assert "Walker2D-pixels-v0" in total["unmeasured"] and "Hopper" not in total["unmeasured"]
+
+
+def test_mark_done_marks_the_lines_whose_runs_all_finished_and_only_those(tmp_path, status):
+    results = tmp_path / "results" / "random.csv"
+    results.parent.mkdir()
+    live = f"claimed by pid {os.getpid()} on {platform.node()}"
+    other_version = {**_row(4, "ok"), "agent_version": "0.9"}  # evaluate would run seed 4 again at 1.0
+    rows = [_row(0, "ok"), _row(1, "ok"), _row(2, "failed"), _row(3, "running", error=live), other_version]
+    write_results(results, pd.DataFrame(rows))
+    tuning = tmp_path / "scripts" / "tuning_runs"
+    tuning.mkdir(parents=True)
+    write_results(tuning / "swingup-x.csv", pd.DataFrame([{**_row(100, "ok"), "protocol": "tune"}]))
+    command = "ifo-bench evaluate random --tasks InvertedPendulumSwingup --output results/random.csv --seeds"
+    tune = "python scripts/tune.py random --task InvertedPendulumSwingup --label swingup-x --seed"
+    lines = ["# a comment\n", f"{command} 0 1\n", f"{command} 1 2\n", f"{command} 3\n", f"{command} 4\n",
+             f"# held: {command} 0\n", f"  {tune} 100\n", f"{tune} 101\n", "\n", f"{command} 5"]  # the last: no \\n
+    queue = tmp_path / "queue.txt"
+    queue.write_text("".join(lines))
+    before = status.queue_status(queue, tmp_path, rate_files=())
+
+    assert status.mark_done(queue, tmp_path) == [2, 7]
+
+    expected = lines.copy()
+    expected[1], expected[6] = f"# done: {command} 0 1\n", f"# done: {tune} 100\n"
+    assert queue.read_text() == "".join(expected)  # the rest byte for byte, the last line still without newline
+    groups, unknown, wrong_marks = status.queue_status(queue, tmp_path, rate_files=())
+    assert (groups, unknown, wrong_marks) == before  # the marked runs still count, as done
+    assert status.mark_done(queue, tmp_path) == []  # nothing more to mark, and nothing marked twice
+    assert queue.read_text() == "".join(expected)
+
+
+def test_a_done_mark_on_a_line_with_an_unfinished_run_is_named(tmp_path, status):
+    results = tmp_path / "r.csv"
+    write_results(results, pd.DataFrame([_row(0, "ok")]))
+    queue = tmp_path / "queue.txt"
+    command = f"ifo-bench evaluate random --tasks InvertedPendulumSwingup --seeds 0 1 --output {results}"
+    queue.write_text(f"# done: {command}\n")
+
+    groups, _, wrong_marks = status.queue_status(queue, tmp_path, rate_files=())
+
+    assert wrong_marks == [f"line 1: {command}"]  # seed 1 has no row: no worker would run it
+    (group,) = groups.values()
+    assert group.counts["done"] == 1 and group.counts["waiting"] == 1
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "queue_status.py"), str(queue), "--rates-from"],
+                         capture_output=True, text=True, check=True).stdout
+    assert "marked done, but a run of it has not finished" in out and "line 1:" in out
+
+
+def test_the_workers_pass_over_a_done_line(tmp_path):
+    queue = tmp_path / "queue.txt"
+    ran = tmp_path / "ran"
+    queue.write_text(f"# done: echo done >> {ran}\necho waiting >> {ran}\n")
+    subprocess.run(["bash", str(ROOT / "scripts" / "tuning_worker.sh"), str(queue)], check=True,
+                   env={**os.environ, "CLAIMS": str(tmp_path / "claims")}, capture_output=True)
+    assert ran.read_text() == "waiting\n"
+
+
+def test_mark_done_from_the_command_line(tmp_path):
+    results = tmp_path / "results" / "x.csv"
+    results.parent.mkdir()
+    write_results(results, pd.DataFrame([_row(0, "ok")]))
+    queue = tmp_path / "queue.txt"
+    queue.write_text("ifo-bench evaluate random --tasks InvertedPendulumSwingup --seeds 0 --output results/x.csv\n"
+                     "ifo-bench evaluate random --tasks InvertedPendulumSwingup --seeds 1 --output results/x.csv\n")
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "queue_status.py"), str(queue), "--tree",
+                          str(tmp_path), "--mark-done"], capture_output=True, text=True, check=True).stdout
+    assert f"{queue}: 1 line marked done (lines 1)" in out.replace("\n", "")
+    assert queue.read_text().startswith("# done: ifo-bench evaluate random")
