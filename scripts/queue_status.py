@@ -105,10 +105,10 @@ class QueueLine:
     runs: tuple[Run, ...]
 
 
-def queue_lines(queue: Path, tree: Path) -> tuple[list[QueueLine], list[str]]:
-    """The command lines of a queue file (and the lines that are neither comments nor known commands)."""
+def queue_lines(text: str, tree: Path) -> tuple[list[QueueLine], list[str]]:
+    """The command lines of a queue file's text (and the lines that are neither comments nor known commands)."""
     lines, unknown = [], []
-    for number, raw in enumerate(queue.read_text().splitlines(), 1):
+    for number, raw in enumerate(text.splitlines(), 1):
         line, mark = raw.strip(), ""
         for prefix in (HELD, DONE):
             if line.startswith(prefix):
@@ -125,12 +125,6 @@ def queue_lines(queue: Path, tree: Path) -> tuple[list[QueueLine], list[str]]:
             continue
         lines.append(QueueLine(number, line, mark, runs))
     return lines, unknown
-
-
-def queue_runs(queue: Path, tree: Path) -> tuple[list[Run], list[str]]:
-    """The runs of a queue file (and the lines that are neither comments nor known commands)."""
-    lines, unknown = queue_lines(queue, tree)
-    return [run for line in lines for run in line.runs], unknown
 
 
 def _runs_of(words: list[str], tree: Path, held: bool) -> Iterable[Run]:
@@ -171,13 +165,18 @@ def _steps_so_far(run: Run, key: dict, *, running: bool) -> int:
     return max(steps, snapshot_steps(snapshot_path(run.output, curve_name(key).removesuffix(".csv"))))
 
 
+def _rows_of(run: Run, frame: pd.DataFrame, name: str) -> pd.Series:
+    """Which rows of a non-empty results frame are of ``run`` (any version of agent ``name``)."""
+    return ((frame["agent"] == name) & (frame["protocol"] == run.protocol) & (frame["env_id"] == run.env_id)
+            & (frame["n_demos"] == run.n_demos) & (frame["seed"] == run.seed))
+
+
 def run_state(run: Run, frame: pd.DataFrame, name: str, version: str) -> RunState:
     """Where a run stands, from its results file's rows, claim, partial curve and snapshots."""
     key = {"agent": name, "agent_version": version, "protocol": run.protocol, "env_id": run.env_id,
            "n_demos": run.n_demos, "seed": run.seed}
     if not frame.empty:
-        mine = frame[(frame["agent"] == name) & (frame["protocol"] == run.protocol) & (frame["env_id"] == run.env_id)
-                     & (frame["n_demos"] == run.n_demos) & (frame["seed"] == run.seed)]
+        mine = frame[_rows_of(run, frame, name)]
         if (mine["status"] == "ok").any():
             return RunState("done", run.budget)
         if (mine["status"] == "failed").any():
@@ -200,27 +199,43 @@ def run_finished(run: Run, frame: pd.DataFrame, name: str, version: str) -> bool
     ``tune.py``, of the label's task and seed, as tune.py checks)."""
     if frame.empty:
         return False
-    same = (frame["env_id"] == run.env_id) & (frame["seed"] == run.seed) & (frame["status"] == "ok")
-    if not run.label:
-        same &= ((frame["agent"] == name) & (frame["agent_version"] == version) & (frame["protocol"] == run.protocol)
-                 & (frame["n_demos"] == run.n_demos))
-    return bool(same.any())
+    if run.label:
+        same = (frame["env_id"] == run.env_id) & (frame["seed"] == run.seed)
+    else:
+        same = _rows_of(run, frame, name) & (frame["agent_version"] == version)
+    return bool((same & (frame["status"] == "ok")).any())
+
+
+@dataclass(frozen=True)
+class Records:
+    """The results files a queue's runs write and its agents' identities, each read once."""
+    frames: dict[Path, pd.DataFrame]
+    identities: dict[str, tuple[str, str]]  # agent spec -> (name, version)
+
+    @classmethod
+    def of(cls, runs: Iterable[Run]) -> Records:
+        runs = list(runs)
+        return cls({output: read_results(output) for output in dict.fromkeys(r.output for r in runs)},
+                   {spec: agent_identity(spec) for spec in dict.fromkeys(r.agent_spec for r in runs)})
+
+    def line_finished(self, line: QueueLine) -> bool:
+        """Whether every run of ``line`` has finished (:func:`run_finished`)."""
+        return all(run_finished(run, self.frames[run.output], *self.identities[run.agent_spec]) for run in line.runs)
 
 
 def mark_done(queue: Path, tree: Path) -> list[int]:
     """Mark each line of ``queue`` whose runs have all finished as ``# done:`` (rewriting the file
     atomically: a worker reading it goes on reading the old one) and return the lines' numbers.
     Held lines stay as they are; a line with a failed, running or unrun run is left for a worker."""
-    lines, _ = queue_lines(queue, tree)
-    frames = {output: read_results(output) for output in dict.fromkeys(r.output for ln in lines for r in ln.runs)}
-    identities = {spec: agent_identity(spec) for spec in dict.fromkeys(r.agent_spec for ln in lines for r in ln.runs)}
-    finished = [line.number for line in lines if not line.mark and line.runs and all(
-        run_finished(run, frames[run.output], *identities[run.agent_spec]) for run in line.runs)]
+    text = queue.read_text()  # read once: the numbers marked are those of the text rewritten
+    lines, _ = queue_lines(text, tree)
+    records = Records.of(run for line in lines for run in line.runs)
+    finished = [line.number for line in lines if not line.mark and line.runs and records.line_finished(line)]
     if finished:
-        text = queue.read_text().splitlines(keepends=True)
+        rows = text.splitlines(keepends=True)
         for number in finished:
-            text[number - 1] = f"{DONE} {text[number - 1].lstrip()}"
-        atomic_write_bytes(queue, "".join(text).encode())
+            rows[number - 1] = f"{DONE} {rows[number - 1].lstrip()}"
+        atomic_write_bytes(queue, "".join(rows).encode())
     return finished
 
 
@@ -243,17 +258,16 @@ def queue_status(queue: Path, tree: Path, rate_files: Iterable[Path] = ()
     """Each table group's counts, progress and hours left; the lines not understood; and the
     ``# done:`` lines with a run that has not finished (no worker runs them while so marked).
     Rates come from the queue's own files first, then from ``rate_files`` (e.g. the record)."""
-    lines, unknown = queue_lines(queue, tree)
+    lines, unknown = queue_lines(queue.read_text(), tree)
     runs = [run for line in lines for run in line.runs]
-    frames = {output: read_results(output) for output in dict.fromkeys(r.output for r in runs)}
-    rates = {**seconds_per_step(read_results(f) for f in rate_files), **seconds_per_step(frames.values())}
-    identities = {spec: agent_identity(spec) for spec in dict.fromkeys(r.agent_spec for r in runs)}
-    wrong_marks = [f"line {line.number}: {line.command}" for line in lines if line.mark == DONE and not all(
-        run_finished(run, frames[run.output], *identities[run.agent_spec]) for run in line.runs)]
+    records = Records.of(runs)
+    rates = {**seconds_per_step(read_results(f) for f in rate_files), **seconds_per_step(records.frames.values())}
+    wrong_marks = [f"line {line.number}: {line.command}" for line in lines
+                   if line.mark == DONE and not records.line_finished(line)]
     groups: dict[str, Group] = {}
     for run in runs:
-        name, version = identities[run.agent_spec]
-        state = run_state(run, frames[run.output], name, version)
+        name, version = records.identities[run.agent_spec]
+        state = run_state(run, records.frames[run.output], name, version)
         group = groups.setdefault(group_of(run, name), Group())
         group.counts[state.state] += 1
         if state.state in ("running", "interrupted") or (state.state == "held" and state.steps_done):
