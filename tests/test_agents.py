@@ -20,7 +20,7 @@ from ifo_bench_agents.adversarial import AdversarialReward, Discriminator, Discr
 from ifo_bench_agents.bco import BCOConfig, _Experience, _explore, infer_actions, transition_inputs
 from ifo_bench_agents.config import overridden, section, task_config
 from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean
-from ifo_bench_agents.off_policy import InverseActionConfig, SACConfig
+from ifo_bench_agents.off_policy import Actor, EnvActor, InverseActionConfig, SACConfig
 from ifo_bench_agents.policy_optimization import (
     PolicyOptimizer,
     ReturnScaler,
@@ -456,6 +456,10 @@ LEARNING = [
     ("bco", "IfO/InvertedDoublePendulum-v0", 50_000),
     ("bco-alpha", "IfO/InvertedDoublePendulum-v0", 100_000),
     ("tcn", "IfO/InvertedPendulumSwingup-v0", 150_000),  # TCN fails on the double pendulum, as in the paper
+    # off-policy: one SAC update per env step after 10k uniform ones; on tuning seed 100 its training return reached
+    # the expert's 9,359 at 30k (python scripts/learning_check.py dacfo --task InvertedDoublePendulum --seed 100
+    # --steps 60000: 287 at 10k, 1,443 at 20k, 5,740 at 25k)
+    ("dacfo", "IfO/InvertedDoublePendulum-v0", 40_000),
     # the shared core on the true reward: the optimizer itself learns
     ("ifo_bench_agents.reinforcement:EnvRewardRL", "IfO/InvertedDoublePendulum-v0", 100_000),
 ]
@@ -472,6 +476,10 @@ def untrained_policy(name: str, env_id: str) -> DeterministicPolicy:
         network = Regressor(obs_dim, act_dim, cfg.hidden, cfg.activation)
         network.set_input_statistics(np.concatenate([d.observations for d in load_demos(env_id, n_demos=10)]))
         return DeterministicPolicy(ClippedOutput(network))
+    if name == "dacfo":  # its actor as train_dacfo makes it: the first network after torch.manual_seed(seed)
+        cfg = section(config, "sac", SACConfig)
+        actor = Actor(obs_dim + int(cfg.absorbing_states), act_dim, cfg.hidden, cfg.activation)
+        return DeterministicPolicy(PolicyMean(EnvActor(actor, cfg.absorbing_states)))
     return PolicyOptimizer(obs_dim, act_dim, section(config, "rl", RLConfig)).deterministic_policy()
 
 
