@@ -20,7 +20,7 @@ from ifo_bench_agents.adversarial import AdversarialReward, Discriminator, Discr
 from ifo_bench_agents.bco import BCOConfig, _Experience, _explore, infer_actions, transition_inputs
 from ifo_bench_agents.config import overridden, section, task_config
 from ifo_bench_agents.networks import DeterministicPolicy, GaussianPolicy, PolicyMean
-from ifo_bench_agents.off_policy import Actor, EnvActor, InverseActionConfig, SACConfig
+from ifo_bench_agents.off_policy import EnvActor, InverseActionConfig, SACConfig, SoftActorCritic
 from ifo_bench_agents.policy_optimization import (
     PolicyOptimizer,
     ReturnScaler,
@@ -476,9 +476,9 @@ def untrained_policy(name: str, env_id: str) -> DeterministicPolicy:
         network = Regressor(obs_dim, act_dim, cfg.hidden, cfg.activation)
         network.set_input_statistics(np.concatenate([d.observations for d in load_demos(env_id, n_demos=10)]))
         return DeterministicPolicy(ClippedOutput(network))
-    if name == "dacfo":  # its actor as train_dacfo makes it: the first network after torch.manual_seed(seed)
+    if name == "dacfo":  # its actor as train_dacfo makes it, through the absorbing-state flag
         cfg = section(config, "sac", SACConfig)
-        actor = Actor(obs_dim + int(cfg.absorbing_states), act_dim, cfg.hidden, cfg.activation)
+        actor = SoftActorCritic(obs_dim + int(cfg.absorbing_states), act_dim, cfg).actor
         return DeterministicPolicy(PolicyMean(EnvActor(actor, cfg.absorbing_states)))
     return PolicyOptimizer(obs_dim, act_dim, section(config, "rl", RLConfig)).deterministic_policy()
 
