@@ -35,17 +35,21 @@ cd "$(dirname "$0")/.."
 root=$PWD
 saved=scripts/campaign_runs
 side=scripts/side_queues.txt  # QUEUE COMMIT per line: other issues' tuning queues that start alongside
-prune_finished() {  # remove the snapshots of runs whose row is in (as ifo-bench evaluate does when it writes the row)
+prune_finished() {  # remove the snapshots and the partial curve of runs whose row is in (as ifo-bench evaluate does
+  # when it writes the row and the curve): a run that ended after a session's last save, on a machine whose results/
+  # outlived the session, would otherwise get the saved ones back at the next start and keep them in every save
   python - <<'EOF'
 import glob
 
-from ifo_bench.curves import curve_name
+from ifo_bench.curves import curve_name, curves_dir, partial_curve_path
 from ifo_bench.results import read_results
 from ifo_bench.snapshot import remove_snapshots, snapshot_path
 
 for csv in glob.glob("results/pixels-*.csv") + glob.glob("results/rerun-*.csv") + glob.glob("scripts/tuning_runs/*.csv"):
     for row in read_results(csv).query("status == 'ok'").to_dict("records"):
         remove_snapshots(snapshot_path(csv, curve_name(row).removesuffix(".csv")))
+        if (curves_dir(csv) / curve_name(row)).exists():  # the run's own curve is in: the partial is a killed attempt's
+            partial_curve_path(csv, row).unlink(missing_ok=True)
 EOF
 }
 
