@@ -19,7 +19,7 @@ import subprocess
 import tempfile
 import time
 import traceback
-from collections.abc import Callable, Iterable, Sequence, Set
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 import ifo_bench
+from ifo_bench import processes
 from ifo_bench.agent import Agent
 from ifo_bench.curves import append_point, curve_bytes, curve_name, partial_curve_path, write_curve
 from ifo_bench.demos import load_demos
@@ -471,184 +472,39 @@ def sweep(
             """A run's wall-clock limit for this segment: the run's limit less its earlier segments'."""
             return (time_limit_s or protocol.time_limit_s(args[2])) - earlier_wall_time(args)
 
-        _run_isolated(claimed(runs), max(1, workers), limit_of, record, failed, on_point)
+        processes.run_isolated(claimed(runs), max(1, workers), _child, limit_of=limit_of, record=record, failed=failed,
+                               on_point=on_point, on_exit=remove_run_folders,
+                               name=lambda args: f"ifo-bench run {args[2]} seed {args[4]}")
     return read_results(output)
 
 
 def _child(connection, args) -> None:
+    """A local run's process: :func:`run_one` on ``args``, its points and row sent to the sweep."""
     import signal
 
-    _die_with_parent()
-    _adopt_orphans()
+    processes.die_with_parent()
+    processes.adopt_orphans()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the sweep's to handle: one line, no traceback per run
     row = run_one(*args[:5], snapshot=args[5], snapshot_every_s=args[6], sandboxed=args[7],
                   on_progress=lambda point: connection.send(("point", point)))
-    connection.send(("row", row))
+    connection.send(("result", row))
     connection.close()
     # The run ends here, whatever the agent left behind: processes it started (in a session of
     # their own too) are killed, and the process exits without waiting for the agent's threads.
-    _end_descendants()
+    processes.end_descendants()
     os._exit(0)
-
-
-def _adopt_orphans() -> None:
-    """Linux: make this run's process the reaper of its orphaned descendants (a child that
-    double-forks or starts a session of its own stays below it), so that they can be ended
-    with the run; elsewhere a no-op."""
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(36, 1)  # PR_SET_CHILD_SUBREAPER
-    except (OSError, AttributeError):
-        pass
-
-
-def _descendants() -> set[int]:
-    """Every process below this one (read from /proc; elsewhere none can be read)."""
-    parents = {}
-    try:
-        entries = [e for e in os.listdir("/proc") if e.isdigit()]
-    except OSError:
-        return set()
-    for entry in entries:
-        try:
-            with open(f"/proc/{entry}/stat") as f:
-                parents[int(entry)] = int(f.read().rsplit(")", 1)[1].split()[1])
-        except (OSError, IndexError, ValueError):
-            continue
-    below, frontier = set(), {os.getpid()}
-    while frontier:
-        frontier = {pid for pid, parent in parents.items() if parent in frontier and pid not in below}
-        below |= frontier
-    return below
-
-
-def _end_descendants(spare: Set[int] = frozenset()) -> None:
-    """SIGKILL every process below this one but ``spare``, and reap those that are its children."""
-    import signal
-
-    ended = _descendants() - set(spare)
-    for pid in ended:
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except OSError:
-            pass
-    deadline = time.monotonic() + 2.0  # a process stuck in the kernel is left to be reaped later
-    waiting = set(ended)
-    while waiting and time.monotonic() < deadline:
-        for pid in list(waiting):
-            try:
-                if os.waitpid(pid, os.WNOHANG)[0] == 0:
-                    continue
-            except (ChildProcessError, OSError):  # not this process's child (its own parent reaps it)
-                pass
-            waiting.discard(pid)
-        if waiting:
-            time.sleep(0.01)
 
 
 def _run_in_a_worker(*args, **kwargs) -> dict:
     """:func:`run_one` in a process that outlives the run (a Ray worker): as a local run's
     process does, it adopts the run's orphans and ends every process the run started (the
     agent's, and any it started, in sessions of their own too) before it returns."""
-    _adopt_orphans()
-    before = _descendants()
+    processes.adopt_orphans()
+    before = processes.descendants()
     try:
         return run_one(*args, **kwargs)
     finally:
-        _end_descendants(spare=before)
-
-
-def _die_with_parent() -> None:
-    """Linux: have the kernel kill this run's process when the sweep's process dies (say by
-    kill -9), so no orphaned run trains on unseen; elsewhere a no-op."""
-    try:
-        import ctypes
-        import signal
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
-def _run_isolated(queue, workers: int, limit_of, record, failed, on_point=None) -> None:
-    """Run each ``run_one`` argument tuple of ``queue`` in a fresh process, ``workers`` at a
-    time; ``record`` each row, or ``failed(args, why, started)`` for a process that died,
-    hung past ``limit_of(args)`` seconds (taken when it starts) or sent nothing;
-    ``on_point(args, point)`` gets the learning-curve points as they come."""
-    import multiprocessing
-
-    # fork (as ProcessPoolExecutor did here before): a child starts at once, with the modules and
-    # settings of this process; spawn where the platform has no fork
-    fork = "fork" in multiprocessing.get_all_start_methods()
-    context = multiprocessing.get_context("fork") if fork else multiprocessing.get_context("spawn")
-    running: dict = {}  # sentinel -> (process, receiving end, args, started, limit)
-
-    def start(args) -> None:
-        limit = limit_of(args)
-        receive, send = context.Pipe(duplex=False)
-        process = context.Process(target=_child, args=(send, args), name=f"ifo-bench run {args[2]} seed {args[4]}")
-        process.start()
-        send.close()
-        running[process.sentinel] = (process, receive, args, time.monotonic(), limit)
-
-    try:
-        for args in itertools.islice(queue, workers):
-            start(args)
-        _drain(queue, running, start, record, failed, on_point)
-    except BaseException:  # Ctrl-C or an error of the sweep's own: no run outlives it (they ignore SIGINT)
-        for process, receive, *_ in running.values():
-            process.kill()
-            process.join()
-            receive.close()
-            remove_run_folders(process.pid)
-        raise
-
-
-def _drain(queue, running: dict, start, record, failed, on_point) -> None:
-    """:func:`_run_isolated`'s loop: collect the running runs' points and rows, fail the ones
-    that die or overrun, and start the next run as each ends, until none is left."""
-    from multiprocessing.connection import wait as wait_for
-
-    while running:
-        now = time.monotonic()
-        deadline = min(started + limit for _, _, _, started, limit in running.values())
-        ready = set(wait_for([*running, *(r for _, r, _, _, _ in running.values())], timeout=max(0.0, deadline - now)))
-        for sentinel, (process, receive, args, started, limit) in list(running.items()):
-            row, ended = None, sentinel in ready
-            if receive in ready:
-                try:
-                    while row is None and receive.poll():
-                        kind, payload = receive.recv()
-                        if kind == "row":
-                            row = payload
-                        elif on_point is not None:
-                            on_point(args, payload)
-                except (EOFError, OSError):  # the process is gone without (the rest of) its message
-                    ended = True
-            if row is not None or ended:
-                process.join(timeout=30)
-                if row is None:
-                    code = process.exitcode
-                    why = (
-                        f"killed by signal {-code} (out of memory, or killed from outside)"
-                        if code is not None and code < 0
-                        else f"exit code {code}"
-                    )
-                    row = failed(args, f"the run's process ended without a result ({why})", started)
-            elif time.monotonic() - started >= limit:
-                process.kill()
-                process.join()
-                row = failed(args, f"timed out after {limit:.0f} s (the run's wall-clock limit, less its earlier "
-                                   "segments' if it resumed; raise it with --time-limit)", started)
-            else:
-                continue
-            receive.close()
-            remove_run_folders(process.pid)  # a process killed or stopped could not remove it itself
-            del running[sentinel]
-            record(row)
-            for args in itertools.islice(queue, 1):
-                start(args)
+        processes.end_descendants(spare=before)
 
 
 def _sweep_ray(args, address, record, failed, limit_of) -> None:

@@ -49,6 +49,7 @@ RELEVANT_TESTS = {
     "ifo_bench/scoring.py": ["tests/test_experts_and_scores.py", "tests/test_leaderboard.py"],
     "ifo_bench/aggregate.py": ["tests/test_leaderboard.py"],
     "ifo_bench/evaluate.py": ["tests/test_evaluate.py", "tests/test_hostile.py"],
+    "ifo_bench/processes.py": ["tests/test_processes.py", "tests/test_hostile.py"],
     "agents/off_policy.py": ["tests/test_off_policy.py", "tests/test_method_definitions.py"],
     "agents/policy_optimization.py": ["tests/test_iterates.py", "tests/test_method_definitions.py",
                                       "tests/test_agents.py"],
@@ -301,6 +302,13 @@ MUTANTS = [
         "(config.max_kl_final - config.max_kl) * (steps_before_batch / budget)",
         "(config.max_kl_final - config.max_kl) * ((steps_before_batch + config.steps_per_iteration) / budget)",
         "TRPO's decaying trust region a batch ahead of the budget spent",
+    ),
+    # --- run processes (after the rest, so that the numbers above stay those of earlier reports)
+    Mutant(
+        "ifo_bench/processes.py",
+        "on_exit(process.pid)  # a process killed or stopped",
+        "pass  # a process killed or stopped",
+        "run processes: a finished run's temporary folder never removed",
     ),
 ]
 

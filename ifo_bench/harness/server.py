@@ -14,19 +14,18 @@ from __future__ import annotations
 
 import io
 import logging
-import multiprocessing
 import os
 import sys
 import tempfile
 import time
 import traceback
 from dataclasses import dataclass, field
-from multiprocessing.context import ForkContext, SpawnContext
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ifo_bench import processes
 from ifo_bench.harness import sandbox, wire
 from ifo_bench.harness.core import LINK_METHODS, Harness, trajectory_of
 
@@ -134,7 +133,7 @@ def _agent_main(connection, agent_spec: str, start: dict[str, Any]) -> None:
     """The agent process: sandbox itself, resolve the agent and say what it is, build its
     context from the harness's setup, train, then answer the harness's ``act`` requests
     with the policy's actions."""
-    _die_with_parent()
+    processes.die_with_parent()
     _close_inherited_fds(keep=connection.fileno())
     try:
         writable = tuple(start["writable"])
@@ -211,29 +210,6 @@ def _seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def _die_with_parent() -> None:
-    try:
-        import ctypes
-        import signal
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
-def _process_context() -> ForkContext | SpawnContext:
-    """How the agent's process starts: ``fork`` where there is one (it starts at once with this
-    one's modules; the harness holds nothing yet that the agent must not see), except in a process that
-    runs Ray (a driver after ``ray.init``, a Ray worker): its native threads leave a forked
-    child that crashes (seen: SIGSEGV while it imported the agent); ``spawn`` there and
-    where there is no fork."""
-    ray = sys.modules.get("ray")
-    in_ray = ray is not None and callable(getattr(ray, "is_initialized", None)) and ray.is_initialized()
-    if "fork" in multiprocessing.get_all_start_methods() and not in_ray:
-        return multiprocessing.get_context("fork")
-    return multiprocessing.get_context("spawn")
-
-
 class AgentProcess:
     """The agent's process for one run, and the harness's end of its connection.
 
@@ -255,7 +231,7 @@ class AgentProcess:
 
     def __init__(self, agent_spec: str, *, seed: int = 0, sandboxed: bool = True, writable: tuple[str, ...] = (),
                  scratch: str | None = None):
-        context = _process_context()
+        context = processes.start_context()  # a forked agent sees this process's memory: it holds nothing yet
         self.connection, child = context.Pipe(duplex=True)
         start = {"seed": int(seed), "sandboxed": bool(sandboxed), "writable": [str(w) for w in writable],
                  "scratch": None if scratch is None else str(scratch), "sys_path": list(sys.path)}
