@@ -72,7 +72,7 @@ def _git_commit() -> str:
         return ""
 
 
-def _machine(cpu_kinds: Sequence[str] = ()) -> str:
+def machine_label(cpu_kinds: Sequence[str] = ()) -> str:
     """``host (Linux x86_64, CPU, N CPUs)``: CPU is the kind a run trained on
     (:func:`~ifo_bench.demos.cpu_kind_label`: ``AMD EPYC (AVX512)``), or the kinds joined by
     `` then `` where it resumed on another; whether a re-run can repeat a row bit for bit
@@ -91,7 +91,7 @@ def _base_row(agent: str, version: str, protocol_name: str, env_id: str, n_demos
         "task": task_of(env_id), "obs_type": obs_type_of(env_id), "n_demos": n_demos, "seed": seed,
         "budget": protocol.budget(env_id), "eval_episodes": protocol.eval_episodes,
         "ifo_bench_version": ifo_bench.__version__, "git_commit": _git_commit(),
-        "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"), "machine": _machine(),
+        "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"), "machine": machine_label(),
         "env_steps": 0, "error": "", "resumes": 0, "sandbox": "",
     }
 
@@ -215,7 +215,7 @@ def run_one(agent_spec: str, protocol_name: str, env_id: str, n_demos: int, seed
     row["wall_time_s"] = round(earlier + time.perf_counter() - start, 2)
     if harness is not None:
         row["resumes"] = harness.resumes
-        row["machine"] = _machine(harness.cpu_kinds())
+        row["machine"] = machine_label(harness.cpu_kinds())
         if harness.snapshots is not None and harness.snapshots.written:
             snaps = harness.snapshots
             harness.logger.info("%d snapshots in this segment, %.2f s in all, the last %.1f MB", snaps.written,

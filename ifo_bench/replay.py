@@ -139,7 +139,7 @@ def replay_check(agent: str, env_ids: list[str], against: str, repo: Path, leade
         ValueError: a setting that :func:`~ifo_bench.config_options.parse_options` refuses.
         RuntimeError: ``against`` cannot be checked out.
     """
-    from ifo_bench.evaluate import _machine
+    from ifo_bench.evaluate import machine_label
     from ifo_bench.reproduce import checkout_commit
 
     options = parse_options(list(settings))
@@ -169,7 +169,7 @@ def replay_check(agent: str, env_ids: list[str], against: str, repo: Path, leade
                         "from_settings_sha256": before.identity.settings, "to_version": after.identity.version,
                         "to_code_sha256": after.identity.code, "to_settings_sha256": after.identity.settings,
                         "replay_return": after.mean_return, "replay_env_steps": after.env_steps,
-                        "from_commit": before.git_commit, "to_commit": after.git_commit, "machine": _machine(),
+                        "from_commit": before.git_commit, "to_commit": after.git_commit, "machine": machine_label(),
                         "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
                         "command": (f"ifo-bench replay-check {agent} --tasks {task_of(env_id)} "
                                     f"--obs {obs_type_of(env_id)} --against {before.git_commit}{set_arguments}"),

@@ -128,9 +128,9 @@ def reproduce(
 ) -> list[Reproduction]:
     """Re-run ``rows`` (of ``frame``, whose seeds give each row's spread) at their commits in
     worktrees of the git repository ``repo``; returns one :class:`Reproduction` per row."""
-    from ifo_bench.evaluate import _machine
+    from ifo_bench.evaluate import machine_label
 
-    here = cpu_kind_of(_machine())
+    here = cpu_kind_of(machine_label())
     out: list[Reproduction] = []
     with tempfile.TemporaryDirectory(prefix="ifo-bench-reproduce-") as name:
         folder = Path(name)
