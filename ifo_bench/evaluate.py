@@ -547,8 +547,7 @@ def _sweep_ray(args, address, record, failed, limit_of) -> None:
                 if time.monotonic() - started >= limit:
                     ray.cancel(ref, force=True)
                     del pending[ref]
-                    record(failed(a, f"timed out after {limit:.0f} s (the run's wall-clock limit, less its earlier "
-                                     "segments' if it resumed; raise it with --time-limit)", started))
+                    record(failed(a, processes.timed_out(limit), started))
                     submit_next()
     finally:
         if started_here:

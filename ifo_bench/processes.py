@@ -98,6 +98,12 @@ def start_context() -> ForkContext | SpawnContext:
     return multiprocessing.get_context("spawn")
 
 
+def timed_out(limit: float) -> str:
+    """The failure of a run stopped at its wall-clock limit (a local process's or a Ray task's)."""
+    return (f"timed out after {limit:.0f} s (the run's wall-clock limit, less its earlier segments' if it resumed; "
+            "raise it with --time-limit)")
+
+
 #: ``target(connection, run)``, called in the run's process: it sends ``("point", point)`` as
 #: often as it likes, then ``("result", result)`` once.
 Target = Callable[[Any, tuple], None]
@@ -176,8 +182,7 @@ def _drain(queue, running: dict, start, record, failed, on_point, on_exit) -> No
             elif time.monotonic() - started >= limit:
                 process.kill()
                 process.join()
-                result = failed(run, f"timed out after {limit:.0f} s (the run's wall-clock limit, less its earlier "
-                                     "segments' if it resumed; raise it with --time-limit)", started)
+                result = failed(run, timed_out(limit), started)
             else:
                 continue
             receive.close()
