@@ -441,36 +441,28 @@ def sweep(
         if on_row is not None:
             on_row(row)
 
+    protocol = get_protocol(protocol_name)
+
+    def failed(args, error: str, started: float) -> dict:
+        """The row of a run that its process or Ray worker could not finish: ``error`` says why."""
+        row = _base_row(agent.name, str(agent.version), *args[1:5])
+        return {**row, **declared_flags(agent), "code_sha256": code, "settings_sha256": settings_of(agent, args[2]),
+                "status": "failed", "error": one_line(error),
+                "wall_time_s": round(time.monotonic() - started, 2)}
+
+    def limit_of(args) -> float:
+        """A run's wall-clock limit for this segment: the run's limit less its earlier segments'."""
+        return (time_limit_s or protocol.time_limit_s(args[2])) - earlier_wall_time(args)
+
     if backend == "ray":
-        protocol = get_protocol(protocol_name)
-
-        def ray_failed(args, error: str, started: float) -> dict:
-            row = _base_row(agent.name, str(agent.version), *args[1:5])
-            return {**row, **declared_flags(agent), "code_sha256": code, "settings_sha256": settings_of(agent, args[2]),
-                    "status": "failed", "error": one_line(error),
-                    "wall_time_s": round(time.monotonic() - started, 2)}
-
-        _sweep_ray(list(claimed(runs)), address, record, ray_failed,
-                   lambda args: (time_limit_s or protocol.time_limit_s(args[2])) - earlier_wall_time(args))
+        _sweep_ray(list(claimed(runs)), address, record, failed, limit_of)
     else:
-        protocol = get_protocol(protocol_name)
-
-        def failed(args, error: str, started: float) -> dict:
-            row = _base_row(agent.name, str(agent.version), *args[1:5])
-            return {**row, **declared_flags(agent), "code_sha256": code, "settings_sha256": settings_of(agent, args[2]),
-                    "status": "failed", "error": error,
-                    "wall_time_s": round(time.monotonic() - started, 2)}
-
         def on_point(args, point) -> None:
             key = dict(zip(("agent", "agent_version", "protocol", "env_id", "n_demos", "seed"),
                            (agent.name, str(agent.version), *args[1:5]), strict=True))
             append_point(output, key, point)
             if on_progress is not None:
                 on_progress(tuple(args[2:5]), point)
-
-        def limit_of(args) -> float:
-            """A run's wall-clock limit for this segment: the run's limit less its earlier segments'."""
-            return (time_limit_s or protocol.time_limit_s(args[2])) - earlier_wall_time(args)
 
         processes.run_isolated(claimed(runs), max(1, workers), _child, limit_of=limit_of, record=record, failed=failed,
                                on_point=on_point, on_exit=remove_run_folders,
