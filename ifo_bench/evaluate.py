@@ -58,7 +58,7 @@ from ifo_bench.snapshot import (
 SNAPSHOT_EVERY_S = 600.0
 
 
-def _git_commit() -> str:
+def head_commit() -> str:
     """HEAD of the git checkout we run in, with ``-dirty`` if the code that makes the result
     (``ifo_bench/`` and ``agents/``) has uncommitted changes."""
     try:
@@ -90,7 +90,7 @@ def _base_row(agent: str, version: str, protocol_name: str, env_id: str, n_demos
         "agent": agent, "agent_version": version, "protocol": protocol_name, "env_id": env_id,
         "task": task_of(env_id), "obs_type": obs_type_of(env_id), "n_demos": n_demos, "seed": seed,
         "budget": protocol.budget(env_id), "eval_episodes": protocol.eval_episodes,
-        "ifo_bench_version": ifo_bench.__version__, "git_commit": _git_commit(),
+        "ifo_bench_version": ifo_bench.__version__, "git_commit": head_commit(),
         "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"), "machine": machine_label(),
         "env_steps": 0, "error": "", "resumes": 0, "sandbox": "",
     }
@@ -385,7 +385,7 @@ def sweep(
     valid snapshot when the sweep is run again, and its time limit counts every segment.
     """
     agent = agent_info or describe_agent(agent_spec, sandboxed=sandboxed)
-    code, commit = agent.code_sha256, _git_commit()  # once per sweep, not per run started
+    code, commit = agent.code_sha256, head_commit()  # once per sweep, not per run started
     remove_run_folders()  # those of runs killed with an earlier sweep
     log = logging.getLogger("ifo_bench.evaluate")
 

@@ -54,7 +54,7 @@ def _rows_name_a_clean_tree():
     dirty tree, and no test's outcome may depend on uncommitted work in the checkout it runs in."""
     from ifo_bench import evaluate
 
-    real = evaluate._git_commit
+    real = evaluate.head_commit
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(evaluate, "_git_commit", lambda: real().removesuffix("-dirty"))
+        patch.setattr(evaluate, "head_commit", lambda: real().removesuffix("-dirty"))
         yield
