@@ -395,25 +395,30 @@ def test_an_agent_that_forges_its_snapshot_gains_nothing(tmp_path, monkeypatch):
 
 
 def test_the_time_limit_counts_every_segment(tmp_path, monkeypatch):
-    """A run that used 3 s before it was killed gets 1 s of a 4 s limit when it resumes."""
+    """A run that used 6 s before it was killed gets 1.5 s of a 7.5 s limit when it resumes.
+
+    The first segment takes most of the limit so that the resumed sweep's own start (a
+    process, torch's import: seconds on a loaded machine) stays inside the 6 s between the
+    remainder and the whole limit, the margin by which it shows the remainder was enforced."""
     monkeypatch.setitem(protocol_module.STEP_BUDGETS, "InvertedDoublePendulum", 10_000)
     path = tmp_path / "slow.py"
-    path.write_text(HOSTILE.replace("{SLEEP}", "__import__('time').sleep(3 if state is None else 3600)"))
+    path.write_text(HOSTILE.replace("{SLEEP}", "__import__('time').sleep(6 if state is None else 3600)"))
     out = tmp_path / "r.csv"
     process = _sweep_in_child(str(path), "IfO/InvertedDoublePendulum-v0", out)
     deadline = time.monotonic() + 120
-    while _snapshot_counter(out, "train_wall_time_s") < 3 and time.monotonic() < deadline:
-        time.sleep(0.05)  # the second snapshot, after the 3 s sleep, is the resume point
+    while _snapshot_counter(out, "train_wall_time_s") < 6 and time.monotonic() < deadline:
+        time.sleep(0.05)  # the second snapshot, after the 6 s sleep, is the resume point
     os.kill(process.pid, signal.SIGKILL)
     process.join()
     used = _snapshot_counter(out, "train_wall_time_s")
+    limit = 7.5
     started = time.monotonic()
-    frame = sweep(str(path), "quick", [("IfO/InvertedDoublePendulum-v0", 10, 0)], out, time_limit_s=4.5,
+    frame = sweep(str(path), "quick", [("IfO/InvertedDoublePendulum-v0", 10, 0)], out, time_limit_s=limit,
                   snapshot_every_s=0.0)
     row = frame.iloc[0]
-    assert 3 <= used < 4.5, used
-    assert row["status"] == "failed" and f"timed out after {4.5 - used:.0f} s" in row["error"], row["error"]
-    assert time.monotonic() - started < 4.5 - 0.5
+    assert 6 <= used < limit, used
+    assert row["status"] == "failed" and f"timed out after {limit - used:.0f} s" in row["error"], row["error"]
+    assert time.monotonic() - started < limit - 0.5  # a limit that forgot the first segment takes 7.5 s
 
 
 def _context(tmp_path, env_id: str = "IfO/InvertedDoublePendulum-v0", demos=(), budget: int = 100):
