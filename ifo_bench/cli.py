@@ -398,7 +398,6 @@ def _record_refusal(output) -> str | None:
 
 
 def cmd_leaderboard(args: argparse.Namespace) -> int:
-
     from ifo_bench.leaderboard import rich_tables, write_outputs
     from ifo_bench.record import read_record
     from ifo_bench.results import ResultsError, exclusive
