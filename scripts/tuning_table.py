@@ -6,8 +6,10 @@ task and tuning seed, with its evaluation score and its learning curve's last tr
 
 ``--labels``: one row per setting across its tuning seeds, as agents/configs/README.md's
 comparisons show them: the scores per seed and their mean, the training score over the last
-20 curve points per seed and its mean, and D's mean score of the imitator's batches over the
-last 10% of each curve (``d_imitator_before``; near 0.5: D no longer tells them apart).
+20 curve points per seed and its mean, the mean training return over the last 10% of each
+run's env steps (what the pixel D pairs' rules in scripts/figure4_queue.txt compare) and D's
+mean score of the imitator's batches over the last 10% of each curve (``d_imitator_before``;
+near 0.5: D no longer tells them apart).
 
 ``--choose``: applies the rule that agents/configs/README.md writes down before an ablation's
 last seeds land, per task (the first label given of each task is its baseline, the shipped
@@ -43,6 +45,15 @@ def final_train_score(curve: pd.DataFrame, window: int = 20) -> float:
     return float(scores.tail(window).mean()) if len(scores) else float("nan")
 
 
+def late_train_return(curve: pd.DataFrame, fraction: float = 0.1) -> float:
+    """Mean training return (the true return of the training episodes, as the harness
+    records it) over the points in the last ``fraction`` of the run's env steps."""
+    if "train_return" not in curve or curve.empty:
+        return float("nan")
+    late = curve[curve["env_steps"] > (1 - fraction) * curve["env_steps"].max()]["train_return"].dropna()
+    return float(late.mean()) if len(late) else float("nan")
+
+
 def final_d_imitator(curve: pd.DataFrame, fraction: float = 0.1) -> float:
     """D's mean score of the imitator's batches over the last ``fraction`` of the curve."""
     if "d_imitator_before" not in curve or curve.empty:
@@ -59,9 +70,10 @@ def label_runs(frame: pd.DataFrame, label: str) -> pd.DataFrame:
 
 
 def setting_rows(frame: pd.DataFrame, labels: list[str]) -> list[str]:
-    """One Markdown row per label: its seeds' scores, training scores and D at the end."""
-    def each(values) -> str:
-        return " / ".join(f"{v:.2f}" for v in values)
+    """One Markdown row per label: its seeds' scores, training scores, late training returns
+    and D at the end."""
+    def each(values, digits: int = 2) -> str:
+        return " / ".join(f"{v:.{digits}f}" for v in values)
 
     lines = []
     for label in labels:
@@ -69,6 +81,7 @@ def setting_rows(frame: pd.DataFrame, labels: list[str]) -> list[str]:
         seeds = ", ".join(str(s) for s in runs["seed"])
         lines.append(f"| `{label}` ({seeds}) | {each(runs['score'])} | {runs['score'].mean():.2f} | "
                      f"{each(runs['final_train_score'])} | {runs['final_train_score'].mean():.2f} | "
+                     f"{each(runs['late_train_return'], 1)} | {runs['late_train_return'].mean():.1f} | "
                      f"{each(runs['final_d_imitator'])} |")
     return lines
 
@@ -143,6 +156,7 @@ def tuning_rows() -> pd.DataFrame:
             )
             rows.append({"task": run["task"], "agent": run["agent"], "label": label, "seed": run["seed"],
                          "score": run["normalized_score"], "final_train_score": final_train_score(curve),
+                         "late_train_return": late_train_return(curve),
                          "final_d_imitator": final_d_imitator(curve), "options": options_text(options)})
     return pd.DataFrame(rows).sort_values(["task", "agent", "label", "seed"]).reset_index(drop=True)
 
@@ -169,8 +183,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.labels:
         print("| setting (label, seeds) | scores | mean | training score, last 20 points | mean "
-              "| D on the imitator at the end |")
-        print("|---|---|---:|---|---:|---|")
+              "| training return, last 10% of the steps | mean | D on the imitator at the end |")
+        print("|---|---|---:|---|---:|---|---:|---|")
         print("\n".join(setting_rows(frame, args.labels)))
         return 0
     print(

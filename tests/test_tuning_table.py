@@ -83,3 +83,13 @@ def test_an_unknown_label_is_named(tuning_table):
     frame = pd.DataFrame(_runs("base", [0.8] * 5))
     with pytest.raises(SystemExit, match="'nosuch'"):
         tuning_table.choose(frame, ["base", "nosuch"])
+
+
+def test_the_late_training_return_is_the_mean_over_the_last_tenth_of_the_steps(tuning_table):
+    steps = list(range(1000, 100_001, 1000))  # 100 points; the last tenth is the points past 90,000 steps
+    curve = pd.DataFrame({"env_steps": steps, "train_return": [0.0 if s <= 90_000 else float(s) for s in steps]})
+    assert tuning_table.late_train_return(curve) == pytest.approx(sum(range(91_000, 100_001, 1000)) / 10)
+    curve.loc[curve["env_steps"] == 95_000, "train_return"] = float("nan")  # a point where no episode ended
+    assert tuning_table.late_train_return(curve) == pytest.approx((sum(range(91_000, 100_001, 1000)) - 95_000) / 9)
+    assert tuning_table.late_train_return(curve, fraction=0.5) == pytest.approx(curve["train_return"][50:].mean())
+    assert pd.isna(tuning_table.late_train_return(pd.DataFrame({"env_steps": steps})))
